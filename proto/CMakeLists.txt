@@ -1,0 +1,1 @@
+# proto: added by its issue (see docs/architecture.md).

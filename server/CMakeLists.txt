@@ -1,0 +1,1 @@
+# server: added by its issue (see docs/architecture.md).

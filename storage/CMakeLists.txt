@@ -1,0 +1,1 @@
+# storage: added by its issue (see docs/architecture.md).

@@ -1,0 +1,42 @@
+# One test executable per component sub-folder (tests/core/io -> accelpos_test_core_io), so a
+# new *_test.cc needs no CMake edit. Tests are discovered by gtest_discover_tests.
+function(accelpos_add_test_dir dir)
+  file(GLOB _tests CONFIGURE_DEPENDS "${dir}/*_test.cc")
+  if(NOT _tests)
+    return()
+  endif()
+  file(RELATIVE_PATH _rel "${CMAKE_CURRENT_SOURCE_DIR}" "${dir}")
+  string(REPLACE "/" "_" _name "${_rel}")
+  set(_target "accelpos_test_${_name}")
+  file(GLOB _support CONFIGURE_DEPENDS "${dir}/*_testing.cc")
+  add_executable(${_target} ${_tests} ${_support})
+  target_link_libraries(${_target} PRIVATE ${ARGN} accelpos_test_support GTest::gmock GTest::gtest_main accelpos_warnings)
+  gtest_discover_tests(${_target}
+    WORKING_DIRECTORY "${PROJECT_SOURCE_DIR}"
+    PROPERTIES ENVIRONMENT "ACCELPOS_SOURCE_DIR=${PROJECT_SOURCE_DIR};ACCELPOS_BINARY_DIR=${PROJECT_BINARY_DIR}"
+    DISCOVERY_TIMEOUT 60)
+endfunction()
+
+add_library(accelpos_test_support INTERFACE)
+target_include_directories(accelpos_test_support INTERFACE "${PROJECT_SOURCE_DIR}")
+target_compile_definitions(accelpos_test_support INTERFACE
+  ACCELPOS_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  ACCELPOS_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared")
+
+file(GLOB _core_dirs LIST_DIRECTORIES true CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/core/*")
+foreach(_d ${_core_dirs})
+  if(IS_DIRECTORY "${_d}")
+    accelpos_add_test_dir("${_d}" accelpos_core)
+  endif()
+endforeach()
+
+if(ACCELPOS_BUILD_SERVICE)
+  foreach(_comp storage server)
+    if(IS_DIRECTORY "${CMAKE_CURRENT_SOURCE_DIR}/${_comp}")
+      accelpos_add_test_dir("${CMAKE_CURRENT_SOURCE_DIR}/${_comp}" accelpos_${_comp})
+    endif()
+  endforeach()
+endif()
+if(IS_DIRECTORY "${CMAKE_CURRENT_SOURCE_DIR}/client")
+  accelpos_add_test_dir("${CMAKE_CURRENT_SOURCE_DIR}/client" accelpos_core)
+endif()

@@ -1,0 +1,15 @@
+# libFuzzer targets: one per *_fuzz.cc, each linked against accelpos_core built with the
+# fuzzer's coverage instrumentation. Needs clang (preset "fuzz").
+if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+  message(FATAL_ERROR "ACCELPOS_BUILD_FUZZERS needs clang (use the 'fuzz' preset)")
+endif()
+target_compile_options(accelpos_core PRIVATE -fsanitize=fuzzer-no-link,address,undefined)
+target_link_options(accelpos_core PUBLIC -fsanitize=address,undefined)
+file(GLOB _fuzzers CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/*_fuzz.cc")
+foreach(_f ${_fuzzers})
+  get_filename_component(_name "${_f}" NAME_WE)
+  add_executable(accelpos_${_name} "${_f}")
+  target_compile_options(accelpos_${_name} PRIVATE -fsanitize=fuzzer,address,undefined)
+  target_link_options(accelpos_${_name} PRIVATE -fsanitize=fuzzer,address,undefined)
+  target_link_libraries(accelpos_${_name} PRIVATE accelpos_core accelpos_warnings)
+endforeach()
