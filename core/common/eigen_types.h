@@ -1,6 +1,9 @@
 #pragma once
 // Fixed-size Eigen typedefs used across accelpos (style.md: one header, GTSAM's Matrix9).
+#include <cmath>
+
 #include <Eigen/Core>
+#include <Eigen/LU>  // determinant() and inverse() of the fixed-size matrices
 
 namespace accelpos {
 

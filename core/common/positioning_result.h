@@ -15,7 +15,7 @@ namespace accelpos {
 
 // One accelerometer besides a1 (formats.md "accelerometers" list, for three or more).
 struct AccelPosition {
-  std::string name;          // "a2", "a3", ...
+  std::string name;             // "a2", "a3", ...
   Vec2 p_in_a1 = Vec2::Zero();  // its position, m, a1 axes, origin a1
   double distance_joint_m = 0.0;
   double delta_rad = 0.0;
@@ -43,7 +43,7 @@ struct PositioningResult {
   double distance_joint_a2_m = 0.0;
   DistanceSigmas sigma;
   std::optional<double> delta_rad;
-  std::vector<AccelPosition> accelerometers;  // only with three or more accelerometers
+  std::vector<AccelPosition> accelerometers;        // only with three or more accelerometers
   nlohmann::json extra = nlohmann::json::object();  // engine-specific extras, written as is
   bool operator==(const PositioningResult&) const = default;
 

@@ -4,9 +4,12 @@ namespace accelpos {
 
 const char* RawUnitsName(RawUnits units) {
   switch (units) {
-    case RawUnits::kVolts: return "volts";
-    case RawUnits::kCounts: return "counts";
-    case RawUnits::kSi: return "si";
+    case RawUnits::kVolts:
+      return "volts";
+    case RawUnits::kCounts:
+      return "counts";
+    case RawUnits::kSi:
+      return "si";
   }
   return "volts";
 }

@@ -3,6 +3,8 @@
 #include <cmath>
 #include <string>
 
+#include <Eigen/LU>
+
 namespace accelpos {
 
 Mat2 SensorToA1Matrix(double delta_rad, bool mirrored) {
@@ -16,8 +18,8 @@ Result<SensorConverter> SensorConverter::Create(const Calibration& calibration_i
                                                 const ChannelSet& channels) {
   if (calibration_in.raw_units != recording_units) {
     return FailedPrecondition(std::string("calibration raw_units is '") +
-                              RawUnitsName(calibration_in.raw_units) + "' but the recording is in '" +
-                              RawUnitsName(recording_units) + "'");
+                              RawUnitsName(calibration_in.raw_units) +
+                              "' but the recording is in '" + RawUnitsName(recording_units) + "'");
   }
   const Calibration& c = calibration_in;
   SensorConverter conv;

@@ -5,9 +5,9 @@
 // across its API and never calls exit().
 
 #include <cassert>
+#include <optional>
 #include <string>
 #include <utility>
-#include <variant>
 
 namespace accelpos {
 
@@ -52,7 +52,9 @@ class [[nodiscard]] Status {
   std::string message_;
 };
 
-inline Status InvalidArgument(std::string m) { return {StatusCode::kInvalidArgument, std::move(m)}; }
+inline Status InvalidArgument(std::string m) {
+  return {StatusCode::kInvalidArgument, std::move(m)};
+}
 inline Status FailedPrecondition(std::string m) {
   return {StatusCode::kFailedPrecondition, std::move(m)};
 }
@@ -71,27 +73,26 @@ inline Status AlreadyExists(std::string m) { return {StatusCode::kAlreadyExists,
 template <typename T>
 class [[nodiscard]] Result {
  public:
-  Result(T value) : data_(std::move(value)) {}  // NOLINT(google-explicit-constructor)
-  Result(Status status) : data_(std::move(status)) {  // NOLINT(google-explicit-constructor)
-    assert(!std::get<Status>(data_).ok() && "Result constructed from an OK status");
+  Result(T value) : value_(std::move(value)) {}         // NOLINT(google-explicit-constructor)
+  Result(Status status) : status_(std::move(status)) {  // NOLINT(google-explicit-constructor)
+    assert(!status_.ok() && "Result constructed from an OK status");
   }
 
-  bool ok() const { return std::holds_alternative<T>(data_); }
-  const Status& status() const {
-    static const Status kOkStatus;
-    return ok() ? kOkStatus : std::get<Status>(data_);
-  }
+  bool ok() const { return value_.has_value(); }
+  // OK when a value is held. (std::optional + Status rather than std::variant: GCC 12 emits
+  // false -Wmaybe-uninitialized warnings for variants holding std::string.)
+  const Status& status() const { return status_; }
   T& value() & {
     assert(ok());
-    return std::get<T>(data_);
+    return *value_;
   }
   const T& value() const& {
     assert(ok());
-    return std::get<T>(data_);
+    return *value_;
   }
   T&& value() && {
     assert(ok());
-    return std::get<T>(std::move(data_));
+    return std::move(*value_);
   }
   T* operator->() { return &value(); }
   const T* operator->() const { return &value(); }
@@ -99,15 +100,16 @@ class [[nodiscard]] Result {
   const T& operator*() const& { return value(); }
 
  private:
-  std::variant<T, Status> data_;
+  std::optional<T> value_;
+  Status status_;
 };
 
 }  // namespace accelpos
 
 // Early-return helpers for functions returning Status or Result<T>.
-#define ACCELPOS_RETURN_IF_ERROR(expr)               \
-  do {                                               \
-    ::accelpos::Status _accelpos_status = (expr);    \
+#define ACCELPOS_RETURN_IF_ERROR(expr)                   \
+  do {                                                   \
+    ::accelpos::Status _accelpos_status = (expr);        \
     if (!_accelpos_status.ok()) return _accelpos_status; \
   } while (0)
 
