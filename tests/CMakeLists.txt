@@ -40,3 +40,13 @@ endif()
 if(IS_DIRECTORY "${CMAKE_CURRENT_SOURCE_DIR}/client")
   accelpos_add_test_dir("${CMAKE_CURRENT_SOURCE_DIR}/client" accelpos_core)
 endif()
+
+# Integration tests run the real binaries as subprocesses: build them first.
+foreach(_t accelpos_test_server accelpos_test_client)
+  if(TARGET ${_t})
+    add_dependencies(${_t} accelpos)
+    if(TARGET accelpos-server)
+      add_dependencies(${_t} accelpos-server)
+    endif()
+  endif()
+endforeach()

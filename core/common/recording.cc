@@ -1,5 +1,7 @@
 #include "core/common/recording.h"
 
+#include <fmt/format.h>
+
 namespace accelpos {
 
 const char* RawUnitsName(RawUnits units) {
@@ -21,7 +23,8 @@ Result<RawUnits> ParseRawUnits(const std::string& text) {
   return InvalidArgument("units must be one of volts, counts, si (got '" + text + "')");
 }
 
-std::string AccelName(int index) { return "a" + std::to_string(index + 1); }
+// fmt rather than "a" + std::to_string(): GCC 12 emits a false -Wrestrict at -O3.
+std::string AccelName(int index) { return fmt::format("a{}", index + 1); }
 
 int ChannelSet::AccelCount() const {
   int n = 0;

@@ -1,0 +1,115 @@
+// `accelpos solve`: runs a positioning engine offline on a recording and prints the result
+// (formats.md "Positioning result"); with --json the last line is that JSON object.
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <memory>
+#include <string>
+
+#include <fmt/format.h>
+
+#include "client/command_registry.h"
+#include "core/common/calibration.h"
+#include "core/io/calibration_json.h"
+#include "core/io/recording_csv.h"
+#include "core/io/result_json.h"
+#include "core/positioning/batch_ls.h"
+
+namespace accelpos::cli {
+namespace {
+
+struct SolveOptions {
+  std::string recording;
+  std::string calibration;
+  std::string method = "batch-ls";
+  std::string truth;  // a simulator truth.json: print relative errors against it
+  bool json = false;
+};
+
+int RunSolve(const SolveOptions& options) {
+  auto recording = ReadRecordingCsv(options.recording);
+  if (!recording.ok()) {
+    std::fprintf(stderr, "accelpos solve: %s: %s\n", options.recording.c_str(),
+                 recording.status().message().c_str());
+    return kExitFailed;
+  }
+  Calibration calibration;
+  if (!options.calibration.empty()) {
+    auto c = ReadCalibrationFile(options.calibration);
+    if (!c.ok()) {
+      std::fprintf(stderr, "accelpos solve: %s: %s\n", options.calibration.c_str(),
+                   c.status().message().c_str());
+      return kExitFailed;
+    }
+    calibration = std::move(c).value();
+  } else if (recording->header.units == RawUnits::kSi) {
+    calibration = Calibration::IdentitySi(recording->header.channels.AccelSpan());
+  } else {
+    std::fprintf(stderr, "accelpos solve: the recording is in %s: --calibration is required\n",
+                 RawUnitsName(recording->header.units));
+    return kExitUsage;
+  }
+  auto solved = positioning::SolveBatchLs(*recording, calibration);
+  if (!solved.ok()) {
+    std::fprintf(stderr, "accelpos solve: %s\n", solved.status().message().c_str());
+    return kExitFailed;
+  }
+  const PositioningResult& r = solved->result;
+  if (!options.json) {
+    std::printf("method %s: %s\n", r.method.c_str(), solved->summary.message.c_str());
+    std::printf("|A1A2| = %.4f m (sigma %.4f)\n", r.distance_a1_a2_m,
+                r.sigma.distance_a1_a2_m.value_or(0.0));
+    std::printf("|O A1| = %.4f m (sigma %.4f)\n", r.distance_joint_a1_m,
+                r.sigma.distance_joint_a1_m.value_or(0.0));
+    std::printf("|O A2| = %.4f m (sigma %.4f)\n", r.distance_joint_a2_m,
+                r.sigma.distance_joint_a2_m.value_or(0.0));
+  }
+  if (!options.truth.empty() && !options.json) {
+    std::ifstream in(options.truth);
+    const auto truth = nlohmann::json::parse(in, nullptr, /*allow_exceptions=*/false);
+    if (truth.is_discarded() || !truth.contains("distance_a1_a2_m")) {
+      std::fprintf(stderr, "accelpos solve: %s is not a simulator truth.json\n",
+                   options.truth.c_str());
+      return kExitFailed;
+    }
+    // positioning-math.md §12: relative error |estimate − truth| / truth.
+    auto rel = [&](const char* key, double estimate) {
+      const double t = truth[key].get<double>();
+      std::printf("%s: truth %.4f m, estimate %.4f m, error %+.2f %%\n", key, t, estimate,
+                  100.0 * (estimate - t) / t);
+    };
+    rel("distance_a1_a2_m", r.distance_a1_a2_m);
+    rel("distance_joint_a1_m", r.distance_joint_a1_m);
+    rel("distance_joint_a2_m", r.distance_joint_a2_m);
+  }
+  std::printf("%s\n", PositioningResultToJson(r).dump().c_str());
+  return kExitOk;
+}
+
+ACCELPOS_REGISTER_COMMAND(solve, [](CLI::App& app) -> std::function<int()> {
+  auto options = std::make_shared<SolveOptions>();
+  auto* cmd =
+      app.add_subcommand("solve", "Estimate the sensor positions from a recording, offline");
+  cmd->footer(
+      "Example: accelpos solve out/thesis/recording.csv --calibration "
+      "out/thesis/calibration_perturbed.json --json");
+  cmd->add_option("recording", options->recording, "recording CSV (formats.md)")
+      ->required()
+      ->check(CLI::ExistingFile);
+  cmd->add_option("--calibration", options->calibration,
+                  "calibration JSON (required for volts/counts recordings)")
+      ->check(CLI::ExistingFile);
+  cmd->add_option("--method", options->method,
+                  "engine; this version implements batch-ls (the others come with the "
+                  "positioning issue)")
+      ->check(CLI::IsMember({"batch-ls"}))
+      ->capture_default_str();
+  cmd->add_option("--truth", options->truth,
+                  "simulator truth.json: also print the relative errors against it")
+      ->check(CLI::ExistingFile);
+  cmd->add_flag("--json", options->json, "print only the result JSON line");
+  return [options] { return RunSolve(*options); };
+});
+
+}  // namespace
+}  // namespace accelpos::cli

@@ -1,0 +1,49 @@
+// accelpos-server: the gRPC service (service.md). Prints `listening on HOST:PORT` as its first
+// line so scripts and tests can start it on port 0 without races; SIGTERM/SIGINT drain.
+#include <csignal>
+#include <cstdio>
+#include <thread>
+
+#include <spdlog/spdlog.h>
+#include <CLI/CLI.hpp>
+
+#include "server/server.h"
+
+namespace {
+volatile std::sig_atomic_t g_stop = 0;
+void OnSignal(int) { g_stop = 1; }
+}  // namespace
+
+int main(int argc, char** argv) {
+  accelpos::server::ServerConfig config;
+  CLI::App app{"accelpos-server: accelerometer positioning and calibration service"};
+  auto* listen =
+      app.add_option("--listen", config.listen_address,
+                     "HOST:PORT to listen on (port 0: any free port; env ACCELPOS_LISTEN)")
+          ->capture_default_str();
+  auto* db =
+      app.add_option("--db", config.database_path,
+                     "SQLite database file, created and migrated when missing (env ACCELPOS_DB)")
+          ->capture_default_str();
+  app.add_flag("--insecure", config.insecure,
+               "allow a non-loopback listener without TLS and tokens");
+  app.add_option("--drain-deadline", config.drain_deadline_s,
+                 "seconds to let calls finish on SIGTERM")
+      ->capture_default_str();
+  CLI11_PARSE(app, argc, argv);
+  config.ApplyEnvironment(listen->count() > 0, db->count() > 0);
+
+  auto server = accelpos::server::AccelposServer::Start(config);
+  if (!server.ok()) {
+    std::fprintf(stderr, "accelpos-server: %s\n", server.status().message().c_str());
+    return 1;
+  }
+  std::printf("listening on %s\n", (*server)->listen_address().c_str());
+  std::fflush(stdout);
+  std::signal(SIGTERM, OnSignal);
+  std::signal(SIGINT, OnSignal);
+  while (!g_stop) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  spdlog::info("shutting down (drain deadline {} s)", config.drain_deadline_s);
+  (*server)->Shutdown(std::chrono::milliseconds(static_cast<long>(config.drain_deadline_s * 1000)));
+  return 0;
+}

@@ -1,0 +1,86 @@
+#include "server/server.h"
+
+#include <chrono>
+
+#include <grpcpp/ext/proto_server_reflection_plugin.h>
+#include <grpcpp/health_check_service_interface.h>
+#include <grpcpp/security/server_credentials.h>
+#include <grpcpp/server_builder.h>
+
+#include "accelpos/v1/admin.grpc.pb.h"
+
+namespace accelpos::server {
+namespace {
+
+constexpr const char* kVersion = "0.1.0";
+
+class AdminServiceImpl final : public accelpos::v1::AdminService::CallbackService {
+ public:
+  AdminServiceImpl(const ServerConfig& config, const std::string* bound_address)
+      : config_(config), bound_address_(bound_address), start_(std::chrono::steady_clock::now()) {}
+
+  grpc::ServerUnaryReactor* GetServerStatus(
+      grpc::CallbackServerContext* context, const accelpos::v1::GetServerStatusRequest*,
+      accelpos::v1::GetServerStatusResponse* response) override {
+    response->set_version(kVersion);
+    response->set_uptime_s(
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count());
+    response->set_listen_address(*bound_address_);
+    response->set_database_path(config_.database_path);
+    auto* reactor = context->DefaultReactor();
+    reactor->Finish(grpc::Status::OK);
+    return reactor;
+  }
+
+ private:
+  ServerConfig config_;
+  const std::string* bound_address_;
+  std::chrono::steady_clock::time_point start_;
+};
+
+}  // namespace
+
+struct AccelposServer::Services {
+  std::unique_ptr<AdminServiceImpl> admin;
+};
+
+Result<std::unique_ptr<AccelposServer>> AccelposServer::Start(const ServerConfig& config) {
+  ACCELPOS_RETURN_IF_ERROR(config.Validate());
+  std::unique_ptr<AccelposServer> self(new AccelposServer());
+  self->services_ = std::make_unique<Services>();
+  self->services_->admin = std::make_unique<AdminServiceImpl>(config, &self->bound_address_);
+
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  grpc::ServerBuilder builder;
+  builder.AddListeningPort(config.listen_address, grpc::InsecureServerCredentials(), &self->port_);
+  builder.RegisterService(self->services_->admin.get());
+  self->server_ = builder.BuildAndStart();
+  if (!self->server_ || self->port_ == 0) {
+    return Unavailable("could not listen on " + config.listen_address +
+                       " (address in use or not available)");
+  }
+  const auto colon = config.listen_address.rfind(':');
+  self->bound_address_ = config.listen_address.substr(0, colon + 1) + std::to_string(self->port_);
+  // Serving only once everything behind the services is ready (service.md).
+  self->server_->GetHealthCheckService()->SetServingStatus(true);
+  return self;
+}
+
+AccelposServer::~AccelposServer() {
+  if (server_) Shutdown(std::chrono::milliseconds(0));
+}
+
+void AccelposServer::Shutdown(std::chrono::milliseconds drain_deadline) {
+  if (!server_) return;
+  server_->GetHealthCheckService()->SetServingStatus(false);
+  server_->Shutdown(std::chrono::system_clock::now() + drain_deadline);
+  server_->Wait();
+  server_.reset();
+}
+
+void AccelposServer::Wait() {
+  if (server_) server_->Wait();
+}
+
+}  // namespace accelpos::server

@@ -1,0 +1,37 @@
+#pragma once
+// Assembles the accelpos gRPC server: services, health (grpc.health.v1), reflection, and the
+// listener. Handlers live in their own files; this file only wires them.
+#include <chrono>
+#include <memory>
+#include <string>
+
+#include <grpcpp/server.h>
+
+#include "core/common/status.h"
+#include "server/server_config.h"
+
+namespace accelpos::server {
+
+class AccelposServer {
+ public:
+  // Binds and starts serving. On success the bound address (with the real port when the
+  // config asked for port 0) is available from listen_address().
+  static Result<std::unique_ptr<AccelposServer>> Start(const ServerConfig& config);
+  ~AccelposServer();
+
+  const std::string& listen_address() const { return bound_address_; }
+  int port() const { return port_; }
+  // Stops accepting, lets calls in flight finish until the deadline, then cancels them.
+  void Shutdown(std::chrono::milliseconds drain_deadline);
+  void Wait();
+
+ private:
+  AccelposServer() = default;
+  struct Services;
+  std::unique_ptr<Services> services_;
+  std::unique_ptr<grpc::Server> server_;
+  std::string bound_address_;
+  int port_ = 0;
+};
+
+}  // namespace accelpos::server

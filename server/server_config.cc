@@ -1,0 +1,39 @@
+#include "server/server_config.h"
+
+#include <cstdlib>
+
+namespace accelpos::server {
+
+void ServerConfig::ApplyEnvironment(bool listen_from_flag, bool db_from_flag) {
+  if (const char* v = std::getenv("ACCELPOS_LISTEN"); v && *v && !listen_from_flag) {
+    listen_address = v;
+  }
+  if (const char* v = std::getenv("ACCELPOS_DB"); v && *v && !db_from_flag) database_path = v;
+}
+
+bool IsLoopbackHost(const std::string& host_port) {
+  std::string host = host_port;
+  if (!host.empty() && host.front() == '[') {
+    const auto close = host.find(']');
+    host = host.substr(1, close == std::string::npos ? std::string::npos : close - 1);
+    return host == "::1";
+  }
+  const auto colon = host.rfind(':');
+  if (colon != std::string::npos) host = host.substr(0, colon);
+  return host == "localhost" || host.rfind("127.", 0) == 0;
+}
+
+Status ServerConfig::Validate() const {
+  const auto colon = listen_address.rfind(':');
+  if (colon == std::string::npos || colon + 1 == listen_address.size()) {
+    return InvalidArgument("--listen must be HOST:PORT (got '" + listen_address + "')");
+  }
+  if (!IsLoopbackHost(listen_address) && !insecure) {
+    return FailedPrecondition("refusing to listen on non-loopback address " + listen_address +
+                              " without TLS and tokens; pass --insecure to do it anyway");
+  }
+  if (!(drain_deadline_s > 0.0)) return InvalidArgument("--drain-deadline must be positive");
+  return Status::Ok();
+}
+
+}  // namespace accelpos::server

@@ -1,0 +1,23 @@
+#pragma once
+// Server configuration: flags, mirrored by ACCELPOS_* environment variables (service.md).
+#include <string>
+
+#include "core/common/status.h"
+
+namespace accelpos::server {
+
+struct ServerConfig {
+  std::string listen_address = "127.0.0.1:50061";  // HOST:PORT; port 0 picks a free one
+  std::string database_path = "var/accelpos.sqlite";
+  bool insecure = false;  // allow a non-loopback listener without TLS and tokens
+  double drain_deadline_s = 10.0;
+
+  // Fills unset values from ACCELPOS_LISTEN / ACCELPOS_DB (flags win over the environment).
+  void ApplyEnvironment(bool listen_from_flag, bool db_from_flag);
+  Status Validate() const;
+};
+
+// True for 127.0.0.0/8, localhost and [::1].
+bool IsLoopbackHost(const std::string& host_port);
+
+}  // namespace accelpos::server

@@ -1,0 +1,109 @@
+#include "server/server.h"
+
+#include <gtest/gtest.h>
+
+#include <array>
+#include <chrono>
+#include <csignal>
+#include <cstdio>
+#include <cstdlib>
+#include <string>
+
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <grpcpp/grpcpp.h>
+
+#include "accelpos/v1/admin.grpc.pb.h"
+#include "grpc/health/v1/health.grpc.pb.h"
+
+namespace accelpos::server {
+namespace {
+
+std::string BinaryDir() {
+  const char* dir = std::getenv("ACCELPOS_BINARY_DIR");
+  return dir ? dir : "build";
+}
+
+TEST(ServerConfig, RefusesNonLoopbackWithoutInsecure) {
+  ServerConfig config;
+  config.listen_address = "0.0.0.0:50061";
+  const Status s = config.Validate();
+  EXPECT_EQ(s.code(), StatusCode::kFailedPrecondition);
+  EXPECT_NE(s.message().find("--insecure"), std::string::npos) << s.message();
+  config.insecure = true;
+  EXPECT_TRUE(config.Validate().ok());
+  EXPECT_TRUE(IsLoopbackHost("127.0.0.1:1"));
+  EXPECT_TRUE(IsLoopbackHost("[::1]:1"));
+  EXPECT_TRUE(IsLoopbackHost("localhost:1"));
+  EXPECT_FALSE(IsLoopbackHost("10.0.0.1:1"));
+  config.listen_address = "no-port";
+  EXPECT_EQ(config.Validate().code(), StatusCode::kInvalidArgument);
+}
+
+TEST(AccelposServer, ServesHealthAndStatusOnAnEphemeralPort) {
+  ServerConfig config;
+  config.listen_address = "127.0.0.1:0";
+  auto server = AccelposServer::Start(config);
+  ASSERT_TRUE(server.ok()) << server.status().ToString();
+  ASSERT_GT((*server)->port(), 0);
+  auto channel =
+      grpc::CreateChannel((*server)->listen_address(), grpc::InsecureChannelCredentials());
+
+  grpc::ClientContext health_context;
+  grpc::health::v1::HealthCheckRequest health_request;
+  grpc::health::v1::HealthCheckResponse health_response;
+  ASSERT_TRUE(grpc::health::v1::Health::NewStub(channel)
+                  ->Check(&health_context, health_request, &health_response)
+                  .ok());
+  EXPECT_EQ(health_response.status(), grpc::health::v1::HealthCheckResponse::SERVING);
+
+  grpc::ClientContext context;
+  accelpos::v1::GetServerStatusRequest request;
+  accelpos::v1::GetServerStatusResponse response;
+  ASSERT_TRUE(accelpos::v1::AdminService::NewStub(channel)
+                  ->GetServerStatus(&context, request, &response)
+                  .ok());
+  EXPECT_EQ(response.listen_address(), (*server)->listen_address());
+  EXPECT_GE(response.uptime_s(), 0.0);
+  (*server)->Shutdown(std::chrono::milliseconds(100));
+}
+
+// The real binaries as subprocesses: the server prints its bound port first, the CLI's
+// health command reaches it, SIGTERM stops it with exit code 0.
+TEST(AccelposServerBinary, PrintsListeningLineAndAnswersCliHealth) {
+  const std::string server_bin = BinaryDir() + "/server/accelpos-server";
+  const std::string cli_bin = BinaryDir() + "/client/accelpos";
+  int out_pipe[2];
+  ASSERT_EQ(pipe(out_pipe), 0);
+  const pid_t pid = fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    dup2(out_pipe[1], STDOUT_FILENO);
+    close(out_pipe[0]);
+    execl(server_bin.c_str(), server_bin.c_str(), "--listen", "127.0.0.1:0", nullptr);
+    _exit(127);
+  }
+  close(out_pipe[1]);
+  FILE* out = fdopen(out_pipe[0], "r");
+  std::array<char, 256> line{};
+  ASSERT_NE(fgets(line.data(), line.size(), out), nullptr);
+  const std::string first(line.data());
+  ASSERT_EQ(first.rfind("listening on 127.0.0.1:", 0), 0u) << first;
+  const std::string address = first.substr(13, first.find('\n') - 13);
+  const std::string cmd = cli_bin + " health --server " + address + " > /dev/null";
+  EXPECT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  kill(pid, SIGTERM);
+  int wstatus = 0;
+  waitpid(pid, &wstatus, 0);
+  EXPECT_TRUE(WIFEXITED(wstatus));
+  EXPECT_EQ(WEXITSTATUS(wstatus), 0);
+  fclose(out);
+  // Nothing listens any more: the CLI reports the server unreachable (exit code 3).
+  const int rc = std::system(
+      (cli_bin + " health --timeout 1 --server " + address + " > /dev/null 2>&1").c_str());
+  EXPECT_EQ(WEXITSTATUS(rc), 3);
+}
+
+}  // namespace
+}  // namespace accelpos::server
