@@ -14,6 +14,7 @@
 #include "core/io/recording_csv.h"
 #include "core/io/result_json.h"
 #include "core/positioning/batch_ls.h"
+#include "core/positioning/engine_runner.h"
 
 namespace accelpos::cli {
 namespace {
@@ -49,14 +50,48 @@ int RunSolve(const SolveOptions& options) {
                  RawUnitsName(recording->header.units));
     return kExitUsage;
   }
-  auto solved = positioning::SolveBatchLs(*recording, calibration);
-  if (!solved.ok()) {
-    std::fprintf(stderr, "accelpos solve: %s\n", solved.status().message().c_str());
+  // One engine -> its result and a one-line summary.
+  auto run = [&](const std::string& method, PositioningResult* r, std::string* message) {
+    if (method == "batch-ls") {
+      auto solved = positioning::SolveBatchLs(*recording, calibration);
+      if (!solved.ok()) return solved.status();
+      *r = solved->result;
+      *message = solved->summary.message;
+      return Status::Ok();
+    }
+    auto kind = positioning::ParseEngineKind(method);
+    if (!kind.ok()) return kind.status();
+    auto solved = positioning::RunEngineOnRecording(*recording, calibration, *kind);
+    if (!solved.ok()) return solved.status();
+    *r = solved->result;
+    *message = solved->summary.message;
+    return Status::Ok();
+  };
+  // --method all: every engine, one JSON line each, then the chosen one (batch-ls: the most
+  // accurate on the simulator so far) again as the last line.
+  const std::string chosen = options.method == "all" ? "batch-ls" : options.method;
+  if (options.method == "all") {
+    for (const char* m : {"analytic", "ekf", "ekf-aug", "batch-ls"}) {
+      PositioningResult r;
+      std::string message;
+      const Status st = run(m, &r, &message);
+      if (!st.ok()) {
+        std::fprintf(stderr, "accelpos solve: %s: %s\n", m, st.message().c_str());
+        continue;
+      }
+      if (!options.json) std::printf("method %s: %s\n", m, message.c_str());
+      std::printf("%s\n", PositioningResultToJson(r).dump().c_str());
+    }
+  }
+  PositioningResult r;
+  std::string message;
+  const Status st = run(chosen, &r, &message);
+  if (!st.ok()) {
+    std::fprintf(stderr, "accelpos solve: %s\n", st.message().c_str());
     return kExitFailed;
   }
-  const PositioningResult& r = solved->result;
   if (!options.json) {
-    std::printf("method %s: %s\n", r.method.c_str(), solved->summary.message.c_str());
+    std::printf("method %s: %s\n", r.method.c_str(), message.c_str());
     std::printf("|A1A2| = %.4f m (sigma %.4f)\n", r.distance_a1_a2_m,
                 r.sigma.distance_a1_a2_m.value_or(0.0));
     std::printf("|O A1| = %.4f m (sigma %.4f)\n", r.distance_joint_a1_m,
@@ -100,9 +135,9 @@ ACCELPOS_REGISTER_COMMAND(solve, [](CLI::App& app) -> std::function<int()> {
                   "calibration JSON (required for volts/counts recordings)")
       ->check(CLI::ExistingFile);
   cmd->add_option("--method", options->method,
-                  "engine; this version implements batch-ls (the others come with the "
-                  "positioning issue)")
-      ->check(CLI::IsMember({"batch-ls"}))
+                  "engine: analytic | ekf | ekf-aug | batch-ls | all (all: one JSON line per "
+                  "engine, then the chosen one, batch-ls, last)")
+      ->check(CLI::IsMember({"analytic", "ekf", "ekf-aug", "batch-ls", "all"}))
       ->capture_default_str();
   cmd->add_option("--truth", options->truth,
                   "simulator truth.json: also print the relative errors against it")

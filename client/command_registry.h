@@ -34,5 +34,6 @@ struct CommandRegistrar {
 
 }  // namespace accelpos::cli
 
-#define ACCELPOS_REGISTER_COMMAND(name, factory) \
-  static ::accelpos::cli::CommandRegistrar accelpos_command_registrar_##name(#name, factory)
+// Variadic so that a lambda with top-level commas (captures, template arguments) passes whole.
+#define ACCELPOS_REGISTER_COMMAND(name, ...) \
+  static ::accelpos::cli::CommandRegistrar accelpos_command_registrar_##name(#name, __VA_ARGS__)

@@ -1,0 +1,205 @@
+// `accelpos filter RECORDING [--calibration FILE] --out FILTERED.csv`: the complementary-
+// filtered gyro (seed Figure 5-3, core/filter/complementary_filter.h, batch: zero-phase
+// band-stop) and the Savitzky–Golay angular acceleration, written as the extra columns
+// `omega_filtered_rad_s`, `alpha_filtered_rad_s2` (formats.md) beside the input columns.
+// The core CSV writer writes the canonical columns only, so this file has its own small
+// writer with the same comment block and the same shortest round-trip number form
+// (std::to_chars); the core reader ignores the extra columns.
+#include <charconv>
+#include <cmath>
+#include <cstdio>
+#include <memory>
+#include <span>
+#include <string>
+#include <vector>
+
+#include <fmt/format.h>
+
+#include "client/command_registry.h"
+#include "core/common/sensor_model.h"
+#include "core/filter/complementary_filter.h"
+#include "core/io/calibration_json.h"
+#include "core/io/file_util.h"
+#include "core/io/recording_csv.h"
+#include "core/noise/arma_fit.h"
+#include "core/signal/static_detector.h"
+
+namespace accelpos::cli {
+namespace {
+
+struct FilterCliOptions {
+  std::string recording;
+  std::string calibration;
+  std::string out;
+  bool no_offset = false;
+};
+
+int Fail(const std::string& what, const Status& status) {
+  std::fprintf(stderr, "accelpos filter: %s: %s\n", what.c_str(), status.message().c_str());
+  return kExitFailed;
+}
+
+void AppendNumber(double v, std::string* out) {
+  char buf[32];
+  const auto r = std::to_chars(buf, buf + sizeof buf, v);
+  out->append(buf, r.ptr);
+}
+
+std::string FilteredCsv(const Recording& rec, const Eigen::VectorXd& omega,
+                        const Eigen::VectorXd& alpha) {
+  const RecordingHeader& h = rec.header;
+  std::string out = "# accelpos-recording v1\n# units: ";
+  out += RawUnitsName(h.units);
+  out += '\n';
+  if (!h.sensor_set.empty()) out += "# sensor_set: " + h.sensor_set + "\n";
+  for (const auto& [key, value] : h.metadata) {
+    if (key == "units" || key == "sensor_set") continue;
+    out += "# " + key + ": " + value + "\n";
+  }
+  const std::vector<std::string> cols = CanonicalColumns(h.channels);
+  for (const auto& c : cols) out += c + ",";
+  out += "omega_filtered_rad_s,alpha_filtered_rad_s2\n";
+  const ChannelSet& ch = h.channels;
+  for (std::size_t i = 0; i < rec.samples.size(); ++i) {
+    const Sample& s = rec.samples[i];
+    AppendNumber(s.t_s, &out);
+    for (int k = 0; k < kMaxAccelerometers; ++k) {
+      if (!ch.accel[k]) continue;
+      out += ',';
+      AppendNumber(s.accel[k].x(), &out);
+      out += ',';
+      AppendNumber(s.accel[k].y(), &out);
+    }
+    if (ch.gyro) {
+      out += ',';
+      AppendNumber(s.gyro, &out);
+    }
+    if (ch.encoder) {
+      out += ',';
+      AppendNumber(s.encoder_rad, &out);
+    }
+    if (ch.temp_c) {
+      out += ',';
+      AppendNumber(s.temp_c, &out);
+    }
+    out += ',';
+    AppendNumber(omega(static_cast<Eigen::Index>(i)), &out);
+    out += ',';
+    AppendNumber(alpha(static_cast<Eigen::Index>(i)), &out);
+    out += '\n';
+  }
+  return out;
+}
+
+int RunFilter(const FilterCliOptions& cli) {
+  auto rec = ReadRecordingCsv(cli.recording);
+  if (!rec.ok()) return Fail(cli.recording, rec.status());
+  const ChannelSet& ch = rec->header.channels;
+  if (!ch.gyro) {
+    std::fprintf(stderr, "accelpos filter: recording has no column 'gyro'\n");
+    return kExitFailed;
+  }
+  Calibration cal;
+  if (!cli.calibration.empty()) {
+    auto c = ReadCalibrationFile(cli.calibration);
+    if (!c.ok()) return Fail(cli.calibration, c.status());
+    cal = *c;
+  } else if (rec->header.units == RawUnits::kSi) {
+    cal = Calibration::IdentitySi(std::max(1, ch.AccelSpan()));
+  } else {
+    std::fprintf(stderr, "accelpos filter: a %s recording needs --calibration\n",
+                 RawUnitsName(rec->header.units));
+    return kExitUsage;
+  }
+  ChannelSet need;
+  need.gyro = true;
+  auto conv = SensorConverter::Create(cal, rec->header.units, need);
+  if (!conv.ok()) return Fail("calibration", conv.status());
+  auto tb = AnalyzeTimeBase(*rec);
+  if (!tb.ok()) return Fail(cli.recording, tb.status());
+  const double rate_hz = tb->rate_hz;
+  const std::size_t n = rec->samples.size();
+  Eigen::VectorXd omega(static_cast<Eigen::Index>(n));
+  for (std::size_t i = 0; i < n; ++i) {
+    omega(static_cast<Eigen::Index>(i)) =
+        conv->OmegaRadPerS(rec->samples[i].gyro, rec->samples[i].t_s);
+  }
+
+  filter::ComplementaryFilterOptions o =
+      cal.gyro ? filter::ComplementaryFilterOptions::FromCalibration(*cal.gyro, rate_hz)
+               : filter::ComplementaryFilterOptions{};
+  o.sample_rate_hz = rate_hz;
+  if (o.sg_window > static_cast<int>(n)) {
+    std::fprintf(stderr, "accelpos filter: %zu samples, the SG window needs %d\n", n, o.sg_window);
+    return kExitFailed;
+  }
+
+  // Static periods: fresh offsets (the mean rate of each hold, applied from its start) and,
+  // when the calibration has no noise model, the data for an ARMA(2,1) fit of the HF noise.
+  filter::OffsetSchedule offsets;
+  std::pair<std::int64_t, std::int64_t> first_static{0, std::min<std::int64_t>(n, 2 * rate_hz)};
+  if (ch.accel[0]) {
+    signal::StaticDetectorOptions so;
+    so.sample_rate_hz = rate_hz;
+    auto det = signal::DetectStaticPeriods(rec->samples, ch, so);
+    if (det.ok() && !det->periods.empty()) {
+      first_static = {det->periods[0].begin_index, det->periods[0].end_index + 1};
+      for (const auto& p : det->periods) {
+        const double t_mid = 0.5 * (p.t_begin_s + p.t_end_s);
+        offsets.emplace_back(p.begin_index, conv->OmegaRadPerS(p.mean_gyro, t_mid));
+      }
+    }
+  }
+  o.offset_correction = !cli.no_offset && !offsets.empty();
+  std::string model_note = "ARMA from the calibration";
+  if (!o.arma) {
+    filter::ComplementaryFilterOptions split = o;
+    split.hf_method = filter::HfMethod::kPass;
+    split.notch = false;
+    const Eigen::Index a = first_static.first, len = first_static.second - first_static.first;
+    if (len >= o.sg_window) {
+      auto r = filter::ComplementaryFilterBatch(omega.segment(a, len), split);
+      if (r.ok()) {
+        std::vector<double> hf(r->hf_rad_s.data(), r->hf_rad_s.data() + r->hf_rad_s.size());
+        auto fit = noise::FitArma(hf, 2, 1, noise::ArmaFitOptions{});
+        if (fit.ok()) {
+          o.arma = fit->model;
+          o.hf_method = filter::HfMethod::kKalman;
+          model_note = fmt::format("ARMA(2,1) fitted on {} static samples", len);
+        }
+      }
+    }
+    if (!o.arma) model_note = "no ARMA model: HF passed unfiltered";
+  }
+  auto r = filter::ComplementaryFilterBatch(omega, o, offsets);
+  if (!r.ok()) return Fail("filter", r.status());
+  const Status st =
+      WriteFileAtomically(cli.out, FilteredCsv(*rec, r->omega_rad_s, r->alpha_rad_s2));
+  if (!st.ok()) return Fail(cli.out, st);
+  std::printf("%s: %zu samples filtered (SG %d/%d, notch %s, HF %s; %s; %zu fresh offsets) -> %s\n",
+              cli.recording.c_str(), n, o.sg_window, o.sg_order,
+              o.notch ? fmt::format("{:g} Hz", o.notch_hz).c_str() : "off",
+              filter::HfMethodName(o.hf_method), model_note.c_str(), offsets.size(),
+              cli.out.c_str());
+  return kExitOk;
+}
+
+ACCELPOS_REGISTER_COMMAND(filter, [](CLI::App& app) -> std::function<int()> {
+  auto options = std::make_shared<FilterCliOptions>();
+  auto* cmd = app.add_subcommand(
+      "filter", "Complementary-filter the gyro: adds omega_filtered_rad_s, alpha_filtered_rad_s2");
+  cmd->footer(
+      "Example: accelpos sim --scenario thesis --seed 1 --out out/thesis --units si\n"
+      "         accelpos filter out/thesis/recording.csv --out out/thesis/filtered.csv\n"
+      "The filter settings (gyro.filter, gyro.noise_model) come from --calibration; without a\n"
+      "noise model an ARMA(2,1) is fitted on the first static hold.");
+  cmd->add_option("recording", options->recording, "recording CSV")->required();
+  cmd->add_option("--calibration", options->calibration, "calibration JSON");
+  cmd->add_option("--out", options->out, "filtered CSV to write")->required();
+  cmd->add_flag("--no-offset", options->no_offset,
+                "do not subtract the static periods' fresh offsets");
+  return [options] { return RunFilter(*options); };
+});
+
+}  // namespace
+}  // namespace accelpos::cli

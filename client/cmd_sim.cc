@@ -1,0 +1,141 @@
+// `accelpos sim`: runs a named simulator scenario (scenarios.md) and writes
+// DIR/recording.csv, DIR/calibration.json (the true calibration),
+// DIR/calibration_perturbed.json (what a user would really have) and DIR/truth.json.
+// The recording is streamed sample by sample, so the 1 h gyro_static scenario runs in
+// constant memory.
+#include <cstdio>
+#include <filesystem>
+#include <memory>
+#include <optional>
+#include <string>
+
+#include <fmt/format.h>
+
+#include "client/command_registry.h"
+#include "core/io/calibration_json.h"
+#include "core/io/file_util.h"
+#include "core/io/recording_csv.h"
+#include "core/sim/simulator.h"
+
+namespace accelpos::cli {
+namespace {
+
+struct SimCliOptions {
+  std::string scenario;
+  std::uint64_t seed = 1;
+  std::string out_dir;
+  std::string units = "volts";
+  std::optional<double> duration_s;
+  std::optional<double> rate_hz;
+  bool ideal = false;
+  int accelerometers = 2;
+  bool mirror_a2 = false;
+  std::optional<double> peak_rate_deg_s;
+  bool list = false;
+};
+
+int Fail(const std::string& what, const Status& status) {
+  std::fprintf(stderr, "accelpos sim: %s: %s\n", what.c_str(), status.message().c_str());
+  return kExitFailed;
+}
+
+int RunSim(const SimCliOptions& cli) {
+  if (cli.list) {
+    for (const auto& s : sim::ListScenarios()) {
+      std::printf("%-14s %-11s %s\n", s.name.c_str(), s.calibration ? "calibration" : "positioning",
+                  s.summary.c_str());
+    }
+    return kExitOk;
+  }
+  if (cli.scenario.empty() || cli.out_dir.empty()) {
+    std::fprintf(stderr, "accelpos sim: --scenario and --out are required (see --help)\n");
+    return kExitUsage;
+  }
+  sim::ScenarioOptions o;
+  o.name = cli.scenario;
+  o.seed = cli.seed;
+  o.duration_s = cli.duration_s;
+  o.rate_hz = cli.rate_hz;
+  o.ideal = cli.ideal;
+  o.accel_count = cli.accelerometers;
+  o.mirror_a2 = cli.mirror_a2;
+  if (cli.peak_rate_deg_s) o.peak_rate_rad_s = *cli.peak_rate_deg_s * sim::kDegToRad;
+  o.units = cli.units == "si" ? RawUnits::kSi : RawUnits::kVolts;
+  o.sensor_set = "sim-" + cli.scenario;
+  if (Status v = o.Validate(); !v.ok()) {
+    std::fprintf(stderr, "accelpos sim: %s\n", v.message().c_str());
+    return kExitUsage;
+  }
+  auto created = sim::Simulator::Create(o);
+  if (!created.ok()) return Fail("scenario " + cli.scenario, created.status());
+  sim::Simulator& simulator = *created;
+
+  std::error_code ec;
+  std::filesystem::create_directories(cli.out_dir, ec);
+  if (ec) {
+    std::fprintf(stderr, "accelpos sim: cannot create %s: %s\n", cli.out_dir.c_str(),
+                 ec.message().c_str());
+    return kExitFailed;
+  }
+  const std::filesystem::path dir(cli.out_dir);
+  const std::string csv_path = (dir / "recording.csv").string();
+  auto writer = RecordingCsvWriter::Open(csv_path, simulator.header());
+  if (!writer.ok()) return Fail(csv_path, writer.status());
+  Sample s;
+  while (simulator.Next(&s)) {
+    if (Status w = writer->Write(s); !w.ok()) return Fail(csv_path, w);
+  }
+  if (Status c = writer->Close(); !c.ok()) return Fail(csv_path, c);
+
+  const std::string cal_path = (dir / "calibration.json").string();
+  if (Status st = WriteCalibrationFile(cal_path, simulator.true_calibration()); !st.ok()) {
+    return Fail(cal_path, st);
+  }
+  const std::string pert_path = (dir / "calibration_perturbed.json").string();
+  if (Status st = WriteCalibrationFile(pert_path, simulator.perturbed_calibration()); !st.ok()) {
+    return Fail(pert_path, st);
+  }
+  const std::string truth_path = (dir / "truth.json").string();
+  if (Status st = WriteFileAtomically(truth_path, simulator.truth().dump(1) + "\n"); !st.ok()) {
+    return Fail(truth_path, st);
+  }
+  std::printf("%s: %lld samples at %g Hz (%.1f s) -> %s\n", cli.scenario.c_str(),
+              static_cast<long long>(simulator.sample_count()), simulator.rate_hz(),
+              simulator.spec().duration_s, cli.out_dir.c_str());
+  return kExitOk;
+}
+
+ACCELPOS_REGISTER_COMMAND(sim, [](CLI::App& app) -> std::function<int()> {
+  auto options = std::make_shared<SimCliOptions>();
+  auto* cmd = app.add_subcommand(
+      "sim", "Simulate a named scenario: recording, true and perturbed calibration, truth");
+  cmd->footer(
+      "Example: accelpos sim --scenario thesis --seed 1 --out out/thesis\n"
+      "         accelpos solve out/thesis/recording.csv --calibration "
+      "out/thesis/calibration_perturbed.json --truth out/thesis/truth.json\n"
+      "Scenarios: accelpos sim --list");
+  cmd->add_option("--scenario", options->scenario, "scenario name (see --list)");
+  cmd->add_option("--seed", options->seed, "random seed (same seed, same bytes)")
+      ->capture_default_str();
+  cmd->add_option("--out", options->out_dir, "output directory (created if missing)");
+  cmd->add_option("--units", options->units,
+                  "volts (raw DAQ values) or si (m/s² in each sensor's axes, rad/s)")
+      ->check(CLI::IsMember({"volts", "si"}))
+      ->capture_default_str();
+  cmd->add_option("--duration", options->duration_s,
+                  "seconds (default: drawn from the scenario's range)");
+  cmd->add_option("--rate", options->rate_hz, "sample rate in Hz (default 1000; gyro_static 500)");
+  cmd->add_flag("--ideal", options->ideal,
+                "every imperfection off: no noise, filters, ADC, drift, saturation");
+  cmd->add_option("--accelerometers", options->accelerometers, "number of accelerometers, 1..8")
+      ->check(CLI::Range(1, 8))
+      ->capture_default_str();
+  cmd->add_option("--peak-rate", options->peak_rate_deg_s,
+                  "positioning scenarios: peak rate limit in deg/s (gyro saturates at 75)");
+  cmd->add_flag("--mirror-a2", options->mirror_a2, "mount a2 face down relative to a1");
+  cmd->add_flag("--list", options->list, "list the scenarios, one line each");
+  return [options] { return RunSim(*options); };
+});
+
+}  // namespace
+}  // namespace accelpos::cli

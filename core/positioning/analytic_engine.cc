@@ -1,0 +1,189 @@
+#include "core/positioning/analytic_engine.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include <fmt/format.h>
+
+namespace accelpos::positioning {
+
+Status AnalyticEngineOptions::Validate() const {
+  if (window_samples < 16) return InvalidArgument("analytic: window_samples must be >= 16");
+  if (pair_stride < 1) return InvalidArgument("analytic: pair_stride must be >= 1");
+  if (pairs_per_sample < 1 || pairs_per_sample >= window_samples) {
+    return InvalidArgument("analytic: pairs_per_sample must be in [1, window_samples)");
+  }
+  if (reservoir_size < 20) return InvalidArgument("analytic: reservoir_size must be >= 20");
+  if (kde_grid < 8) return InvalidArgument("analytic: kde_grid must be >= 8");
+  if (!(min_omega_rad_s >= 0.0)) return InvalidArgument("analytic: min_omega_rad_s must be >= 0");
+  if (!(min_omega2_difference >= 0.0)) {
+    return InvalidArgument("analytic: min_omega2_difference must be >= 0");
+  }
+  if (!(min_u_sigmas >= 0.0)) return InvalidArgument("analytic: min_u_sigmas must be >= 0");
+  if (!(sigma_d_mps2 >= 0.0)) return InvalidArgument("analytic: sigma_d_mps2 must be >= 0");
+  if (!(gravity_mps2 > 0.0)) return InvalidArgument("analytic: gravity_mps2 must be > 0");
+  return Status::Ok();
+}
+
+Result<AnalyticEngine> AnalyticEngine::Create(const AnalyticEngineOptions& options) {
+  ACCELPOS_RETURN_IF_ERROR(options.Validate());
+  AnalyticEngine e;
+  e.options_ = options;
+  e.two_moment_.gravity_mps2 = options.gravity_mps2;
+  // The engine applies its own (stricter, noise-scaled) rules; the solver's flags only catch
+  // the numerically degenerate remainder.
+  e.two_moment_.min_omega2_difference = 0.0;
+  e.two_moment_.min_u_norm = 1e-12;
+  e.two_moment_.min_excitation = 1e-12;
+  e.window_.resize(options.window_samples);
+  e.reservoir_.resize(4 * static_cast<size_t>(options.reservoir_size));
+  e.scratch_.resize(options.reservoir_size);
+  return e;
+}
+
+void AnalyticEngine::Reset() {
+  window_write_ = window_count_ = 0;
+  dynamic_count_ = 0;
+  reservoir_write_ = reservoir_count_ = 0;
+  samples_ = 0;
+  summary_ = {};
+}
+
+void AnalyticEngine::Push(const EngineSample& s) {
+  ++samples_;
+  if (s.is_static || std::abs(s.omega_rad_s) < options_.min_omega_rad_s) return;
+  TwoMomentSample m;
+  m.omega_rad_s = s.omega_rad_s;
+  m.d_mps2 = s.f2_in_a1 - s.f1_in_a1;
+  m.s_mps2 = 0.5 * (s.f1_in_a1 + s.f2_in_a1);
+  m.psi_rad = s.psi_rad;
+  const int w = options_.window_samples;
+  window_[window_write_] = m;
+  const int newest = window_write_;
+  window_write_ = (window_write_ + 1) % w;
+  window_count_ = std::min(window_count_ + 1, w);
+  ++dynamic_count_;
+  if (dynamic_count_ % options_.pair_stride != 0 || window_count_ < 2) return;
+
+  const int partners = options_.pairs_per_sample;
+  for (int j = 1; j <= partners; ++j) {
+    // Lags spread over the filled part of the window (distinct phases of the swing).
+    const int lag =
+        std::max(1, static_cast<int>((static_cast<long long>(window_count_ - 1) * j) / partners));
+    const TwoMomentSample& m2 = window_[(newest - lag + w) % w];
+    ++summary_.pairs_tried;
+    const double w1 = m.omega_rad_s, w2 = m2.omega_rad_s;
+    if (std::min(std::abs(w1), std::abs(w2)) < options_.min_omega_rad_s) {
+      ++summary_.skipped_small_omega;
+      continue;
+    }
+    const double w1s = w1 * w1, w2s = w2 * w2;
+    if (std::abs(w1s - w2s) < options_.min_omega2_difference) {
+      ++summary_.skipped_small_omega2_difference;
+      continue;
+    }
+    const Vec2 u = m.d_mps2 * w2s - m2.d_mps2 * w1s;
+    const double sigma_u = options_.sigma_d_mps2 * std::sqrt(w1s * w1s + w2s * w2s);
+    if (u.norm() < options_.min_u_sigmas * sigma_u) {
+      ++summary_.skipped_small_u;
+      continue;
+    }
+    auto solved = SolveTwoMoment(m, m2, two_moment_);
+    if (!solved.ok() || solved->summary.ill_conditioned || !solved->l_in_a1.allFinite() ||
+        !solved->r_in_a1.allFinite()) {
+      ++summary_.skipped_solver;
+      continue;
+    }
+    const size_t k = options_.reservoir_size;
+    reservoir_[0 * k + reservoir_write_] = solved->r_in_a1.x();
+    reservoir_[1 * k + reservoir_write_] = solved->r_in_a1.y();
+    reservoir_[2 * k + reservoir_write_] = solved->l_in_a1.x();
+    reservoir_[3 * k + reservoir_write_] = solved->l_in_a1.y();
+    reservoir_write_ = (reservoir_write_ + 1) % options_.reservoir_size;
+    reservoir_count_ = std::min(reservoir_count_ + 1, options_.reservoir_size);
+    ++summary_.pairs_accepted;
+  }
+}
+
+double AnalyticEngine::KdeMode(const double* values, int n, int grid, double* scratch,
+                               double* bandwidth, double* robust_sd) {
+  std::copy(values, values + n, scratch);
+  auto quantile = [&](double q) {
+    const int i = std::clamp(static_cast<int>(q * (n - 1) + 0.5), 0, n - 1);
+    std::nth_element(scratch, scratch + i, scratch + n);
+    return scratch[i];
+  };
+  const double median = quantile(0.5);
+  const double iqr = quantile(0.75) - quantile(0.25);
+  double mean = 0.0;
+  for (int i = 0; i < n; ++i) mean += values[i];
+  mean /= n;
+  double var = 0.0;
+  for (int i = 0; i < n; ++i) var += (values[i] - mean) * (values[i] - mean);
+  const double sd = std::sqrt(var / std::max(1, n - 1));
+  // Silverman's rule of thumb: h = 0.9 · min(sd, IQR/1.34) · n^(−1/5).
+  double spread = iqr > 0.0 ? std::min(sd, iqr / 1.34) : sd;
+  if (!(spread > 0.0)) spread = std::max(std::abs(median) * 1e-12, 1e-300);
+  const double h = 0.9 * spread * std::pow(static_cast<double>(n), -0.2);
+  *bandwidth = h;
+  *robust_sd = iqr > 0.0 ? iqr / 1.349 : sd;
+  // Coarse grid over median ± 3 robust spreads (the pair estimates have heavy tails: ratios),
+  // then mean-shift (the fixed-point iteration of a Gaussian KDE's mode) from the best node.
+  const double lo = median - 3.0 * spread, hi = median + 3.0 * spread;
+  const double inv2h2 = 1.0 / (2.0 * h * h);
+  auto density = [&](double x) {
+    double sum = 0.0;
+    for (int i = 0; i < n; ++i) {
+      const double z = values[i] - x;
+      sum += std::exp(-z * z * inv2h2);
+    }
+    return sum;
+  };
+  double best_x = median, best_f = -1.0;
+  for (int g = 0; g < grid; ++g) {
+    const double x = lo + (hi - lo) * g / (grid - 1);
+    const double f = density(x);
+    if (f > best_f) {
+      best_f = f;
+      best_x = x;
+    }
+  }
+  double x = best_x;
+  for (int it = 0; it < 100; ++it) {
+    double num = 0.0, den = 0.0;
+    for (int i = 0; i < n; ++i) {
+      const double z = values[i] - x;
+      const double k = std::exp(-z * z * inv2h2);
+      num += k * values[i];
+      den += k;
+    }
+    if (!(den > 0.0)) break;
+    const double next = num / den;
+    const bool done = std::abs(next - x) <= 1e-12 * std::max(1.0, std::abs(x));
+    x = next;
+    if (done) break;
+  }
+  return x;
+}
+
+EngineEstimate AnalyticEngine::Estimate() {
+  EngineEstimate e;
+  e.samples = samples_;
+  const int n = reservoir_count_;
+  if (n < 20) return e;
+  const size_t k = options_.reservoir_size;
+  double mode[4];
+  const double n_eff = std::max(1.0, static_cast<double>(n) / options_.pairs_per_sample);
+  for (int p = 0; p < 4; ++p) {
+    double h = 0.0, sd = 0.0;
+    mode[p] = KdeMode(&reservoir_[p * k], n, options_.kde_grid, scratch_.data(), &h, &sd);
+    summary_.bandwidth[p] = h;
+    e.cov_rl(p, p) = sd * sd / n_eff;
+  }
+  e.r_in_a1 = Vec2(mode[0], mode[1]);
+  e.l_in_a1 = Vec2(mode[2], mode[3]);
+  e.valid = true;
+  return e;
+}
+
+}  // namespace accelpos::positioning

@@ -1,0 +1,93 @@
+#pragma once
+// Streaming analytic positioning engine (positioning-math.md §4): pairs of moments drawn from
+// a sliding window of dynamic samples, each solved by the two-moment null-vector solution
+// (two_moment.h), and the geometry taken as the MODE of a kernel density of each of the four
+// parameters lx, ly, rx, ry (Silverman bandwidth), as the seed's Figure 6-4 does.
+//
+// Density memory: a reservoir of the last `reservoir_size` accepted pair estimates (a ring,
+// oldest overwritten). Chosen over a fixed-bin histogram because (a) the parameters' ranges
+// are unknown in advance (0.1 m … 3 m arms, any sign), so a histogram would need an adaptive
+// range and re-binning, while the reservoir gives the exact KDE; (b) a sliding reservoir
+// forgets an old placement after `reservoir_size` pairs, which is what re-convergence after
+// a slipped sensor needs. Cost: 4·reservoir_size doubles; the KDE is evaluated only in
+// Estimate() (O(reservoir_size · grid)), never in Push().
+//
+// Pair rule: every `pair_stride`-th dynamic sample (|omega| ≥ min_omega_rad_s, not flagged
+// static) is paired with `pairs_per_sample` older dynamic samples at lags spread evenly over
+// the window. A pair is skipped (ill-conditioned) when
+//   min(|w1|, |w2|) < min_omega_rad_s,
+//   |w1² − w2²| < min_omega2_difference (rad/s)²,
+//   |u| < min_u_sigmas · sigma_u, sigma_u = sigma_d · sqrt(w1⁴ + w2⁴) (the noise of
+//     u = d1 w2² − d2 w1² per component when d carries white noise sigma_d per axis),
+// or when SolveTwoMoment fails or flags the pair.
+//
+// Push() never allocates (the window and reservoir are preallocated in Create()).
+
+#include <vector>
+
+#include "core/common/status.h"
+#include "core/positioning/engine_sample.h"
+#include "core/positioning/two_moment.h"
+
+namespace accelpos::positioning {
+
+struct AnalyticEngineOptions {
+  int window_samples = 4096;     // dynamic samples held for pairing
+  int pair_stride = 10;          // pair every n-th dynamic sample
+  int pairs_per_sample = 4;      // partners per paired sample
+  int reservoir_size = 4096;     // pair estimates kept for the density
+  int kde_grid = 128;            // grid points of the mode search (then mean-shift refinement)
+  double min_omega_rad_s = 0.2;  // ≈ 11 °/s: below, w² is small against the accel noise
+  double min_omega2_difference = 0.05;  // (rad/s)²
+  double min_u_sigmas = 10.0;
+  double sigma_d_mps2 = 0.03;  // accel-difference noise per axis (datasheet: ≈ 2.2 mg·√2)
+  double gravity_mps2 = 9.80665;
+  Status Validate() const;
+};
+
+struct AnalyticEngineSummary {
+  long long pairs_tried = 0;
+  long long pairs_accepted = 0;
+  long long skipped_small_omega = 0;
+  long long skipped_small_omega2_difference = 0;
+  long long skipped_small_u = 0;
+  long long skipped_solver = 0;
+  double bandwidth[4] = {0, 0, 0,
+                         0};  // Silverman bandwidths of rx, ry, lx, ly at the last estimate
+};
+
+class AnalyticEngine {
+ public:
+  static Result<AnalyticEngine> Create(const AnalyticEngineOptions& options = {});
+
+  void Push(const EngineSample& sample);
+  // The KDE mode of each parameter; sigma² per parameter = (robust spread)² / n_eff with
+  // n_eff = accepted pairs / pairs_per_sample (pairs sharing a moment share its noise).
+  // Off-diagonal covariance is left at zero. valid == false before 20 accepted pairs.
+  EngineEstimate Estimate();
+  void Reset();
+  const AnalyticEngineSummary& summary() const { return summary_; }
+
+  // Mode of a Gaussian KDE with Silverman's bandwidth (exposed for tests). `scratch` must hold
+  // n values; `bandwidth` receives h.
+  static double KdeMode(const double* values, int n, int grid, double* scratch, double* bandwidth,
+                        double* robust_sd);
+
+ private:
+  AnalyticEngine() = default;
+
+  AnalyticEngineOptions options_;
+  TwoMomentOptions two_moment_;
+  std::vector<TwoMomentSample> window_;  // ring of dynamic samples
+  int window_write_ = 0;
+  int window_count_ = 0;
+  long long dynamic_count_ = 0;
+  std::vector<double> reservoir_;  // 4 × reservoir_size, parameter-major
+  int reservoir_write_ = 0;
+  int reservoir_count_ = 0;
+  std::vector<double> scratch_;
+  long long samples_ = 0;
+  AnalyticEngineSummary summary_;
+};
+
+}  // namespace accelpos::positioning

@@ -1,0 +1,166 @@
+#include "core/positioning/ekf_augmented.h"
+
+#include <cmath>
+
+#include <Eigen/Cholesky>
+
+namespace accelpos::positioning {
+
+Status EkfAugmentedOptions::Validate() const {
+  if (!(q_jerk > 0.0)) return InvalidArgument("ekf-aug: q_jerk must be > 0");
+  if (!(q_distance >= 0.0)) return InvalidArgument("ekf-aug: q_distance must be >= 0");
+  if (!(q_bias >= 0.0)) return InvalidArgument("ekf-aug: q_bias must be >= 0");
+  if (!(initial_sigma_m > 0.0) || !(initial_sigma_alpha > 0.0) || !(initial_sigma_psi_rad > 0.0) ||
+      !(initial_sigma_bias_rad_s > 0.0)) {
+    return InvalidArgument("ekf-aug: initial sigmas must be > 0");
+  }
+  if (!(warmup_sigma_m >= 0.0) || !(warmup_psi_sigma_rad > 0.0)) {
+    return InvalidArgument("ekf-aug: warmup_sigma_m >= 0 and warmup_psi_sigma_rad > 0");
+  }
+  if (!(gravity_mps2 > 0.0)) return InvalidArgument("ekf-aug: gravity_mps2 must be > 0");
+  if (!(r_floor >= 0.0)) return InvalidArgument("ekf-aug: r_floor must be >= 0");
+  if (!r.allFinite()) return InvalidArgument("ekf-aug: r must be finite");
+  Eigen::LDLT<Mat5> ldlt(r + r_floor * Mat5::Identity());
+  if (ldlt.info() != Eigen::Success || !(ldlt.vectorD().minCoeff() > 0.0)) {
+    return InvalidArgument("ekf-aug: r (+ r_floor) must be positive definite");
+  }
+  return Status::Ok();
+}
+
+Result<EkfAugmented> EkfAugmented::Create(const EkfAugmentedOptions& options) {
+  ACCELPOS_RETURN_IF_ERROR(options.Validate());
+  EkfAugmented e;
+  e.options_ = options;
+  e.r_ = 0.5 * (options.r + options.r.transpose()) + options.r_floor * Mat5::Identity();
+  e.Reset();
+  return e;
+}
+
+void EkfAugmented::Reset() {
+  x_.setZero();
+  p_.setZero();
+  p_(0, 0) = r_(4, 4);
+  p_(1, 1) = options_.initial_sigma_alpha * options_.initial_sigma_alpha;
+  for (int i = 2; i < 6; ++i) p_(i, i) = options_.initial_sigma_m * options_.initial_sigma_m;
+  p_(6, 6) = options_.initial_sigma_psi_rad * options_.initial_sigma_psi_rad;
+  p_(7, 7) = options_.initial_sigma_bias_rad_s * options_.initial_sigma_bias_rad_s;
+  samples_ = 0;
+  last_t_s_ = 0.0;
+}
+
+void EkfAugmented::ReopenDistances() {
+  const double v = options_.initial_sigma_m * options_.initial_sigma_m;
+  for (int i = 2; i < 6; ++i) {
+    p_.row(i).setZero();
+    p_.col(i).setZero();
+    p_(i, i) = v;
+  }
+}
+
+Vec5 EkfAugmented::Measurement(const Vec8& x, double g) {
+  const double w2 = x[0] * x[0], a = x[1];
+  Vec5 h;
+  h << -a * x[5] - w2 * x[4], a * x[4] - w2 * x[5], -a * x[3] - w2 * x[2] + g * std::sin(x[6]),
+      a * x[2] - w2 * x[3] + g * std::cos(x[6]), x[0] + x[7];
+  return h;
+}
+
+Mat58 EkfAugmented::MeasurementJacobian(const Vec8& x, double g) {
+  const double w = x[0], w2 = w * w, a = x[1];
+  const double rx = x[2], ry = x[3], lx = x[4], ly = x[5], psi = x[6];
+  Mat58 h;
+  //     omega      alpha  rx   ry   lx   ly   psi                 b
+  h << -2 * w * lx, -ly, 0, 0, -w2, -a, 0, 0,                 //
+      -2 * w * ly, lx, 0, 0, a, -w2, 0, 0,                    //
+      -2 * w * rx, -ry, -w2, -a, 0, 0, g * std::cos(psi), 0,  //
+      -2 * w * ry, rx, a, -w2, 0, 0, -g * std::sin(psi), 0,   //
+      1, 0, 0, 0, 0, 0, 0, 1;
+  return h;
+}
+
+Vec5 EkfAugmented::Observe(const EngineSample& s) {
+  const Vec2 d = s.f2_in_a1 - s.f1_in_a1;
+  const Vec2 m = 0.5 * (s.f1_in_a1 + s.f2_in_a1);
+  Vec5 y;
+  y << d.x(), d.y(), m.x(), m.y(), s.omega_gyro_rad_s;
+  return y;
+}
+
+EkfStepInfo EkfAugmented::Push(const EngineSample& s) {
+  if (samples_ == 0) {
+    x_[0] = s.omega_gyro_rad_s;
+    x_[6] = s.psi_rad;
+  } else {
+    const double dt = s.t_s - last_t_s_;
+    Mat8 f = Mat8::Identity();
+    f(0, 1) = dt;
+    f(6, 0) = dt;
+    f(6, 1) = 0.5 * dt * dt;
+    x_[6] += x_[0] * dt + 0.5 * x_[1] * dt * dt;
+    x_[0] += x_[1] * dt;
+    p_ = f * p_ * f.transpose();
+    const double q = options_.q_jerk;
+    const double dt2 = dt * dt, dt3 = dt2 * dt, dt4 = dt3 * dt, dt5 = dt4 * dt;
+    // White jerk on (psi, omega, alpha) = states (6, 0, 1).
+    p_(6, 6) += q * dt5 / 20.0;
+    p_(6, 0) += q * dt4 / 8.0;
+    p_(0, 6) += q * dt4 / 8.0;
+    p_(6, 1) += q * dt3 / 6.0;
+    p_(1, 6) += q * dt3 / 6.0;
+    p_(0, 0) += q * dt3 / 3.0;
+    p_(0, 1) += q * dt2 / 2.0;
+    p_(1, 0) += q * dt2 / 2.0;
+    p_(1, 1) += q * dt;
+    for (int i = 2; i < 6; ++i) p_(i, i) += options_.q_distance * dt;
+    p_(7, 7) += options_.q_bias * dt;
+  }
+  last_t_s_ = s.t_s;
+  ++samples_;
+
+  const double g = options_.gravity_mps2;
+  const Vec5 y = Observe(s);
+  const bool warm = warming_up();
+  if (warm) {
+    // psi as an input (the seed EKF's way): the driver's angle, psi's row/column of P held at
+    // the warm-up sd with no correlations, and its column of H zeroed below.
+    x_[6] = s.psi_rad;
+    p_.row(6).setZero();
+    p_.col(6).setZero();
+    p_(6, 6) = options_.warmup_psi_sigma_rad * options_.warmup_psi_sigma_rad;
+  }
+  Mat58 h = MeasurementJacobian(x_, g);
+  if (warm) h.col(6).setZero();
+  EkfStepInfo info;
+  info.innovation = y - Measurement(x_, g);
+  const Mat85 pht = p_ * h.transpose();
+  Mat5 sm = h * pht + r_;
+  sm = 0.5 * (sm + sm.transpose());
+  const Eigen::LDLT<Mat5> ldlt(sm);
+  const Mat85 k = ldlt.solve(pht.transpose()).transpose();
+  info.nis = info.innovation.dot(ldlt.solve(info.innovation));
+  x_.noalias() += k * info.innovation;
+  const Mat8 ikh = Mat8::Identity() - k * h;
+  p_ = ikh * p_ * ikh.transpose() + k * r_ * k.transpose();
+  p_ = 0.5 * (p_ + p_.transpose());
+  if (warm) {
+    x_[6] = s.psi_rad;  // the zeroed column leaves psi uncorrected; keep the input exactly
+  }
+  return info;
+}
+
+bool EkfAugmented::warming_up() const {
+  const double v = options_.warmup_sigma_m * options_.warmup_sigma_m;
+  return p_.diagonal().segment<4>(2).maxCoeff() > v;
+}
+
+EngineEstimate EkfAugmented::Estimate() const {
+  EngineEstimate e;
+  e.valid = samples_ > 0;
+  e.samples = samples_;
+  e.r_in_a1 = x_.segment<2>(2);
+  e.l_in_a1 = x_.segment<2>(4);
+  e.cov_rl = p_.block<4, 4>(2, 2);
+  return e;
+}
+
+}  // namespace accelpos::positioning

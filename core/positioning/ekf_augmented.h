@@ -1,0 +1,74 @@
+#pragma once
+// Augmented EKF (positioning-math.md §5, "natural extensions"): the seed EKF's state plus the
+// gravity angle psi and the gyro bias b, X = [omega, alpha, rx, ry, lx, ly, psi, b]:
+//   omega' = alpha, psi' = omega (so psi is no longer the open-loop integral of the gyro),
+//   b a random walk, and the gyro measures omega + b.
+// Measurements Y = [dx, dy, sx, sy, omega_gyro] with
+//   d = (alpha J − omega² I) l,  s = (alpha J − omega² I) r + g (sin psi, cos psi),
+//   omega_gyro = omega + b.
+// In a static period s reads gravity alone, which corrects psi, and the gyro reads b, which
+// corrects the bias: static holds re-anchor the integral instead of being discarded.
+// Q: the [psi, omega, alpha] block is the white-jerk model q_jerk·[[dt⁵/20, dt⁴/8, dt³/6],
+// [dt⁴/8, dt³/3, dt²/2], [dt³/6, dt²/2, dt]]; distances q_distance·dt; bias q_bias·dt.
+// Joseph-form update, symmetrised covariance, fixed-size 8×8 matrices, no allocation.
+//
+// Warm-up: while any distance state's sd exceeds warmup_sigma_m, psi is an input as in the
+// seed EKF: the driver's integrated gyro angle (EngineSample::psi_rad), uncorrelated, with sd
+// warmup_psi_sigma_rad (which it keeps when the warm-up ends), its column of H zeroed. Without it
+// the filter starts with |r| = 0 and explains the mean signal's r-term (≈ |r|·q ≈ 3 m/s² on the
+// thesis) by a psi change of ≈ 0.3 rad, far outside the linearisation of sin psi: measured on exact
+// inputs, it never recovered (96 % error). After the warm-up psi is free and static holds correct
+// it (and the bias).
+
+#include "core/common/eigen_types.h"
+#include "core/common/status.h"
+#include "core/positioning/ekf_seed.h"
+#include "core/positioning/engine_sample.h"
+
+namespace accelpos::positioning {
+
+struct EkfAugmentedOptions {
+  double q_jerk = 2000.0;    // (rad/s³)²/Hz, as the seed EKF
+  double q_distance = 1e-9;  // m²/s
+  double q_bias = 1e-10;     // (rad/s)²/s: drift of a few mV/h is ≈ 1e-6 rad/s per s
+  double initial_sigma_m = 1.0;
+  double initial_sigma_alpha = 10.0;
+  double initial_sigma_psi_rad = 0.02;
+  double initial_sigma_bias_rad_s = 0.01;  // a few mV of gyro offset ≈ 0.003 rad/s
+  double warmup_sigma_m = 0.02;            // see the header comment
+  double warmup_psi_sigma_rad = 1e-3;      // the integrated gyro's angle error over a minute
+  double gravity_mps2 = 9.80665;
+  double r_floor = 1e-10;
+  Mat5 r = Mat5::Identity() * 1e-4;  // as EkfSeedOptions::r (channels dx, dy, sx, sy, gyro)
+  Status Validate() const;
+};
+
+class EkfAugmented {
+ public:
+  static Result<EkfAugmented> Create(const EkfAugmentedOptions& options);
+
+  // The first call takes psi from sample.psi_rad (the driver's initial-static value) and
+  // omega from the gyro; later psi_rad inputs are ignored (psi is a state).
+  EkfStepInfo Push(const EngineSample& sample);
+  EngineEstimate Estimate() const;
+  const Vec8& state() const { return x_; }
+  const Mat8& covariance() const { return p_; }
+  void ReopenDistances();
+  void Reset();
+
+  static Vec5 Measurement(const Vec8& x, double gravity_mps2);
+  static Mat58 MeasurementJacobian(const Vec8& x, double gravity_mps2);
+  static Vec5 Observe(const EngineSample& s);
+  bool warming_up() const;
+
+ private:
+  EkfAugmented() = default;
+  EkfAugmentedOptions options_;
+  Vec8 x_ = Vec8::Zero();
+  Mat8 p_ = Mat8::Zero();
+  Mat5 r_ = Mat5::Identity();
+  double last_t_s_ = 0.0;
+  long long samples_ = 0;
+};
+
+}  // namespace accelpos::positioning

@@ -1,0 +1,142 @@
+#include "core/positioning/ekf_seed.h"
+
+#include <cmath>
+
+#include <Eigen/Cholesky>
+
+namespace accelpos::positioning {
+
+Status EkfSeedOptions::Validate() const {
+  if (!(q_jerk > 0.0)) return InvalidArgument("ekf: q_jerk must be > 0");
+  if (!(q_distance >= 0.0)) return InvalidArgument("ekf: q_distance must be >= 0");
+  if (!(initial_sigma_m > 0.0)) return InvalidArgument("ekf: initial_sigma_m must be > 0");
+  if (!(initial_sigma_alpha > 0.0)) return InvalidArgument("ekf: initial_sigma_alpha must be > 0");
+  if (!(gravity_mps2 > 0.0)) return InvalidArgument("ekf: gravity_mps2 must be > 0");
+  if (!(r_floor >= 0.0)) return InvalidArgument("ekf: r_floor must be >= 0");
+  if (!r.allFinite()) return InvalidArgument("ekf: r must be finite");
+  Eigen::LDLT<Mat5> ldlt(r + r_floor * Mat5::Identity());
+  if (ldlt.info() != Eigen::Success || !(ldlt.vectorD().minCoeff() > 0.0)) {
+    return InvalidArgument("ekf: r (+ r_floor) must be positive definite");
+  }
+  return Status::Ok();
+}
+
+Result<EkfSeed> EkfSeed::Create(const EkfSeedOptions& options) {
+  ACCELPOS_RETURN_IF_ERROR(options.Validate());
+  EkfSeed e;
+  e.options_ = options;
+  e.r_ = 0.5 * (options.r + options.r.transpose()) + options.r_floor * Mat5::Identity();
+  e.Reset();
+  return e;
+}
+
+void EkfSeed::Reset() {
+  x_.setZero();
+  p_.setZero();
+  p_(0, 0) = r_(4, 4);
+  p_(1, 1) = options_.initial_sigma_alpha * options_.initial_sigma_alpha;
+  for (int i = 2; i < 6; ++i) p_(i, i) = options_.initial_sigma_m * options_.initial_sigma_m;
+  samples_ = 0;
+  last_t_s_ = 0.0;
+}
+
+void EkfSeed::ReopenDistances() {
+  p_.block<4, 2>(2, 0).setZero();
+  p_.block<2, 4>(0, 2).setZero();
+  p_.block<4, 4>(2, 2) = options_.initial_sigma_m * options_.initial_sigma_m * Mat4::Identity();
+}
+
+Vec5 EkfSeed::Measurement(const Vec6& x) {
+  // positioning-math.md §3: d = (alpha J − omega² I) l, s − g = (alpha J − omega² I) r.
+  const double w2 = x[0] * x[0], a = x[1];
+  Vec5 h;
+  h << -a * x[5] - w2 * x[4], a * x[4] - w2 * x[5], -a * x[3] - w2 * x[2], a * x[2] - w2 * x[3],
+      x[0];
+  return h;
+}
+
+Mat56 EkfSeed::MeasurementJacobian(const Vec6& x) {
+  const double w = x[0], w2 = w * w, a = x[1];
+  const double rx = x[2], ry = x[3], lx = x[4], ly = x[5];
+  Mat56 h;
+  //     omega      alpha  rx   ry   lx   ly
+  h << -2 * w * lx, -ly, 0, 0, -w2, -a,  //
+      -2 * w * ly, lx, 0, 0, a, -w2,     //
+      -2 * w * rx, -ry, -w2, -a, 0, 0,   //
+      -2 * w * ry, rx, a, -w2, 0, 0,     //
+      1, 0, 0, 0, 0, 0;
+  return h;
+}
+
+Vec5 EkfSeed::Observe(const EngineSample& s, double g) {
+  const Vec2 d = s.f2_in_a1 - s.f1_in_a1;
+  const Vec2 m = 0.5 * (s.f1_in_a1 + s.f2_in_a1);
+  Vec5 y;
+  y << d.x(), d.y(), m.x() - g * std::sin(s.psi_rad), m.y() - g * std::cos(s.psi_rad),
+      s.omega_gyro_rad_s;
+  return y;
+}
+
+Mat5 EkfSeed::StaticMeasurementCovariance(const EngineSample* samples, int n, double g) {
+  Mat5 c = Mat5::Zero();
+  if (n < 2) return c;
+  Vec5 mean = Vec5::Zero();
+  for (int i = 0; i < n; ++i) mean += Observe(samples[i], g);
+  mean /= n;
+  for (int i = 0; i < n; ++i) {
+    const Vec5 e = Observe(samples[i], g) - mean;
+    c.noalias() += e * e.transpose();
+  }
+  return c / (n - 1);
+}
+
+EkfStepInfo EkfSeed::Push(const EngineSample& s) {
+  if (samples_ == 0) {
+    x_[0] = s.omega_gyro_rad_s;
+  } else {
+    const double dt = s.t_s - last_t_s_;
+    // Predict: omega += alpha dt (constant alpha), F = I + dt e0 e1ᵀ.
+    Mat6 f = Mat6::Identity();
+    f(0, 1) = dt;
+    x_[0] += x_[1] * dt;
+    p_ = f * p_ * f.transpose();
+    const double q = options_.q_jerk;
+    p_(0, 0) += q * dt * dt * dt / 3.0;
+    p_(0, 1) += q * dt * dt / 2.0;
+    p_(1, 0) += q * dt * dt / 2.0;
+    p_(1, 1) += q * dt;
+    for (int i = 2; i < 6; ++i) p_(i, i) += options_.q_distance * dt;
+  }
+  last_t_s_ = s.t_s;
+  ++samples_;
+
+  const Vec5 y = Observe(s, options_.gravity_mps2);
+  Mat56 h = MeasurementJacobian(x_);
+  if (!options_.accel_updates_kinematics) h.block<4, 2>(0, 0).setZero();
+  EkfStepInfo info;
+  info.innovation = y - Measurement(x_);
+  const Mat65 pht = p_ * h.transpose();
+  Mat5 sm = h * pht + r_;
+  sm = 0.5 * (sm + sm.transpose());
+  const Eigen::LDLT<Mat5> ldlt(sm);
+  const Mat65 k = ldlt.solve(pht.transpose()).transpose();
+  info.nis = info.innovation.dot(ldlt.solve(info.innovation));
+  x_.noalias() += k * info.innovation;
+  // Joseph form: P = (I − KH) P (I − KH)ᵀ + K R Kᵀ (stays positive semi-definite).
+  const Mat6 ikh = Mat6::Identity() - k * h;
+  p_ = ikh * p_ * ikh.transpose() + k * r_ * k.transpose();
+  p_ = 0.5 * (p_ + p_.transpose());
+  return info;
+}
+
+EngineEstimate EkfSeed::Estimate() const {
+  EngineEstimate e;
+  e.valid = samples_ > 0;
+  e.samples = samples_;
+  e.r_in_a1 = x_.segment<2>(2);
+  e.l_in_a1 = x_.segment<2>(4);
+  e.cov_rl = p_.block<4, 4>(2, 2);
+  return e;
+}
+
+}  // namespace accelpos::positioning

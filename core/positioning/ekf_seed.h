@@ -1,0 +1,75 @@
+#pragma once
+// The seed's EKF (positioning-math.md §5). State X = [omega, alpha, rx, ry, lx, ly], constant
+// alpha between samples; measurements Y = [dx, dy, sx − gx, sy − gy, omega_gyro] with h(X)
+// from §3 (gx = g sin psi, gy = g cos psi, psi from the driver's integrated filtered gyro) and
+// h5 = omega.
+//
+// Q (per step dt): the [omega, alpha] block is the continuous white-jerk model
+//   q_jerk · [[dt³/3, dt²/2], [dt²/2, dt]]  ((rad/s³)²/Hz),
+// and each distance gets a random walk q_distance · dt (m²/s): tiny, so that a slipped
+// sensor can still be tracked once the innovation test (convergence.h) re-opens P.
+// R: the covariance of the five measurement channels over a static period with the means
+// removed (EkfSeed::StaticMeasurementCovariance), floored at r_floor on the diagonal.
+// Update: Joseph form, covariance symmetrised after every step. Fixed-size Eigen only, no
+// allocation in Push().
+
+#include "core/common/eigen_types.h"
+#include "core/common/status.h"
+#include "core/positioning/engine_sample.h"
+
+namespace accelpos::positioning {
+
+struct EkfSeedOptions {
+  double q_jerk = 2000.0;        // (rad/s³)²/Hz: 1 Hz swings at 70 °/s have jerk ≈ 50 rad/s³
+  double q_distance = 1e-9;      // m²/s per distance state
+  double initial_sigma_m = 1.0;  // prior sd of rx, ry, lx, ly (prior mean zero: no knowledge)
+  double initial_sigma_alpha = 10.0;  // rad/s²
+  double gravity_mps2 = 9.80665;
+  double r_floor = 1e-10;            // added to R's diagonal (ideal data have zero static noise)
+  Mat5 r = Mat5::Identity() * 1e-4;  // measurement covariance; set from a static period
+  // When false, the accelerometer rows of H get zero omega/alpha columns: the kinematics come
+  // from the gyro alone and the filter is linear in r, l given them (see the report: with a
+  // noisy gyro the full EKF locked onto ≈ −0.5× the geometry on the thesis).
+  bool accel_updates_kinematics = true;
+  Status Validate() const;
+};
+
+struct EkfStepInfo {
+  Vec5 innovation = Vec5::Zero();
+  double nis = 0.0;  // innovationᵀ S⁻¹ innovation, χ²(5) when the filter is consistent
+};
+
+class EkfSeed {
+ public:
+  static Result<EkfSeed> Create(const EkfSeedOptions& options);
+
+  // One predict (by t_s − previous t_s) + update. The first call initialises omega from the
+  // gyro. Returns the innovation statistics of this step.
+  EkfStepInfo Push(const EngineSample& sample);
+  EngineEstimate Estimate() const;
+  const Vec6& state() const { return x_; }
+  const Mat6& covariance() const { return p_; }
+  // Re-opens the distance states' covariance (a slipped sensor): P's distance block is set to
+  // initial_sigma_m² and the cross terms cleared; the mean is kept.
+  void ReopenDistances();
+  void Reset();
+
+  // h(X) and its Jacobian (§3), exposed for the finite-difference test.
+  static Vec5 Measurement(const Vec6& x);
+  static Mat56 MeasurementJacobian(const Vec6& x);
+  // The measurement vector of a sample (gravity removed from the mean, §3).
+  static Vec5 Observe(const EngineSample& s, double gravity_mps2);
+  // Covariance of Observe() over samples (means removed): §5's R.
+  static Mat5 StaticMeasurementCovariance(const EngineSample* samples, int n, double gravity_mps2);
+
+ private:
+  EkfSeed() = default;
+  EkfSeedOptions options_;
+  Vec6 x_ = Vec6::Zero();
+  Mat6 p_ = Mat6::Zero();
+  Mat5 r_ = Mat5::Identity();
+  double last_t_s_ = 0.0;
+  long long samples_ = 0;
+};
+
+}  // namespace accelpos::positioning

@@ -1,0 +1,284 @@
+#include "core/positioning/engine_runner.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include <fmt/format.h>
+
+#include "core/io/recording_csv.h"
+
+namespace accelpos::positioning {
+
+const char* EngineKindName(EngineKind k) {
+  switch (k) {
+    case EngineKind::kAnalytic:
+      return "analytic";
+    case EngineKind::kEkf:
+      return "ekf";
+    case EngineKind::kEkfAugmented:
+      return "ekf-aug";
+  }
+  return "unknown";
+}
+
+Result<EngineKind> ParseEngineKind(const std::string& name) {
+  if (name == "analytic") return EngineKind::kAnalytic;
+  if (name == "ekf") return EngineKind::kEkf;
+  if (name == "ekf-aug") return EngineKind::kEkfAugmented;
+  return InvalidArgument(fmt::format("unknown positioning engine '{}'", name));
+}
+
+Status EngineRunOptions::Validate() const {
+  if (!(sg_window_s > 0.0)) return InvalidArgument("engine: sg_window_s must be > 0");
+  if (sg_order < 2) return InvalidArgument("engine: sg_order must be >= 2");
+  if (!(initial_static_s > 0.0)) return InvalidArgument("engine: initial_static_s must be > 0");
+  if (!(static_omega_rad_s > 0.0)) return InvalidArgument("engine: static_omega_rad_s > 0");
+  if (estimate_every < 1) return InvalidArgument("engine: estimate_every must be >= 1");
+  ACCELPOS_RETURN_IF_ERROR(analytic.Validate());
+  ACCELPOS_RETURN_IF_ERROR(convergence.Validate());
+  return Status::Ok();
+}
+
+Result<std::unique_ptr<EngineRunner>> EngineRunner::Create(const Calibration& calibration,
+                                                           RawUnits units,
+                                                           const ChannelSet& channels, double dt_s,
+                                                           EngineKind kind,
+                                                           const EngineRunOptions& options) {
+  ACCELPOS_RETURN_IF_ERROR(options.Validate());
+  if (!(dt_s > 0.0)) return InvalidArgument("engine: dt_s must be > 0");
+  ChannelSet need;
+  need.gyro = true;
+  need.accel[0] = need.accel[1] = true;
+  ACCELPOS_RETURN_IF_ERROR(RequireChannels(channels, need, "streaming positioning"));
+  ACCELPOS_ASSIGN_OR_RETURN(SensorConverter conv,
+                            SensorConverter::Create(calibration, units, need));
+  std::unique_ptr<EngineRunner> r(new EngineRunner());
+  r->kind_ = kind;
+  r->options_ = options;
+  r->dt_s_ = dt_s;
+  r->gravity_mps2_ = conv.gravity_mps2();
+  r->conv_ = conv;
+  int window = static_cast<int>(std::lround(options.sg_window_s / dt_s)) | 1;
+  if (window <= options.sg_order + 1) window = options.sg_order + 2 + (options.sg_order % 2 == 0);
+  signal::SavitzkyGolayOptions sg;
+  sg.window_length = window;
+  sg.polynomial_order = options.sg_order;
+  sg.delta_s = dt_s;
+  ACCELPOS_ASSIGN_OR_RETURN(signal::StreamingSavitzkyGolay filter,
+                            signal::StreamingSavitzkyGolay::Create(sg));
+  r->sg_ = std::move(filter);
+  r->static_needed_ = static_cast<size_t>(std::lround(options.initial_static_s / dt_s));
+  // The aligned static samples exclude the smoother's start-up (window − 1 samples).
+  if (r->static_needed_ < static_cast<size_t>(window) + 10) {
+    return InvalidArgument(
+        fmt::format("engine: initial_static_s ({} s) must exceed the smoother window ({} samples)",
+                    options.initial_static_s, window));
+  }
+  r->static_raw_.reserve(r->static_needed_);
+  r->static_aligned_.reserve(r->static_needed_);
+  r->delay_.resize(r->sg_->latency_samples() + 1);
+  ACCELPOS_ASSIGN_OR_RETURN(ConvergenceMonitor monitor,
+                            ConvergenceMonitor::Create(options.convergence));
+  r->monitor_ = std::move(monitor);
+  if (calibration.accelerometers[1]) r->delta_rad_ = calibration.accelerometers[1]->delta_rad;
+  if (kind == EngineKind::kAnalytic) {
+    AnalyticEngineOptions a = options.analytic;
+    a.gravity_mps2 = r->gravity_mps2_;
+    ACCELPOS_ASSIGN_OR_RETURN(AnalyticEngine engine, AnalyticEngine::Create(a));
+    r->analytic_ = std::move(engine);
+  }
+  return r;
+}
+
+Status EngineRunner::PushSamples(const Sample* samples, size_t n) {
+  for (size_t i = 0; i < n; ++i) {
+    const Sample& s = samples[i];
+    if (!std::isfinite(s.gyro) || !s.accel[0].allFinite() || !s.accel[1].allFinite()) {
+      return InvalidArgument(fmt::format("engine: sample at t = {} s lacks gyro, a1 or a2", s.t_s));
+    }
+    if (anchored_) {
+      ProcessRaw(s);
+      continue;
+    }
+    static_raw_.push_back(s);  // capacity reserved in Create()
+    if (static_raw_.size() == static_needed_) Anchor();
+  }
+  return Status::Ok();
+}
+
+void EngineRunner::Anchor() {
+  const size_t n = static_raw_.size();
+  double mean_w = 0.0;
+  Vec2 mean_f1 = Vec2::Zero();
+  for (const Sample& s : static_raw_) {
+    mean_w += conv_->OmegaRadPerS(s.gyro, s.t_s);
+    mean_f1 += conv_->SpecificForceInA1(0, s.accel[0]);
+  }
+  mean_w /= n;
+  mean_f1 /= n;
+  double var_w = 0.0;
+  for (const Sample& s : static_raw_) {
+    const double e = conv_->OmegaRadPerS(s.gyro, s.t_s) - mean_w;
+    var_w += e * e;
+  }
+  var_w /= n;
+  if (std::sqrt(var_w) > options_.static_omega_rad_s) {
+    // Not static: keep waiting for a static period (this block is discarded).
+    static_raw_.clear();
+    monitor_->SetPhase(ConvergenceState::kWaitingForStatic);
+    return;
+  }
+  gyro_offset_ = mean_w;
+  psi_ = std::atan2(mean_f1.x(), mean_f1.y());  // §2: psi0 = atan2(f1x, f1y)
+  anchored_ = true;
+  monitor_->SetPhase(ConvergenceState::kAligning);
+  for (const Sample& s : static_raw_) ProcessRaw(s);
+}
+
+void EngineRunner::ProcessRaw(const Sample& raw) {
+  const int slots = static_cast<int>(delay_.size());
+  Converted& c = delay_[raw_count_ % slots];
+  c.t_s = raw.t_s;
+  c.omega = conv_->OmegaRadPerS(raw.gyro, raw.t_s) - gyro_offset_;
+  c.f1 = conv_->SpecificForceInA1(0, raw.accel[0]);
+  c.f2 = conv_->SpecificForceInA1(1, raw.accel[1]);
+  signal::SavitzkyGolayEstimate est;
+  const bool ready = sg_->Push(c.omega, &est);
+  ++raw_count_;
+  if (!ready) return;
+  // The smoother's output refers to the sample pushed m pushes ago (§3: delay the rest).
+  const Converted& old = delay_[(raw_count_ - 1 - sg_->latency_samples()) % slots];
+  EngineSample s;
+  s.t_s = old.t_s;
+  s.omega_rad_s = est.value;
+  s.alpha_rad_s2 = est.first_derivative;
+  s.omega_gyro_rad_s = old.omega;
+  s.f1_in_a1 = old.f1;
+  s.f2_in_a1 = old.f2;
+  if (have_prev_) psi_ += 0.5 * (est.value + prev_omega_) * (old.t_s - prev_t_);
+  have_prev_ = true;
+  prev_omega_ = est.value;
+  prev_t_ = old.t_s;
+  s.psi_rad = psi_;
+  s.is_static = std::abs(est.value) < options_.convergence.dynamic_omega_rad_s &&
+                std::abs(est.first_derivative) < options_.convergence.dynamic_omega_rad_s;
+  ProcessAligned(s);
+}
+
+void EngineRunner::ProcessAligned(const EngineSample& s) {
+  ++aligned_count_;
+  if (!engine_started_) {
+    static_aligned_.push_back(s);  // capacity reserved
+    // The aligned samples of the static block end m samples before its last raw sample.
+    if (static_aligned_.size() + sg_->window_length() - 1 < static_needed_) return;
+    r_ = EkfSeed::StaticMeasurementCovariance(
+        static_aligned_.data(), static_cast<int>(static_aligned_.size()), gravity_mps2_);
+    if (kind_ == EngineKind::kEkf) {
+      EkfSeedOptions o = options_.ekf;
+      o.r = r_;
+      o.gravity_mps2 = gravity_mps2_;
+      auto e = EkfSeed::Create(o);
+      if (e.ok()) ekf_ = std::move(e).value();
+    } else if (kind_ == EngineKind::kEkfAugmented) {
+      EkfAugmentedOptions o = options_.ekf_aug;
+      o.r = r_;
+      o.gravity_mps2 = gravity_mps2_;
+      auto e = EkfAugmented::Create(o);
+      if (e.ok()) ekf_aug_ = std::move(e).value();
+    }
+    engine_started_ = true;
+    monitor_->SetPhase(ConvergenceState::kInsufficientExcitation);
+    last_t_s_ = s.t_s;
+    return;
+  }
+  double nis = -1.0;
+  if (analytic_) {
+    analytic_->Push(s);
+  } else if (ekf_) {
+    nis = ekf_->Push(s).nis;
+  } else if (ekf_aug_) {
+    nis = ekf_aug_->Push(s).nis;
+  }
+  const double dt = s.t_s - last_t_s_;
+  last_t_s_ = s.t_s;
+  const bool fired = monitor_->PushSample(s, dt, options_.detect_slips ? nis : -1.0);
+  if (fired && options_.detect_slips) {
+    if (ekf_) ekf_->ReopenDistances();
+    if (ekf_aug_) ekf_aug_->ReopenDistances();
+  }
+  ++engine_samples_;
+  if (engine_samples_ % options_.estimate_every == 0) {
+    if (analytic_) last_estimate_ = analytic_->Estimate();
+    if (ekf_) last_estimate_ = ekf_->Estimate();
+    if (ekf_aug_) last_estimate_ = ekf_aug_->Estimate();
+    monitor_->Update(s.t_s, last_estimate_);
+    ++estimates_;
+  }
+}
+
+Result<EngineRunResult> EngineRunner::Finish() {
+  if (!anchored_) {
+    return FailedPrecondition(
+        fmt::format("{}: no initial static period of {} s found (state waiting_for_static)",
+                    EngineKindName(kind_), options_.initial_static_s));
+  }
+  if (!engine_started_ || (!analytic_ && !ekf_ && !ekf_aug_)) {
+    return FailedPrecondition(
+        fmt::format("{}: the recording ends during the alignment", EngineKindName(kind_)));
+  }
+  EngineEstimate e;
+  if (analytic_) e = analytic_->Estimate();
+  if (ekf_) e = ekf_->Estimate();
+  if (ekf_aug_) e = ekf_aug_->Estimate();
+  if (!e.valid) {
+    return FailedPrecondition(fmt::format("{}: no estimate (insufficient excitation: E = {:.3g})",
+                                          EngineKindName(kind_), monitor_->excitation()));
+  }
+  EngineRunResult out;
+  PositioningResult& r = out.result;
+  r.method = EngineKindName(kind_);
+  FillResult(e, &r);
+  r.delta_rad = delta_rad_.value_or(0.0);
+  r.converged = monitor_->state() == ConvergenceState::kConverged;
+  if (r.converged) r.converged_after_s = monitor_->converged_since_s();
+  EngineRunSummary& m = out.summary;
+  m.samples = raw_count_;
+  m.estimates = estimates_;
+  m.gyro_offset_rad_s = gyro_offset_;
+  m.excitation = monitor_->excitation();
+  m.motion_time_s = monitor_->motion_time_s();
+  m.slips_detected = monitor_->slips_detected();
+  m.state = monitor_->state();
+  m.last_nis_mean = monitor_->last_nis_mean();
+  m.r = r_;
+  r.extra["state"] = ConvergenceStateName(m.state);
+  r.extra["excitation"] = m.excitation;
+  r.extra["motion_time_s"] = m.motion_time_s;
+  r.extra["slips_detected"] = m.slips_detected;
+  m.message =
+      fmt::format("{} samples, {} estimates, state {}, E = {:.1f}, motion {:.1f} s", m.samples,
+                  m.estimates, ConvergenceStateName(m.state), m.excitation, m.motion_time_s);
+  if (ekf_ || ekf_aug_) {
+    m.message += fmt::format(", NIS mean {:.2f} (threshold {:.2f}), slips {}", m.last_nis_mean,
+                             monitor_->nis_threshold(), m.slips_detected);
+  }
+  if (analytic_) {
+    const auto& a = analytic_->summary();
+    m.message += fmt::format(", pairs {}/{}", a.pairs_accepted, a.pairs_tried);
+  }
+  return out;
+}
+
+Result<EngineRunResult> RunEngineOnRecording(const Recording& recording,
+                                             const Calibration& calibration, EngineKind kind,
+                                             const EngineRunOptions& options) {
+  ACCELPOS_ASSIGN_OR_RETURN(const TimeBaseInfo time_base, AnalyzeTimeBase(recording));
+  ACCELPOS_ASSIGN_OR_RETURN(
+      auto runner,
+      EngineRunner::Create(calibration, recording.header.units, recording.header.channels,
+                           time_base.median_dt_s, kind, options));
+  ACCELPOS_RETURN_IF_ERROR(runner->PushSamples(recording.samples.data(), recording.samples.size()));
+  return runner->Finish();
+}
+
+}  // namespace accelpos::positioning

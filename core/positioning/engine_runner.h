@@ -1,0 +1,137 @@
+#pragma once
+// Runs a streaming positioning engine over raw samples (positioning-math.md §3, §5, §12):
+// raw → SI (SensorConverter), the gyro through a StreamingSavitzkyGolay (value and first
+// derivative), the accelerometers and the raw gyro delayed by the smoother's latency m so
+// that every EngineSample refers to one instant, psi = psi0 + ∫ omega_smoothed dt (trapezoid)
+// anchored at the initial static period, which also gives R (the static covariance of the
+// five EKF channels) and a fresh gyro offset (its mean, §6 "static detector").
+//
+// The recording must start with `initial_static_s` of static data (every scenario does,
+// scenarios.md: 2.5–4 s); it is buffered (preallocated), then replayed.
+// Estimates are taken every `estimate_every` samples (by sample count, never wall clock),
+// so the result never depends on how the samples are batched into PushSamples() calls.
+// No allocation per sample.
+
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "core/common/calibration.h"
+#include "core/common/positioning_result.h"
+#include "core/common/recording.h"
+#include "core/common/sensor_model.h"
+#include "core/common/status.h"
+#include "core/positioning/analytic_engine.h"
+#include "core/positioning/convergence.h"
+#include "core/positioning/ekf_augmented.h"
+#include "core/positioning/ekf_seed.h"
+#include "core/signal/savitzky_golay.h"
+
+namespace accelpos::positioning {
+
+enum class EngineKind { kAnalytic, kEkf, kEkfAugmented };
+const char* EngineKindName(EngineKind k);  // "analytic", "ekf", "ekf-aug" (formats.md)
+Result<EngineKind> ParseEngineKind(const std::string& name);
+
+struct EngineRunOptions {
+  double sg_window_s = 0.301;  // seed: 301 samples at 1 kHz, order 4
+  int sg_order = 4;
+  double initial_static_s = 1.0;
+  // The initial period counts as static when the smoothed gyro stays below this (rad/s);
+  // otherwise the runner stays in "waiting for a static period" and fails at the end.
+  double static_omega_rad_s = 0.05;
+  int estimate_every = 1000;  // samples
+  AnalyticEngineOptions analytic;
+  EkfSeedOptions ekf;           // r is replaced by the static-period covariance
+  EkfAugmentedOptions ekf_aug;  // idem
+  ConvergenceOptions convergence;
+  bool detect_slips = true;  // run the innovation test; re-open the EKF's distances on a hit
+  Status Validate() const;
+};
+
+struct EngineRunSummary {
+  long long samples = 0;
+  long long estimates = 0;
+  double psi0_rad = 0.0;
+  double gyro_offset_rad_s = 0.0;  // initial static mean removed from the gyro
+  double excitation = 0.0;
+  double motion_time_s = 0.0;
+  int slips_detected = 0;
+  ConvergenceState state = ConvergenceState::kWaitingForStatic;
+  double last_nis_mean = 0.0;
+  Mat5 r = Mat5::Zero();
+  std::string message;
+};
+
+struct EngineRunResult {
+  PositioningResult result;
+  EngineRunSummary summary;
+};
+
+class EngineRunner {
+ public:
+  // dt_s: the nominal sample period (sizes the smoother and the static buffer).
+  static Result<std::unique_ptr<EngineRunner>> Create(const Calibration& calibration,
+                                                      RawUnits units, const ChannelSet& channels,
+                                                      double dt_s, EngineKind kind,
+                                                      const EngineRunOptions& options = {});
+  // Feeds raw samples in time order; any batching gives the same result.
+  Status PushSamples(const Sample* samples, size_t n);
+  // The current result (formats.md) with convergence and sigmas.
+  Result<EngineRunResult> Finish();
+  ConvergenceState state() const { return monitor_->state(); }
+  EngineEstimate CurrentEstimate() const { return last_estimate_; }
+
+ private:
+  EngineRunner() = default;
+  void ProcessAligned(const EngineSample& s);
+  void ProcessRaw(const Sample& raw);
+  void Anchor();
+
+  EngineKind kind_ = EngineKind::kEkf;
+  EngineRunOptions options_;
+  double dt_s_ = 0.0;
+  double gravity_mps2_ = 9.80665;
+  std::optional<SensorConverter> conv_;
+  std::optional<signal::StreamingSavitzkyGolay> sg_;
+  std::optional<AnalyticEngine> analytic_;
+  std::optional<EkfSeed> ekf_;
+  std::optional<EkfAugmented> ekf_aug_;
+  std::optional<ConvergenceMonitor> monitor_;
+  std::optional<double> delta_rad_;
+
+  // Initial static buffer (raw samples), then the anchored state.
+  std::vector<Sample> static_raw_;
+  size_t static_needed_ = 0;
+  bool anchored_ = false;
+  bool static_ok_ = false;
+  // Delay line of the converted, unsmoothed channels (latency m + 1 slots).
+  struct Converted {
+    double t_s = 0.0;
+    double omega = 0.0;
+    Vec2 f1 = Vec2::Zero(), f2 = Vec2::Zero();
+  };
+  std::vector<Converted> delay_;
+  long long raw_count_ = 0;
+  // Alignment-phase collection (R), then running integration.
+  std::vector<EngineSample> static_aligned_;
+  double psi_ = 0.0;
+  double prev_omega_ = 0.0, prev_t_ = 0.0;
+  bool have_prev_ = false;
+  double gyro_offset_ = 0.0;
+  bool engine_started_ = false;
+  long long aligned_count_ = 0;
+  long long engine_samples_ = 0;
+  long long estimates_ = 0;
+  double last_t_s_ = 0.0;
+  EngineEstimate last_estimate_;
+  Mat5 r_ = Mat5::Zero();
+};
+
+// Offline: the whole recording through one engine.
+Result<EngineRunResult> RunEngineOnRecording(const Recording& recording,
+                                             const Calibration& calibration, EngineKind kind,
+                                             const EngineRunOptions& options = {});
+
+}  // namespace accelpos::positioning

@@ -1,0 +1,122 @@
+// The real `accelpos` binary as a subprocess: sim -> solve, determinism of sim's files, and
+// the usage/input errors of solve.
+#include <gtest/gtest.h>
+
+#include <array>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+
+#include <sys/wait.h>
+#include <unistd.h>
+#include <nlohmann/json.hpp>
+
+namespace {
+
+namespace fs = std::filesystem;
+
+// The true calibration and 30 s of the thesis motion: batch-ls is within ≈ 0.1 % (see
+// tests/core/positioning/batch_ls_test.cc); 1 % leaves room for any seed's noise.
+constexpr double kRelativeTolerance = 0.01;
+
+std::string Cli() {
+  const char* dir = std::getenv("ACCELPOS_BINARY_DIR");
+  return std::string(dir ? dir : "build") + "/client/accelpos";
+}
+
+struct CliRun {
+  int exit_code = -1;
+  std::string out;
+};
+
+CliRun RunCli(const std::string& args) {
+  const std::string cmd = Cli() + " " + args + " 2>&1";
+  CliRun run;
+  FILE* pipe = popen(cmd.c_str(), "r");
+  if (!pipe) return run;
+  std::array<char, 4096> buf{};
+  size_t n = 0;
+  while ((n = fread(buf.data(), 1, buf.size(), pipe)) > 0) run.out.append(buf.data(), n);
+  const int status = pclose(pipe);
+  run.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return run;
+}
+
+std::string ReadFile(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+class CliSimSolve : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() /
+           ("accelpos_cli_" + std::to_string(::getpid()) + "_" +
+            ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+  fs::path dir_;
+};
+
+TEST_F(CliSimSolve, SolveRecoversTheSimulatedGeometry) {
+  const fs::path out = dir_ / "thesis";
+  CliRun sim = RunCli("sim --scenario thesis --seed 7 --duration 30 --out " + out.string());
+  ASSERT_EQ(sim.exit_code, 0) << sim.out;
+  CliRun solve = RunCli("solve " + (out / "recording.csv").string() + " --calibration " +
+                        (out / "calibration.json").string() + " --json");
+  ASSERT_EQ(solve.exit_code, 0) << solve.out;
+  // --json: the last line is the formats.md result object.
+  std::string last = solve.out;
+  while (!last.empty() && last.back() == '\n') last.pop_back();
+  last = last.substr(last.rfind('\n') + 1);
+  const auto result = nlohmann::json::parse(last);
+  const auto truth = nlohmann::json::parse(ReadFile(out / "truth.json"));
+  EXPECT_EQ(result["method"], "batch-ls");
+  for (const char* key : {"distance_a1_a2_m", "distance_joint_a1_m", "distance_joint_a2_m"}) {
+    const double t = truth[key].get<double>();
+    EXPECT_NEAR(result[key].get<double>(), t, kRelativeTolerance * t) << key;
+  }
+}
+
+TEST_F(CliSimSolve, SimWritesIdenticalBytesForTheSameSeed) {
+  ASSERT_EQ(RunCli("sim --scenario short_arm --seed 3 --duration 12 --out " + (dir_ / "a").string())
+                .exit_code,
+            0);
+  ASSERT_EQ(RunCli("sim --scenario short_arm --seed 3 --duration 12 --out " + (dir_ / "b").string())
+                .exit_code,
+            0);
+  ASSERT_EQ(RunCli("sim --scenario short_arm --seed 4 --duration 12 --out " + (dir_ / "c").string())
+                .exit_code,
+            0);
+  for (const char* f : {"recording.csv", "calibration.json", "calibration_perturbed.json"}) {
+    EXPECT_EQ(ReadFile(dir_ / "a" / f), ReadFile(dir_ / "b" / f)) << f;
+  }
+  EXPECT_NE(ReadFile(dir_ / "a" / "recording.csv"), ReadFile(dir_ / "c" / "recording.csv"));
+}
+
+TEST_F(CliSimSolve, SolveReportsBadInputWithLineNumbersAndExitCodes) {
+  const fs::path bad = dir_ / "bad.csv";
+  std::ofstream(bad) << "# units: si\nt,a1x,a1y,a2x,a2y,gyro\n0,1,2,3,4,5\n0.001,1,2,x,4,5\n";
+  CliRun run = RunCli("solve " + bad.string());
+  EXPECT_EQ(run.exit_code, 1) << run.out;
+  EXPECT_NE(run.out.find("line 4"), std::string::npos) << run.out;
+  EXPECT_NE(run.out.find("a2x"), std::string::npos) << run.out;
+  // A missing file is a usage error (exit 2), with one clear line.
+  CliRun missing = RunCli("solve " + (dir_ / "nope.csv").string());
+  EXPECT_EQ(missing.exit_code, 2) << missing.out;
+  // Volts without a calibration cannot be converted.
+  const fs::path volts = dir_ / "volts.csv";
+  std::ofstream(volts) << "t,a1x,a1y,a2x,a2y,gyro\n0,1,2,3,4,5\n0.001,1,2,3,4,5\n";
+  CliRun uncal = RunCli("solve " + volts.string());
+  EXPECT_EQ(uncal.exit_code, 2) << uncal.out;
+  EXPECT_NE(uncal.out.find("--calibration"), std::string::npos) << uncal.out;
+}
+
+}  // namespace

@@ -1,0 +1,130 @@
+// Streaming engines on exact inputs (the engine alone: no sensor, no smoother).
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "core/positioning/analytic_engine.h"
+#include "core/positioning/ekf_augmented.h"
+#include "core/positioning/ekf_seed.h"
+#include "tests/core/positioning/engines_testing.h"
+#include "tests/core/positioning/numerical_jacobian_testing.h"
+
+namespace accelpos::positioning {
+namespace {
+
+using testing::ExactInputOptions;
+using testing::MakeExactInputs;
+
+// Exact inputs: every pair solves §4 exactly, so the pair estimates coincide up to rounding
+// (≈ 1e-12) and the KDE mode is that value; 1e-6 relative is the brief's target with margin.
+constexpr double kExactRelativeTolerance = 1e-6;
+// Central differences with h = 1e-6: the measurement function is a quadratic polynomial, so
+// the truncation error vanishes and what is left is rounding ≈ eps·|h(x)|/h ≈ 1e-9.
+constexpr double kJacobianTolerance = 1e-7;
+
+double RelativeError(const Vec2& estimate, const Vec2& truth) {
+  return (estimate - truth).norm() / truth.norm();
+}
+
+TEST(AnalyticEngine, RecoversTheGeometryFromExactInputs) {
+  for (const char* scenario : {"thesis", "short_arm", "tilted"}) {
+    SCOPED_TRACE(scenario);
+    ExactInputOptions o;
+    o.scenario = scenario;
+    o.duration_s = 30.0;
+    const auto in = MakeExactInputs(o);
+    auto engine = AnalyticEngine::Create();
+    ASSERT_TRUE(engine.ok());
+    for (const EngineSample& s : in.samples) engine->Push(s);
+    const EngineEstimate e = engine->Estimate();
+    ASSERT_TRUE(e.valid);
+    EXPECT_GT(engine->summary().pairs_accepted, 1000);
+    EXPECT_LT(RelativeError(e.l_in_a1, in.l_true), kExactRelativeTolerance);
+    EXPECT_LT(RelativeError(e.r_in_a1, in.r_true), kExactRelativeTolerance);
+  }
+}
+
+TEST(AnalyticEngine, KdeModeFindsThePeakNotTheMean) {
+  // 900 values near 1.0 and 300 near 3.0: the mean (1.5) is far from the peak.
+  std::vector<double> v, scratch(1200);
+  for (int i = 0; i < 900; ++i) v.push_back(1.0 + 0.01 * std::sin(i * 0.7));
+  for (int i = 0; i < 300; ++i) v.push_back(3.0 + 0.01 * std::cos(i * 1.3));
+  double h = 0.0, sd = 0.0;
+  const double mode = AnalyticEngine::KdeMode(v.data(), 1200, 128, scratch.data(), &h, &sd);
+  // The peak of the first cluster: within its ±0.01 spread.
+  constexpr double kClusterHalfWidth = 0.01;
+  EXPECT_NEAR(mode, 1.0, kClusterHalfWidth);
+  EXPECT_GT(h, 0.0);
+}
+
+TEST(AnalyticEngine, SkipsSlowPairsAndRejectsBadOptions) {
+  AnalyticEngineOptions bad;
+  bad.pair_stride = 0;
+  EXPECT_FALSE(AnalyticEngine::Create(bad).ok());
+  auto engine = AnalyticEngine::Create();
+  ASSERT_TRUE(engine.ok());
+  EngineSample s;
+  s.omega_rad_s = 0.01;  // below min_omega_rad_s
+  for (int i = 0; i < 1000; ++i) engine->Push(s);
+  EXPECT_EQ(engine->summary().pairs_tried, 0);
+  EXPECT_FALSE(engine->Estimate().valid);
+}
+
+TEST(EkfSeed, JacobianMatchesCentralDifferences) {
+  for (const Vec6& x :
+       {Vec6(1.2, -3.4, 0.21, 0.62, 0.43, -0.06), Vec6(-0.3, 7.0, -1.5, 2.0, 0.1, 0.2),
+        Vec6(0.0, 0.0, 0.1, -0.1, 0.05, 0.3)}) {
+    const Mat56 analytic = EkfSeed::MeasurementJacobian(x);
+    const Mat56 numeric = testing::NumericalJacobian<5, 6>(
+        [](const Vec6& v) -> Vec5 { return EkfSeed::Measurement(v); }, x);
+    EXPECT_LT((analytic - numeric).cwiseAbs().maxCoeff(), kJacobianTolerance) << x.transpose();
+  }
+}
+
+TEST(EkfAugmented, JacobianMatchesCentralDifferences) {
+  constexpr double g = 9.80665;
+  Vec8 x;
+  x << 1.2, -3.4, 0.21, 0.62, 0.43, -0.06, 0.7, 0.003;
+  for (double psi : {0.0, 0.7, -2.5}) {
+    x[6] = psi;
+    const Mat58 analytic = EkfAugmented::MeasurementJacobian(x, g);
+    const Mat58 numeric = testing::NumericalJacobian<5, 8>(
+        [](const Vec8& v) -> Vec5 { return EkfAugmented::Measurement(v, g); }, x);
+    // sin/cos are not polynomial: truncation h²·g/6 ≈ 2e-12 stays below the rounding term.
+    EXPECT_LT((analytic - numeric).cwiseAbs().maxCoeff(), kJacobianTolerance) << psi;
+  }
+}
+
+// Ideal data, exact inputs, tiny R: the EKF is a (nearly) exact nonlinear least-squares solver
+// once alpha is tracked. What limits it is the constant-alpha model: alpha lags the true
+// alpha by the filter's tracking error, which the tiny R forces into the state instead.
+TEST(EkfSeed, ConvergesOnExactInputs) {
+  ExactInputOptions o;
+  o.duration_s = 40.0;
+  const auto in = MakeExactInputs(o);
+  EkfSeedOptions eo;
+  eo.r = testing::WhiteNoiseR(1e-4, 1e-5);
+  auto ekf = EkfSeed::Create(eo);
+  ASSERT_TRUE(ekf.ok());
+  for (const EngineSample& s : in.samples) ekf->Push(s);
+  const EngineEstimate e = ekf->Estimate();
+  EXPECT_LT(RelativeError(e.l_in_a1, in.l_true), kExactRelativeTolerance);
+  EXPECT_LT(RelativeError(e.r_in_a1, in.r_true), kExactRelativeTolerance);
+}
+
+TEST(EkfAugmented, ConvergesOnExactInputs) {
+  ExactInputOptions o;
+  o.duration_s = 40.0;
+  const auto in = MakeExactInputs(o);
+  EkfAugmentedOptions eo;
+  eo.r = testing::WhiteNoiseR(1e-4, 1e-5);
+  auto ekf = EkfAugmented::Create(eo);
+  ASSERT_TRUE(ekf.ok());
+  for (const EngineSample& s : in.samples) ekf->Push(s);
+  const EngineEstimate e = ekf->Estimate();
+  EXPECT_LT(RelativeError(e.l_in_a1, in.l_true), kExactRelativeTolerance);
+  EXPECT_LT(RelativeError(e.r_in_a1, in.r_true), kExactRelativeTolerance);
+}
+
+}  // namespace
+}  // namespace accelpos::positioning

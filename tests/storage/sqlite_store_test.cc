@@ -1,0 +1,372 @@
+// Round trips of every stored type, history, "as of" and pinning, migrations and backup, on
+// real SQLite files in a temporary directory.
+#include "storage/sqlite_store.h"
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <future>
+
+#include "storage/schema.h"
+#include "storage/sqlite_connection.h"
+#include "tests/storage/storage_testing.h"
+
+namespace accelpos::storage {
+namespace {
+
+using testing::ExampleCalibration;
+using testing::ExampleProvenance;
+using testing::ExampleSensorSet;
+using testing::FakeClock;
+using ::testing::HasSubstr;
+using testing::TempDir;
+
+class SqliteStoreTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    options_.clock = clock_.AsFunction();
+    store_ = testing::OpenStoreWithSet(dir_.File("store.db"), options_, "rig");
+    ASSERT_NE(store_, nullptr);
+  }
+
+  CalibrationVersion OffsetVersion(double offset) {
+    CalibrationVersion v;
+    v.sensor_set = "rig";
+    v.component = "gyro.offset";
+    v.value = {{"offset", offset}, {"offset_drift_per_s", 0.0}};
+    return v;
+  }
+
+  // The version of `component` in force at t (0 if none).
+  int InForceAt(const std::string& component, TimeUs t) {
+    const auto versions = store_->VersionsInForce("rig", t);
+    EXPECT_TRUE(versions.ok()) << versions.status().ToString();
+    for (const auto& v : *versions) {
+      if (v.component == component) return v.version;
+    }
+    return 0;
+  }
+
+  TempDir dir_;
+  FakeClock clock_;
+  StoreOptions options_;
+  std::unique_ptr<SqliteStore> store_;
+};
+
+TEST_F(SqliteStoreTest, SensorSetRoundTrips) {
+  const auto got = store_->GetSensorSet("rig");
+  ASSERT_TRUE(got.ok()) << got.status().ToString();
+  SensorSet expected = ExampleSensorSet("rig");
+  expected.created_at_us = expected.updated_at_us = FakeClock::kStart;
+  EXPECT_EQ(*got, expected);
+
+  clock_.Set(FakeClock::kStart + 5);
+  SensorSet changed = expected;
+  changed.description = "moved to lab 3";
+  changed.sensors.pop_back();
+  ASSERT_TRUE(store_->UpdateSensorSet(changed).ok());
+  const auto after = store_->GetSensorSet("rig");
+  ASSERT_TRUE(after.ok());
+  changed.updated_at_us = FakeClock::kStart + 5;
+  EXPECT_EQ(*after, changed);
+
+  EXPECT_EQ(store_->CreateSensorSet(ExampleSensorSet("rig")).code(), StatusCode::kAlreadyExists);
+  EXPECT_EQ(store_->GetSensorSet("nope").status().code(), StatusCode::kNotFound);
+  SensorSet bad = ExampleSensorSet("bad");
+  bad.sensors.push_back({"a9", "x", "y"});
+  EXPECT_THAT(store_->CreateSensorSet(bad).message(), HasSubstr("role 'a9'"));
+  const auto all = store_->ListSensorSets();
+  ASSERT_TRUE(all.ok());
+  EXPECT_EQ(all->size(), 1u);
+}
+
+TEST_F(SqliteStoreTest, CalibrationVersionRoundTripsWithProvenance) {
+  CalibrationVersion v = OffsetVersion(2.40733);
+  v.sigma = 0.0004;
+  v.provenance = ExampleProvenance("integral-correction");
+  v.recording_file = "rest-2026-01-01.csv";
+  v.session_id = "";
+  v.created_by = "alice";
+  const auto filed = store_->ProposeCalibration(v);
+  ASSERT_TRUE(filed.ok()) << filed.status().ToString();
+  EXPECT_EQ(filed->version, 1);
+  EXPECT_EQ(filed->status, CalibrationStatus::kProposed);
+  const auto read = store_->GetCalibrationVersion("rig", "gyro.offset", 1);
+  ASSERT_TRUE(read.ok()) << read.status().ToString();
+  EXPECT_EQ(*read, *filed);
+  EXPECT_EQ(read->provenance, v.provenance);
+  EXPECT_EQ(read->created_at_us, FakeClock::kStart);
+  EXPECT_FALSE(read->accepted_at_us.has_value());
+
+  // A new value is a new row: version 1 is never overwritten.
+  const auto second = store_->ProposeCalibration(OffsetVersion(2.5));
+  ASSERT_TRUE(second.ok());
+  EXPECT_EQ(second->version, 2);
+  const auto again = store_->GetCalibrationVersion("rig", "gyro.offset", 1);
+  ASSERT_TRUE(again.ok());
+  EXPECT_EQ(again->value, v.value);
+}
+
+TEST_F(SqliteStoreTest, BadCalibrationInputsAreRefused) {
+  CalibrationVersion v = OffsetVersion(1.0);
+  v.component = "gyro.ofset";
+  EXPECT_EQ(store_->PutCalibration(v).status().code(), StatusCode::kInvalidArgument);
+  v = OffsetVersion(1.0);
+  v.sensor_set = "unknown";
+  EXPECT_EQ(store_->PutCalibration(v).status().code(), StatusCode::kNotFound);
+  v = OffsetVersion(1.0);
+  v.value = {{"offset", "two"}};
+  EXPECT_THAT(store_->PutCalibration(v).status().message(), HasSubstr("'offset' must be a number"));
+  EXPECT_EQ(store_->GetCalibrationVersion("rig", "gyro.offset", 7).status().code(),
+            StatusCode::kNotFound);
+}
+
+TEST_F(SqliteStoreTest, WholeCalibrationRoundTripsThroughComponents) {
+  const Calibration original = ExampleCalibration("rig");
+  CalibrationWriteOptions write;
+  write.accept = true;
+  write.created_by = "admin";
+  write.recording_file = "cal.csv";
+  const auto versions = store_->StoreCalibration(original, write);
+  ASSERT_TRUE(versions.ok()) << versions.status().ToString();
+  EXPECT_EQ(versions->size(), 9u);
+  const auto current = store_->CurrentCalibration("rig");
+  ASSERT_TRUE(current.ok()) << current.status().ToString();
+  EXPECT_EQ(*current, original);
+
+  Calibration counts = original;
+  counts.raw_units = RawUnits::kCounts;
+  EXPECT_EQ(store_->StoreCalibration(counts, write).status().code(),
+            StatusCode::kFailedPrecondition);
+  EXPECT_EQ(store_->CurrentCalibration("other").status().code(), StatusCode::kNotFound);
+}
+
+TEST_F(SqliteStoreTest, ProposedCalibrationIsNotInForceUntilAccepted) {
+  const Calibration original = ExampleCalibration("rig");
+  ASSERT_TRUE(store_->StoreCalibration(original, {}).ok());
+  EXPECT_EQ(store_->CurrentCalibration("rig").status().code(), StatusCode::kNotFound);
+  const auto accepted = store_->AcceptCalibration("rig", "gyro.offset", 1, "bob");
+  ASSERT_TRUE(accepted.ok()) << accepted.status().ToString();
+  EXPECT_EQ(accepted->accepted_by, "bob");
+  const auto current = store_->CurrentCalibration("rig");
+  ASSERT_TRUE(current.ok());
+  ASSERT_TRUE(current->gyro.has_value());
+  EXPECT_EQ(current->gyro->offset, original.gyro->offset);
+  EXPECT_FALSE(current->accelerometers[0].has_value());
+}
+
+TEST_F(SqliteStoreTest, CurrentCalibrationSeesEveryNewCommit) {
+  // The current calibration is memoised per reader connection: each commit, by this store
+  // or by another connection (another process), must show at once.
+  auto other = SqliteStore::Open(dir_.File("store.db"), options_);
+  ASSERT_TRUE(other.ok()) << other.status().ToString();
+  for (int i = 1; i <= 5; ++i) {
+    SqliteStore& writer = i % 2 == 0 ? **other : *store_;
+    ASSERT_TRUE(writer.PutCalibration(OffsetVersion(i)).ok());
+    for (SqliteStore* reader : {store_.get(), other->get()}) {
+      const auto current = reader->CurrentCalibration("rig");
+      ASSERT_TRUE(current.ok()) << current.status().ToString();
+      EXPECT_EQ(current->gyro->offset, i);
+    }
+  }
+  ASSERT_TRUE(store_->PinCalibration("rig", "gyro.offset", 2).ok());
+  EXPECT_EQ((*other)->CurrentCalibration("rig")->gyro->offset, 2.0);
+}
+
+TEST_F(SqliteStoreTest, HistoryAsOfAndPinning) {
+  const TimeUs t0 = FakeClock::kStart;
+  clock_.Set(t0 + 1000);
+  ASSERT_TRUE(store_->PutCalibration(OffsetVersion(1.0)).ok());  // v1 accepted at +1000
+  clock_.Set(t0 + 2000);
+  ASSERT_TRUE(store_->ProposeCalibration(OffsetVersion(2.0)).ok());  // v2 proposed
+  clock_.Set(t0 + 3000);
+  ASSERT_TRUE(store_->AcceptCalibration("rig", "gyro.offset", 2, "admin").ok());
+  clock_.Set(t0 + 4000);
+  ASSERT_TRUE(store_->PutCalibration(OffsetVersion(3.0)).ok());  // v3
+  clock_.Set(t0 + 5000);
+  ASSERT_TRUE(store_->PinCalibration("rig", "gyro.offset", 1).ok());
+  clock_.Set(t0 + 6000);
+  ASSERT_TRUE(store_->UnpinCalibration("rig", "gyro.offset").ok());
+
+  EXPECT_EQ(InForceAt("gyro.offset", t0 + 999), 0);
+  EXPECT_EQ(InForceAt("gyro.offset", t0 + 1000), 1);  // boundary: in force from its time on
+  EXPECT_EQ(InForceAt("gyro.offset", t0 + 2500), 1);  // v2 only proposed
+  EXPECT_EQ(InForceAt("gyro.offset", t0 + 3000), 2);
+  EXPECT_EQ(InForceAt("gyro.offset", t0 + 4500), 3);
+  EXPECT_EQ(InForceAt("gyro.offset", t0 + 5500), 1);  // pinned
+  EXPECT_EQ(InForceAt("gyro.offset", t0 + 6500), 3);  // unpinned
+  EXPECT_EQ(InForceAt("gyro.offset", kEndOfTime), 3);
+
+  const auto as_of = store_->CalibrationAsOf("rig", t0 + 3500);
+  ASSERT_TRUE(as_of.ok());
+  EXPECT_EQ(as_of->gyro->offset, 2.0);
+  EXPECT_EQ(store_->CalibrationAsOf("rig", t0).status().code(), StatusCode::kNotFound);
+
+  const auto history = store_->CalibrationHistory("rig", "gyro.offset");
+  ASSERT_TRUE(history.ok());
+  ASSERT_EQ(history->size(), 3u);
+  EXPECT_EQ((*history)[1].created_at_us, t0 + 2000);
+  EXPECT_EQ((*history)[1].accepted_at_us, t0 + 3000);
+
+  // Pins need an accepted version; unpinning needs a pin.
+  ASSERT_TRUE(store_->ProposeCalibration(OffsetVersion(4.0)).ok());
+  EXPECT_EQ(store_->PinCalibration("rig", "gyro.offset", 4).code(),
+            StatusCode::kFailedPrecondition);
+  EXPECT_EQ(store_->PinCalibration("rig", "gyro.offset", 9).code(), StatusCode::kNotFound);
+  EXPECT_EQ(store_->UnpinCalibration("rig", "gyro.offset").code(), StatusCode::kFailedPrecondition);
+}
+
+TEST_F(SqliteStoreTest, SessionCheckpointAndResultRoundTrip) {
+  ASSERT_TRUE(store_->StoreCalibration(ExampleCalibration("rig"), {true, "", "", ""}).ok());
+  SessionRecord s;
+  s.id = "s-1";
+  s.sensor_set = "rig";
+  s.config = {{"engine", "ekf"}, {"checkpoint_every_s", 5}};
+  s.calibration_versions = {{"accel.a1.bias", 1}, {"gyro.offset", 1}};
+  ASSERT_TRUE(store_->CreateSession(s).ok());
+  EXPECT_EQ(store_->CreateSession(s).code(), StatusCode::kAlreadyExists);
+  SessionRecord bad = s;
+  bad.id = "s-2";
+  bad.calibration_versions = {{"gyro.offset", 5}};
+  EXPECT_EQ(store_->CreateSession(bad).code(), StatusCode::kInvalidArgument);
+
+  Checkpoint cp{"s-1", 42, std::string("\0\x01\xffpipeline", 11), 0};
+  ASSERT_TRUE(store_->WriteCheckpoint(cp).get().ok());
+  const auto got_cp = store_->GetCheckpoint("s-1");
+  ASSERT_TRUE(got_cp.ok());
+  cp.written_at_us = FakeClock::kStart;
+  EXPECT_EQ(*got_cp, cp);
+  // Older than what is durable: refused; unknown session: not found.
+  EXPECT_EQ(store_->WriteCheckpoint({"s-1", 41, "x", 0}).get().code(),
+            StatusCode::kFailedPrecondition);
+  EXPECT_EQ(store_->WriteCheckpoint({"s-9", 1, "x", 0}).get().code(), StatusCode::kNotFound);
+
+  ASSERT_TRUE(store_->SetSessionState("s-1", SessionState::kClosed).ok());
+  EXPECT_EQ(store_->SetSessionState("s-9", SessionState::kClosed).code(), StatusCode::kNotFound);
+  const auto got = store_->GetSession("s-1");
+  ASSERT_TRUE(got.ok());
+  s.state = SessionState::kClosed;
+  s.applied_seq = s.durable_seq = 42;
+  s.created_at_us = s.updated_at_us = FakeClock::kStart;
+  EXPECT_EQ(*got, s);
+  const auto closed = store_->ListSessions("rig", SessionState::kClosed);
+  ASSERT_TRUE(closed.ok());
+  EXPECT_EQ(closed->size(), 1u);
+  EXPECT_TRUE(store_->ListSessions("rig", SessionState::kOpen)->empty());
+
+  StoredResult r;
+  r.session_id = "s-1";
+  r.t_us = FakeClock::kStart + 10;
+  r.data_t_s = 41.7;
+  r.kind = ResultKind::kFinal;
+  r.convergence = ConvergenceState::kConverged;
+  r.result.method = "ekf";
+  r.result.converged = true;
+  r.result.converged_after_s = 41.7;
+  r.result.l_in_a1 = Vec2(0.4360, -0.0591);
+  r.result.r_in_a1 = Vec2(0.2180, 0.6225);
+  r.result.DeriveFromLR();
+  r.result.sigma.distance_a1_a2_m = 0.0011;
+  r.result.delta_rad = 0.0132;
+  r.result.accelerometers = {{"a2", Vec2(0.436, -0.0591), 0.736, 0.0132, false}};
+  r.result.extra = {{"nees", 1.9}};
+  const auto id = store_->AddResult(r);
+  ASSERT_TRUE(id.ok()) << id.status().ToString();
+  StoredResult periodic = r;
+  periodic.kind = ResultKind::kPeriodic;
+  periodic.t_us = FakeClock::kStart + 5;
+  ASSERT_TRUE(store_->AddResult(periodic).ok());
+  EXPECT_EQ(store_->AddResult(StoredResult{}).status().code(), StatusCode::kNotFound);
+
+  const auto finals = store_->ResultsForSensorSet("rig", 0, kEndOfTime, /*final_only=*/true);
+  ASSERT_TRUE(finals.ok()) << finals.status().ToString();
+  ASSERT_EQ(finals->size(), 1u);
+  r.id = *id;
+  r.sensor_set = "rig";
+  EXPECT_EQ((*finals)[0], r);
+  const auto window = store_->ResultsForSensorSet("rig", FakeClock::kStart, FakeClock::kStart + 9,
+                                                  /*final_only=*/false);
+  ASSERT_TRUE(window.ok());
+  ASSERT_EQ(window->size(), 1u);
+  EXPECT_EQ((*window)[0].kind, ResultKind::kPeriodic);
+  EXPECT_EQ(store_->ResultsForSession("s-1")->size(), 2u);
+}
+
+TEST_F(SqliteStoreTest, QueuedCheckpointsOfOneSessionCoalesceAndAllComplete) {
+  ASSERT_TRUE(store_->CreateSession({"s", "rig", {}, SessionState::kOpen, {}, 0, 0, 0, 0}).ok());
+  ASSERT_TRUE(store_->CreateSession({"t", "rig", {}, SessionState::kOpen, {}, 0, 0, 0, 0}).ok());
+  constexpr int kWrites = 200;
+  std::vector<std::future<Status>> done;
+  for (int seq = 1; seq <= kWrites; ++seq) {
+    done.push_back(store_->WriteCheckpoint({"s", seq, std::string(1024, 'a'), 0}));
+    done.push_back(store_->WriteCheckpoint({"t", seq, std::string(1024, 'b'), 0}));
+    // A failing job in the same group must not take the others down.
+    done.push_back(store_->WriteCheckpoint({"missing", seq, "x", 0}));
+  }
+  for (std::size_t i = 0; i < done.size(); ++i) {
+    const Status s = done[i].get();
+    EXPECT_EQ(s.code(), i % 3 == 2 ? StatusCode::kNotFound : StatusCode::kOk) << i;
+  }
+  EXPECT_EQ(store_->GetCheckpoint("s")->seq, kWrites);
+  EXPECT_EQ(store_->GetSession("t")->durable_seq, kWrites);
+}
+
+TEST_F(SqliteStoreTest, BackupIsAConsistentOpenableCopy) {
+  ASSERT_TRUE(store_->StoreCalibration(ExampleCalibration("rig"), {true, "", "", ""}).ok());
+  const std::string copy = dir_.File("backup.db");
+  ASSERT_TRUE(store_->Backup(copy).ok());
+  EXPECT_EQ(store_->Backup(copy).code(), StatusCode::kAlreadyExists);
+  const auto reopened = SqliteStore::Open(copy, options_);
+  ASSERT_TRUE(reopened.ok()) << reopened.status().ToString();
+  const auto current = (*reopened)->CurrentCalibration("rig");
+  ASSERT_TRUE(current.ok());
+  EXPECT_EQ(*current, ExampleCalibration("rig"));
+}
+
+// Builds a file at schema version `version` with data that version can hold, then opens it.
+TEST(SqliteStoreMigration, UpgradesFromEveryOlderVersion) {
+  for (int version = 0; version < sqlite::kSchemaVersion; ++version) {
+    SCOPED_TRACE("from schema version " + std::to_string(version));
+    TempDir dir;
+    const std::string path = dir.File("old.db");
+    {
+      auto c = sqlite::Connection::Open(path, false, 1000);
+      ASSERT_TRUE(c.ok());
+      ASSERT_TRUE(sqlite::Migrate(**c, version).ok());
+      EXPECT_EQ(*(*c)->QueryInt("PRAGMA user_version"), version);
+      if (version >= 1) {
+        ASSERT_TRUE(
+            (*c)->ExecScript("INSERT INTO sensor_sets VALUES ('old', 'd', 'volts', 9.81, 1, 1);"
+                             "INSERT INTO calibrations (sensor_set, component, version, status, "
+                             "value_json, has_provenance, method, recording_sha256, "
+                             "recording_file, samples, provenance_created_at, produced_by, "
+                             "session_id, created_by, created_us, accepted_us, accepted_by) "
+                             "VALUES ('old', 'gyro.offset', 1, 'accepted', '{\"offset\": 2.5}', "
+                             "0, '', '', '', 0, '', '', '', '', 5, 5, '')")
+                .ok());
+      }
+    }
+    auto store = SqliteStore::Open(path, {});
+    ASSERT_TRUE(store.ok()) << store.status().ToString();
+    if (version >= 1) {
+      const auto cal = (*store)->CurrentCalibration("old");
+      ASSERT_TRUE(cal.ok()) << cal.status().ToString();
+      EXPECT_EQ(cal->gyro->offset, 2.5);
+    }
+    // Every table of the latest version works.
+    ASSERT_TRUE((*store)->CreateSensorSet(ExampleSensorSet("new")).ok());
+    ASSERT_TRUE(
+        (*store)->CreateSession({"s", "new", {}, SessionState::kOpen, {}, 0, 0, 0, 0}).ok());
+    ASSERT_TRUE((*store)->WriteCheckpoint({"s", 1, "state", 0}).get().ok());
+    StoredResult r;
+    r.session_id = "s";
+    ASSERT_TRUE((*store)->AddResult(r).ok());
+    store->reset();
+    auto c = sqlite::Connection::Open(path, true, 1000);
+    ASSERT_TRUE(c.ok());
+    EXPECT_EQ(*(*c)->QueryInt("PRAGMA user_version"), sqlite::kSchemaVersion);
+  }
+}
+
+}  // namespace
+}  // namespace accelpos::storage
