@@ -30,8 +30,23 @@ int main(int argc, char** argv) {
   app.add_option("--drain-deadline", config.drain_deadline_s,
                  "seconds to let calls finish on SIGTERM")
       ->capture_default_str();
+  std::string backup_path;
+  app.add_option("--backup", backup_path,
+                 "copy the database online to FILE (sqlite3_backup) and exit");
   CLI11_PARSE(app, argc, argv);
   config.ApplyEnvironment(listen->count() > 0, db->count() > 0);
+
+  if (!backup_path.empty()) {
+    auto store = accelpos::server::OpenStore(config.database_path);
+    accelpos::Status s = store.ok() ? (*store)->Backup(backup_path) : store.status();
+    if (!s.ok()) {
+      std::fprintf(stderr, "accelpos-server: backup of %s failed: %s\n",
+                   config.database_path.c_str(), s.message().c_str());
+      return 1;
+    }
+    std::printf("backed up %s to %s\n", config.database_path.c_str(), backup_path.c_str());
+    return 0;
+  }
 
   auto server = accelpos::server::AccelposServer::Start(config);
   if (!server.ok()) {

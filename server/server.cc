@@ -1,6 +1,7 @@
 #include "server/server.h"
 
 #include <chrono>
+#include <filesystem>
 
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/health_check_service_interface.h>
@@ -8,6 +9,7 @@
 #include <grpcpp/server_builder.h>
 
 #include "accelpos/v1/admin.grpc.pb.h"
+#include "storage/sqlite_store.h"
 
 namespace accelpos::server {
 namespace {
@@ -40,6 +42,20 @@ class AdminServiceImpl final : public accelpos::v1::AdminService::CallbackServic
 
 }  // namespace
 
+Result<std::unique_ptr<storage::Store>> OpenStore(const std::string& database_path) {
+  const std::filesystem::path path(database_path);
+  if (database_path.rfind("file:", 0) != 0 && path.has_parent_path()) {
+    std::error_code ec;
+    std::filesystem::create_directories(path.parent_path(), ec);
+    if (ec) {
+      return FailedPrecondition("cannot create the database folder " + path.parent_path().string() +
+                                ": " + ec.message());
+    }
+  }
+  ACCELPOS_ASSIGN_OR_RETURN(auto store, storage::SqliteStore::Open(database_path, {}));
+  return std::unique_ptr<storage::Store>(std::move(store));
+}
+
 struct AccelposServer::Services {
   std::unique_ptr<AdminServiceImpl> admin;
 };
@@ -47,6 +63,9 @@ struct AccelposServer::Services {
 Result<std::unique_ptr<AccelposServer>> AccelposServer::Start(const ServerConfig& config) {
   ACCELPOS_RETURN_IF_ERROR(config.Validate());
   std::unique_ptr<AccelposServer> self(new AccelposServer());
+  // The database first: a corrupt, future-versioned or unwritable file refuses start-up
+  // with storage's message, and the health service never reports SERVING without it.
+  ACCELPOS_ASSIGN_OR_RETURN(self->store_, OpenStore(config.database_path));
   self->services_ = std::make_unique<Services>();
   self->services_->admin = std::make_unique<AdminServiceImpl>(config, &self->bound_address_);
 

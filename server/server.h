@@ -9,8 +9,12 @@
 
 #include "core/common/status.h"
 #include "server/server_config.h"
+#include "storage/store.h"
 
 namespace accelpos::server {
+
+// Opens (creating the folder and the file when missing) and migrates the SQLite database.
+Result<std::unique_ptr<storage::Store>> OpenStore(const std::string& database_path);
 
 class AccelposServer {
  public:
@@ -24,10 +28,12 @@ class AccelposServer {
   // Stops accepting, lets calls in flight finish until the deadline, then cancels them.
   void Shutdown(std::chrono::milliseconds drain_deadline);
   void Wait();
+  storage::Store& store() { return *store_; }
 
  private:
   AccelposServer() = default;
   struct Services;
+  std::unique_ptr<storage::Store> store_;  // opened, checked and migrated before serving
   std::unique_ptr<Services> services_;
   std::unique_ptr<grpc::Server> server_;
   std::string bound_address_;

@@ -7,6 +7,8 @@
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
+#include <fstream>
 #include <string>
 
 #include <sys/wait.h>
@@ -19,6 +21,16 @@
 
 namespace accelpos::server {
 namespace {
+
+// A fresh database path under the system temp folder, unique per test.
+std::string TempDbPath(const std::string& name) {
+  const auto dir = std::filesystem::temp_directory_path() /
+                   ("accelpos_server_test_" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  const auto path = dir / (name + ".sqlite");
+  std::filesystem::remove(path);
+  return path.string();
+}
 
 std::string BinaryDir() {
   const char* dir = std::getenv("ACCELPOS_BINARY_DIR");
@@ -44,6 +56,7 @@ TEST(ServerConfig, RefusesNonLoopbackWithoutInsecure) {
 TEST(AccelposServer, ServesHealthAndStatusOnAnEphemeralPort) {
   ServerConfig config;
   config.listen_address = "127.0.0.1:0";
+  config.database_path = TempDbPath("health");
   auto server = AccelposServer::Start(config);
   ASSERT_TRUE(server.ok()) << server.status().ToString();
   ASSERT_GT((*server)->port(), 0);
@@ -65,6 +78,7 @@ TEST(AccelposServer, ServesHealthAndStatusOnAnEphemeralPort) {
                   ->GetServerStatus(&context, request, &response)
                   .ok());
   EXPECT_EQ(response.listen_address(), (*server)->listen_address());
+  EXPECT_EQ(response.database_path(), config.database_path);
   EXPECT_GE(response.uptime_s(), 0.0);
   (*server)->Shutdown(std::chrono::milliseconds(100));
 }
@@ -74,6 +88,7 @@ TEST(AccelposServer, ServesHealthAndStatusOnAnEphemeralPort) {
 TEST(AccelposServerBinary, PrintsListeningLineAndAnswersCliHealth) {
   const std::string server_bin = BinaryDir() + "/server/accelpos-server";
   const std::string cli_bin = BinaryDir() + "/client/accelpos";
+  const std::string db = TempDbPath("binary");
   int out_pipe[2];
   ASSERT_EQ(pipe(out_pipe), 0);
   const pid_t pid = fork();
@@ -81,7 +96,8 @@ TEST(AccelposServerBinary, PrintsListeningLineAndAnswersCliHealth) {
   if (pid == 0) {
     dup2(out_pipe[1], STDOUT_FILENO);
     close(out_pipe[0]);
-    execl(server_bin.c_str(), server_bin.c_str(), "--listen", "127.0.0.1:0", nullptr);
+    execl(server_bin.c_str(), server_bin.c_str(), "--listen", "127.0.0.1:0", "--db", db.c_str(),
+          nullptr);
     _exit(127);
   }
   close(out_pipe[1]);
@@ -103,6 +119,29 @@ TEST(AccelposServerBinary, PrintsListeningLineAndAnswersCliHealth) {
   const int rc = std::system(
       (cli_bin + " health --timeout 1 --server " + address + " > /dev/null 2>&1").c_str());
   EXPECT_EQ(WEXITSTATUS(rc), 3);
+}
+
+TEST(AccelposServer, RefusesToStartOnACorruptDatabase) {
+  const std::string db = TempDbPath("corrupt");
+  std::ofstream(db) << std::string(8192, 'x');  // not an SQLite file
+  ServerConfig config;
+  config.listen_address = "127.0.0.1:0";
+  config.database_path = db;
+  auto server = AccelposServer::Start(config);
+  ASSERT_FALSE(server.ok());
+  EXPECT_NE(server.status().message().find("not modified"), std::string::npos)
+      << server.status().message();
+}
+
+TEST(AccelposServerBinary, BackupCopiesTheDatabase) {
+  const std::string db = TempDbPath("to_backup");
+  const std::string copy = TempDbPath("backup_copy");
+  ASSERT_TRUE(OpenStore(db).ok());  // creates and migrates it
+  const std::string cmd =
+      BinaryDir() + "/server/accelpos-server --db " + db + " --backup " + copy + " > /dev/null";
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  auto reopened = OpenStore(copy);
+  ASSERT_TRUE(reopened.ok()) << reopened.status().ToString();
 }
 
 }  // namespace
