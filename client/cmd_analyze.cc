@@ -16,9 +16,9 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "client/cli_common.h"
 #include "client/command_registry.h"
 #include "core/common/sensor_model.h"
-#include "core/io/calibration_json.h"
 #include "core/io/recording_csv.h"
 #include "core/noise/allan.h"
 #include "core/noise/allan_coefficients.h"
@@ -116,17 +116,7 @@ int RunAnalyze(const AnalyzeCliOptions& cli) {
     return kExitFailed;
   }
   Calibration cal;
-  if (!cli.calibration.empty()) {
-    auto c = ReadCalibrationFile(cli.calibration);
-    if (!c.ok()) return Fail(cli.calibration, c.status());
-    cal = *c;
-  } else if (rec->header.units == RawUnits::kSi) {
-    cal = Calibration::IdentitySi(std::max(1, ch.AccelSpan()));
-  } else {
-    std::fprintf(stderr, "accelpos analyze: a %s recording needs --calibration to convert to SI\n",
-                 RawUnitsName(rec->header.units));
-    return kExitUsage;
-  }
+  if (auto rc = LoadCalibrationFor("analyze", cli.calibration, *rec, &cal)) return *rc;
   ChannelSet need;
   need.gyro = gyro;
   if (!gyro) need.accel[accel] = true;

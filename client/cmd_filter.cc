@@ -15,10 +15,10 @@
 
 #include <fmt/format.h>
 
+#include "client/cli_common.h"
 #include "client/command_registry.h"
 #include "core/common/sensor_model.h"
 #include "core/filter/complementary_filter.h"
-#include "core/io/calibration_json.h"
 #include "core/io/file_util.h"
 #include "core/io/recording_csv.h"
 #include "core/noise/arma_fit.h"
@@ -100,17 +100,7 @@ int RunFilter(const FilterCliOptions& cli) {
     return kExitFailed;
   }
   Calibration cal;
-  if (!cli.calibration.empty()) {
-    auto c = ReadCalibrationFile(cli.calibration);
-    if (!c.ok()) return Fail(cli.calibration, c.status());
-    cal = *c;
-  } else if (rec->header.units == RawUnits::kSi) {
-    cal = Calibration::IdentitySi(std::max(1, ch.AccelSpan()));
-  } else {
-    std::fprintf(stderr, "accelpos filter: a %s recording needs --calibration\n",
-                 RawUnitsName(rec->header.units));
-    return kExitUsage;
-  }
+  if (auto rc = LoadCalibrationFor("filter", cli.calibration, *rec, &cal)) return *rc;
   ChannelSet need;
   need.gyro = true;
   auto conv = SensorConverter::Create(cal, rec->header.units, need);

@@ -8,9 +8,9 @@
 
 #include <fmt/format.h>
 
+#include "client/cli_common.h"
 #include "client/command_registry.h"
 #include "core/common/calibration.h"
-#include "core/io/calibration_json.h"
 #include "core/io/recording_csv.h"
 #include "core/io/result_json.h"
 #include "core/positioning/batch_ls.h"
@@ -35,20 +35,8 @@ int RunSolve(const SolveOptions& options) {
     return kExitFailed;
   }
   Calibration calibration;
-  if (!options.calibration.empty()) {
-    auto c = ReadCalibrationFile(options.calibration);
-    if (!c.ok()) {
-      std::fprintf(stderr, "accelpos solve: %s: %s\n", options.calibration.c_str(),
-                   c.status().message().c_str());
-      return kExitFailed;
-    }
-    calibration = std::move(c).value();
-  } else if (recording->header.units == RawUnits::kSi) {
-    calibration = Calibration::IdentitySi(recording->header.channels.AccelSpan());
-  } else {
-    std::fprintf(stderr, "accelpos solve: the recording is in %s: --calibration is required\n",
-                 RawUnitsName(recording->header.units));
-    return kExitUsage;
+  if (auto rc = LoadCalibrationFor("solve", options.calibration, *recording, &calibration)) {
+    return *rc;
   }
   // One engine -> its result and a one-line summary.
   auto run = [&](const std::string& method, PositioningResult* r, std::string* message) {

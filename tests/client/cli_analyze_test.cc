@@ -14,40 +14,15 @@
 #include <nlohmann/json.hpp>
 
 #include "core/io/recording_csv.h"
+#include "tests/client/cli_testing.h"
 
 namespace {
 
 namespace fs = std::filesystem;
 
-std::string Cli() {
-  const char* dir = std::getenv("ACCELPOS_BINARY_DIR");
-  return std::string(dir ? dir : "build") + "/client/accelpos";
-}
-
-struct CliRun {
-  int exit_code = -1;
-  std::string out;
-};
-
-CliRun RunCli(const std::string& args) {
-  const std::string cmd = Cli() + " " + args + " 2>&1";
-  CliRun run;
-  FILE* pipe = popen(cmd.c_str(), "r");
-  if (!pipe) return run;
-  std::array<char, 4096> buf{};
-  size_t n = 0;
-  while ((n = fread(buf.data(), 1, buf.size(), pipe)) > 0) run.out.append(buf.data(), n);
-  const int status = pclose(pipe);
-  run.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return run;
-}
-
-std::string LastLine(const std::string& s) {
-  std::size_t end = s.find_last_not_of('\n');
-  if (end == std::string::npos) return "";
-  const std::size_t begin = s.rfind('\n', end);
-  return s.substr(begin == std::string::npos ? 0 : begin + 1, end + 1 - (begin + 1));
-}
+using accelpos::cli_testing::CliRun;
+using accelpos::cli_testing::LastLine;
+using accelpos::cli_testing::RunCli;
 
 class CliAnalyze : public ::testing::Test {
  protected:

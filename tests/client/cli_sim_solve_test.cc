@@ -14,6 +14,8 @@
 #include <unistd.h>
 #include <nlohmann/json.hpp>
 
+#include "tests/client/cli_testing.h"
+
 namespace {
 
 namespace fs = std::filesystem;
@@ -22,35 +24,11 @@ namespace fs = std::filesystem;
 // tests/core/positioning/batch_ls_test.cc); 1 % leaves room for any seed's noise.
 constexpr double kRelativeTolerance = 0.01;
 
-std::string Cli() {
-  const char* dir = std::getenv("ACCELPOS_BINARY_DIR");
-  return std::string(dir ? dir : "build") + "/client/accelpos";
-}
+using accelpos::cli_testing::CliRun;
+using accelpos::cli_testing::LastLine;
+using accelpos::cli_testing::RunCli;
 
-struct CliRun {
-  int exit_code = -1;
-  std::string out;
-};
-
-CliRun RunCli(const std::string& args) {
-  const std::string cmd = Cli() + " " + args + " 2>&1";
-  CliRun run;
-  FILE* pipe = popen(cmd.c_str(), "r");
-  if (!pipe) return run;
-  std::array<char, 4096> buf{};
-  size_t n = 0;
-  while ((n = fread(buf.data(), 1, buf.size(), pipe)) > 0) run.out.append(buf.data(), n);
-  const int status = pclose(pipe);
-  run.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return run;
-}
-
-std::string ReadFile(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
+std::string ReadFile(const fs::path& p) { return accelpos::cli_testing::ReadFileBytes(p.string()); }
 
 class CliSimSolve : public ::testing::Test {
  protected:
@@ -73,10 +51,7 @@ TEST_F(CliSimSolve, SolveRecoversTheSimulatedGeometry) {
                         (out / "calibration.json").string() + " --json");
   ASSERT_EQ(solve.exit_code, 0) << solve.out;
   // --json: the last line is the formats.md result object.
-  std::string last = solve.out;
-  while (!last.empty() && last.back() == '\n') last.pop_back();
-  last = last.substr(last.rfind('\n') + 1);
-  const auto result = nlohmann::json::parse(last);
+  const auto result = nlohmann::json::parse(LastLine(solve.out));
   const auto truth = nlohmann::json::parse(ReadFile(out / "truth.json"));
   EXPECT_EQ(result["method"], "batch-ls");
   for (const char* key : {"distance_a1_a2_m", "distance_joint_a1_m", "distance_joint_a2_m"}) {
