@@ -170,7 +170,10 @@ TEST(Truth, CarriesTheGeometryInTheFormatsMdConvention) {
   EXPECT_NEAR(joint.x(), 0.0, 1e-12);
   EXPECT_NEAR(joint.y(), -0.652, 1e-12);
   EXPECT_NEAR(t["delta_rad"].get<double>(), 10 * kDeg, 1e-15);
-  EXPECT_FALSE(t["segments"].is_null() && t["motion"]["segments"].empty());
+  // at(), not operator[]: the truth is const, and operator[] on a missing key of a const
+  // json is undefined behaviour (ASan caught a read of freed memory here).
+  ASSERT_TRUE(t.contains("motion"));
+  EXPECT_FALSE(t.at("motion").at("segments").empty());
 }
 
 }  // namespace
