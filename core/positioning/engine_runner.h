@@ -105,7 +105,6 @@ class EngineRunner {
   std::vector<Sample> static_raw_;
   size_t static_needed_ = 0;
   bool anchored_ = false;
-  bool static_ok_ = false;
   // Delay line of the converted, unsmoothed channels (latency m + 1 slots).
   struct Converted {
     double t_s = 0.0;
