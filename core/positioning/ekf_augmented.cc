@@ -4,6 +4,8 @@
 
 #include <Eigen/Cholesky>
 
+#include "core/positioning/measurement_noise.h"
+
 namespace accelpos::positioning {
 
 Status EkfAugmentedOptions::Validate() const {
@@ -18,20 +20,14 @@ Status EkfAugmentedOptions::Validate() const {
     return InvalidArgument("ekf-aug: warmup_sigma_m >= 0 and warmup_psi_sigma_rad > 0");
   }
   if (!(gravity_mps2 > 0.0)) return InvalidArgument("ekf-aug: gravity_mps2 must be > 0");
-  if (!(r_floor >= 0.0)) return InvalidArgument("ekf-aug: r_floor must be >= 0");
-  if (!r.allFinite()) return InvalidArgument("ekf-aug: r must be finite");
-  Eigen::LDLT<Mat5> ldlt(r + r_floor * Mat5::Identity());
-  if (ldlt.info() != Eigen::Success || !(ldlt.vectorD().minCoeff() > 0.0)) {
-    return InvalidArgument("ekf-aug: r (+ r_floor) must be positive definite");
-  }
-  return Status::Ok();
+  return ValidateMeasurementNoise(r, r_floor, "ekf-aug");
 }
 
 Result<EkfAugmented> EkfAugmented::Create(const EkfAugmentedOptions& options) {
   ACCELPOS_RETURN_IF_ERROR(options.Validate());
   EkfAugmented e;
   e.options_ = options;
-  e.r_ = 0.5 * (options.r + options.r.transpose()) + options.r_floor * Mat5::Identity();
+  e.r_ = RegularisedMeasurementNoise(options.r, options.r_floor);
   e.Reset();
   return e;
 }

@@ -4,6 +4,8 @@
 
 #include <Eigen/Cholesky>
 
+#include "core/positioning/measurement_noise.h"
+
 namespace accelpos::positioning {
 
 Status EkfSeedOptions::Validate() const {
@@ -12,20 +14,14 @@ Status EkfSeedOptions::Validate() const {
   if (!(initial_sigma_m > 0.0)) return InvalidArgument("ekf: initial_sigma_m must be > 0");
   if (!(initial_sigma_alpha > 0.0)) return InvalidArgument("ekf: initial_sigma_alpha must be > 0");
   if (!(gravity_mps2 > 0.0)) return InvalidArgument("ekf: gravity_mps2 must be > 0");
-  if (!(r_floor >= 0.0)) return InvalidArgument("ekf: r_floor must be >= 0");
-  if (!r.allFinite()) return InvalidArgument("ekf: r must be finite");
-  Eigen::LDLT<Mat5> ldlt(r + r_floor * Mat5::Identity());
-  if (ldlt.info() != Eigen::Success || !(ldlt.vectorD().minCoeff() > 0.0)) {
-    return InvalidArgument("ekf: r (+ r_floor) must be positive definite");
-  }
-  return Status::Ok();
+  return ValidateMeasurementNoise(r, r_floor, "ekf");
 }
 
 Result<EkfSeed> EkfSeed::Create(const EkfSeedOptions& options) {
   ACCELPOS_RETURN_IF_ERROR(options.Validate());
   EkfSeed e;
   e.options_ = options;
-  e.r_ = 0.5 * (options.r + options.r.transpose()) + options.r_floor * Mat5::Identity();
+  e.r_ = RegularisedMeasurementNoise(options.r, options.r_floor);
   e.Reset();
   return e;
 }
