@@ -17,6 +17,8 @@ const char* EngineKindName(EngineKind k) {
       return "ekf";
     case EngineKind::kEkfAugmented:
       return "ekf-aug";
+    case EngineKind::kRls:
+      return "rls";
   }
   return "unknown";
 }
@@ -25,6 +27,7 @@ Result<EngineKind> ParseEngineKind(const std::string& name) {
   if (name == "analytic") return EngineKind::kAnalytic;
   if (name == "ekf") return EngineKind::kEkf;
   if (name == "ekf-aug") return EngineKind::kEkfAugmented;
+  if (name == "rls") return EngineKind::kRls;
   return InvalidArgument(fmt::format("unknown positioning engine '{}'", name));
 }
 
@@ -36,6 +39,7 @@ Status EngineRunOptions::Validate() const {
   if (estimate_every < 1) return InvalidArgument("engine: estimate_every must be >= 1");
   ACCELPOS_RETURN_IF_ERROR(analytic.Validate());
   ACCELPOS_RETURN_IF_ERROR(convergence.Validate());
+  ACCELPOS_RETURN_IF_ERROR(rls.Validate());
   return Status::Ok();
 }
 
@@ -81,6 +85,13 @@ Result<std::unique_ptr<EngineRunner>> EngineRunner::Create(const Calibration& ca
                             ConvergenceMonitor::Create(options.convergence));
   r->monitor_ = std::move(monitor);
   if (calibration.accelerometers[1]) r->delta_rad_ = calibration.accelerometers[1]->delta_rad;
+  if (kind == EngineKind::kRls) {
+    for (int i = 0; i < 5; ++i) {
+      ACCELPOS_ASSIGN_OR_RETURN(signal::StreamingSavitzkyGolay f,
+                                signal::StreamingSavitzkyGolay::Create(sg));
+      r->rls_sg_.push_back(std::move(f));
+    }
+  }
   if (kind == EngineKind::kAnalytic) {
     AnalyticEngineOptions a = options.analytic;
     a.gravity_mps2 = r->gravity_mps2_;
@@ -129,7 +140,9 @@ void EngineRunner::Anchor() {
     return;
   }
   gyro_offset_ = mean_w;
+  omega_raw_var_ = var_w;
   psi_ = std::atan2(mean_f1.x(), mean_f1.y());  // §2: psi0 = atan2(f1x, f1y)
+  psi_raw_ = psi_;
   anchored_ = true;
   monitor_->SetPhase(ConvergenceState::kAligning);
   for (const Sample& s : static_raw_) ProcessRaw(s);
@@ -142,6 +155,7 @@ void EngineRunner::ProcessRaw(const Sample& raw) {
   c.omega = conv_->OmegaRadPerS(raw.gyro, raw.t_s) - gyro_offset_;
   c.f1 = conv_->SpecificForceInA1(0, raw.accel[0]);
   c.f2 = conv_->SpecificForceInA1(1, raw.accel[1]);
+  if (!rls_sg_.empty()) ProcessRawForRls(c);
   signal::SavitzkyGolayEstimate est;
   const bool ready = sg_->Push(c.omega, &est);
   ++raw_count_;
@@ -160,9 +174,71 @@ void EngineRunner::ProcessRaw(const Sample& raw) {
   prev_omega_ = est.value;
   prev_t_ = old.t_s;
   s.psi_rad = psi_;
+  if (!rls_sg_.empty() && rls_latest_ready_) RlsStep(est.value, old.t_s);
   s.is_static = std::abs(est.value) < options_.convergence.dynamic_omega_rad_s &&
                 std::abs(est.first_derivative) < options_.convergence.dynamic_omega_rad_s;
   ProcessAligned(s);
+}
+
+void EngineRunner::ProcessRawForRls(const Converted& c) {
+  // psi at the raw sample's own time (batch-ls: gravity per raw sample, then smoothed).
+  if (have_prev_raw_) psi_raw_ += 0.5 * (c.omega + prev_raw_omega_) * (c.t_s - prev_raw_t_);
+  have_prev_raw_ = true;
+  prev_raw_omega_ = c.omega;
+  prev_raw_t_ = c.t_s;
+  const Vec2 g(gravity_mps2_ * std::sin(psi_raw_), gravity_mps2_ * std::cos(psi_raw_));
+  const Vec2 d = c.f2 - c.f1;
+  const Vec2 m = 0.5 * (c.f1 + c.f2) - g;
+  const double in[5] = {d.x(), d.y(), m.x(), m.y(), c.omega * c.omega - omega_raw_var_};
+  double out[5];
+  bool ready = true;
+  for (int i = 0; i < 5; ++i) {
+    signal::SavitzkyGolayEstimate e;
+    ready = rls_sg_[i].Push(in[i], &e) && ready;
+    out[i] = e.value;
+  }
+  // Same window as sg_: these outputs refer to the same delayed sample as sg_'s next output.
+  for (int i = 0; i < 5; ++i) rls_latest_[i] = out[i];
+  rls_latest_ready_ = ready;
+}
+
+void EngineRunner::RlsStep(double omega_smoothed, double t_s) {
+  // Called with output j + 1 of the omega smoother; completes output j (alpha by the central
+  // difference, §3 via batch-ls) and shifts.
+  if (rls_outputs_ >= 2) {
+    rls_cur_.alpha_rad_s2 = (omega_smoothed - rls_prev_omega_) / (t_s - rls_prev_t_);
+    const double thr = options_.convergence.dynamic_omega_rad_s;
+    rls_cur_.is_static = std::abs(rls_cur_omega_) < thr && std::abs(rls_cur_.alpha_rad_s2) < thr;
+    ProcessRls(rls_cur_);
+  }
+  rls_prev_omega_ = rls_cur_omega_;
+  rls_prev_t_ = rls_cur_t_;
+  rls_cur_omega_ = omega_smoothed;
+  rls_cur_t_ = t_s;
+  rls_cur_.d_mps2 = Vec2(rls_latest_[0], rls_latest_[1]);
+  rls_cur_.s_minus_g_mps2 = Vec2(rls_latest_[2], rls_latest_[3]);
+  rls_cur_.omega_sq_rad2_s2 = rls_latest_[4];
+  ++rls_outputs_;
+}
+
+void EngineRunner::ProcessRls(const RlsSample& s) {
+  if (!engine_started_) {
+    rls_alpha_n_ += 1.0;
+    rls_alpha_sum_ += s.alpha_rad_s2;
+    rls_alpha_sum_sq_ += s.alpha_rad_s2 * s.alpha_rad_s2;
+    return;
+  }
+  if (!rls_) {
+    RlsEngineOptions o = options_.rls;
+    if (rls_alpha_n_ > 1.0) {
+      const double mean = rls_alpha_sum_ / rls_alpha_n_;
+      o.alpha_noise_variance = std::max(0.0, rls_alpha_sum_sq_ / rls_alpha_n_ - mean * mean);
+    }
+    auto e = RlsEngine::Create(o);
+    if (!e.ok()) return;
+    rls_ = std::move(e).value();
+  }
+  rls_->Push(s);
 }
 
 void EngineRunner::ProcessAligned(const EngineSample& s) {
@@ -199,6 +275,7 @@ void EngineRunner::ProcessAligned(const EngineSample& s) {
   } else if (ekf_aug_) {
     nis = ekf_aug_->Push(s).nis;
   }
+  last_sample_ = s;
   const double dt = s.t_s - last_t_s_;
   last_t_s_ = s.t_s;
   const bool fired = monitor_->PushSample(s, dt, options_.detect_slips ? nis : -1.0);
@@ -211,6 +288,7 @@ void EngineRunner::ProcessAligned(const EngineSample& s) {
     if (analytic_) last_estimate_ = analytic_->Estimate();
     if (ekf_) last_estimate_ = ekf_->Estimate();
     if (ekf_aug_) last_estimate_ = ekf_aug_->Estimate();
+    if (rls_) last_estimate_ = rls_->Estimate();
     monitor_->Update(s.t_s, last_estimate_);
     ++estimates_;
   }
@@ -222,7 +300,7 @@ Result<EngineRunResult> EngineRunner::Finish() {
         fmt::format("{}: no initial static period of {} s found (state waiting_for_static)",
                     EngineKindName(kind_), options_.initial_static_s));
   }
-  if (!engine_started_ || (!analytic_ && !ekf_ && !ekf_aug_)) {
+  if (!engine_started_ || (!analytic_ && !ekf_ && !ekf_aug_ && !rls_)) {
     return FailedPrecondition(
         fmt::format("{}: the recording ends during the alignment", EngineKindName(kind_)));
   }
@@ -230,6 +308,7 @@ Result<EngineRunResult> EngineRunner::Finish() {
   if (analytic_) e = analytic_->Estimate();
   if (ekf_) e = ekf_->Estimate();
   if (ekf_aug_) e = ekf_aug_->Estimate();
+  if (rls_) e = rls_->Estimate();
   if (!e.valid) {
     return FailedPrecondition(fmt::format("{}: no estimate (insufficient excitation: E = {:.3g})",
                                           EngineKindName(kind_), monitor_->excitation()));

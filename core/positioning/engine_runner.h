@@ -26,12 +26,14 @@
 #include "core/positioning/convergence.h"
 #include "core/positioning/ekf_augmented.h"
 #include "core/positioning/ekf_seed.h"
+#include "core/positioning/rls_engine.h"
 #include "core/signal/savitzky_golay.h"
 
 namespace accelpos::positioning {
 
-enum class EngineKind { kAnalytic, kEkf, kEkfAugmented };
-const char* EngineKindName(EngineKind k);  // "analytic", "ekf", "ekf-aug" (formats.md)
+enum class EngineKind { kAnalytic, kEkf, kEkfAugmented, kRls };
+// "analytic", "ekf", "ekf-aug" (formats.md), "rls" (the streaming least squares, rls_engine.h)
+const char* EngineKindName(EngineKind k);
 Result<EngineKind> ParseEngineKind(const std::string& name);
 
 struct EngineRunOptions {
@@ -45,6 +47,7 @@ struct EngineRunOptions {
   AnalyticEngineOptions analytic;
   EkfSeedOptions ekf;           // r is replaced by the static-period covariance
   EkfAugmentedOptions ekf_aug;  // idem
+  RlsEngineOptions rls;         // noise variances are replaced by the static period's
   ConvergenceOptions convergence;
   bool detect_slips = true;  // run the innovation test; re-open the EKF's distances on a hit
   Status Validate() const;
@@ -82,12 +85,26 @@ class EngineRunner {
   Result<EngineRunResult> Finish();
   ConvergenceState state() const { return monitor_->state(); }
   EngineEstimate CurrentEstimate() const { return last_estimate_; }
+  // Estimates taken so far (one every options.estimate_every engine samples).
+  long long estimates() const { return estimates_; }
+  // The last time-aligned sample the engine consumed (omega, alpha, t of the estimate).
+  const EngineSample& last_sample() const { return last_sample_; }
+  EngineKind kind() const { return kind_; }
 
  private:
   EngineRunner() = default;
+  struct Converted {
+    double t_s = 0.0;
+    double omega = 0.0;
+    Vec2 f1 = Vec2::Zero(), f2 = Vec2::Zero();
+  };
   void ProcessAligned(const EngineSample& s);
   void ProcessRaw(const Sample& raw);
   void Anchor();
+  // The rls front end (rls_engine.h): every §3 term through the same smoother.
+  void ProcessRawForRls(const Converted& c);
+  void RlsStep(double omega_smoothed, double t_s);
+  void ProcessRls(const RlsSample& s);
 
   EngineKind kind_ = EngineKind::kEkf;
   EngineRunOptions options_;
@@ -98,6 +115,7 @@ class EngineRunner {
   std::optional<AnalyticEngine> analytic_;
   std::optional<EkfSeed> ekf_;
   std::optional<EkfAugmented> ekf_aug_;
+  std::optional<RlsEngine> rls_;
   std::optional<ConvergenceMonitor> monitor_;
   std::optional<double> delta_rad_;
 
@@ -106,11 +124,6 @@ class EngineRunner {
   size_t static_needed_ = 0;
   bool anchored_ = false;
   // Delay line of the converted, unsmoothed channels (latency m + 1 slots).
-  struct Converted {
-    double t_s = 0.0;
-    double omega = 0.0;
-    Vec2 f1 = Vec2::Zero(), f2 = Vec2::Zero();
-  };
   std::vector<Converted> delay_;
   long long raw_count_ = 0;
   // Alignment-phase collection (R), then running integration.
@@ -125,7 +138,23 @@ class EngineRunner {
   long long estimates_ = 0;
   double last_t_s_ = 0.0;
   EngineEstimate last_estimate_;
+  EngineSample last_sample_;
   Mat5 r_ = Mat5::Zero();
+
+  // rls front end: smoothers of dx, dy, (s − g)x, (s − g)y, omega² − var; the raw-rate
+  // gravity angle; the last two smoothed omegas for alpha = D(SG(omega)); the static-period
+  // sums of alpha for its noise variance (errors in variables).
+  std::vector<signal::StreamingSavitzkyGolay> rls_sg_;
+  double omega_raw_var_ = 0.0;
+  double psi_raw_ = 0.0, prev_raw_omega_ = 0.0, prev_raw_t_ = 0.0;
+  bool have_prev_raw_ = false;
+  long long rls_outputs_ = 0;
+  double rls_prev_omega_ = 0.0, rls_prev_t_ = 0.0;  // output j − 1
+  double rls_cur_omega_ = 0.0, rls_cur_t_ = 0.0;    // output j
+  RlsSample rls_cur_;                               // output j (alpha filled one step later)
+  double rls_latest_[5] = {0, 0, 0, 0, 0};          // the five smoothers' newest outputs
+  bool rls_latest_ready_ = false;
+  double rls_alpha_n_ = 0.0, rls_alpha_sum_ = 0.0, rls_alpha_sum_sq_ = 0.0;
 };
 
 // Offline: the whole recording through one engine.

@@ -1,0 +1,103 @@
+#include "core/positioning/rls_engine.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace accelpos::positioning {
+namespace {
+// K = alpha J − omega² I (§3) with J the +90° rotation.
+Mat2 KinematicMatrix(double omega_sq, double alpha) {
+  Mat2 k;
+  k << -omega_sq, -alpha, alpha, -omega_sq;
+  return k;
+}
+constexpr long long kRefreshEvery = 1000;  // used samples between residual-reference updates
+}  // namespace
+
+Status RlsEngineOptions::Validate() const {
+  if (!(min_excitation_rad2_s2 >= 0.0)) {
+    return InvalidArgument("rls: min_excitation_rad2_s2 must be >= 0");
+  }
+  if (!(alpha_noise_variance >= 0.0)) {
+    return InvalidArgument("rls: alpha_noise_variance must be >= 0");
+  }
+  if (min_samples < 10) return InvalidArgument("rls: min_samples must be >= 10");
+  return Status::Ok();
+}
+
+Result<RlsEngine> RlsEngine::Create(const RlsEngineOptions& options) {
+  ACCELPOS_RETURN_IF_ERROR(options.Validate());
+  RlsEngine e;
+  e.options_ = options;
+  return e;
+}
+
+double RlsEngine::Equation::Tau() const {
+  if (!(acov[0] > 0.0)) return 1.0;
+  double tau = 1.0;
+  for (int k = 1; k <= kLags; ++k) {
+    const double rho = acov[k] / acov[0];
+    if (rho <= 0.0) break;  // the usual truncation at the first non-positive lag
+    tau += 2.0 * rho;
+  }
+  return tau;
+}
+
+void RlsEngine::Accumulate(Equation* eq, const Mat2& k, const Vec2& b) {
+  eq->ktb.noalias() += k.transpose() * b;
+  eq->btb += b.squaredNorm();
+  if (n_ <= options_.min_samples) return;             // no reference estimate yet
+  const long long i = n_ - options_.min_samples - 1;  // residual index, 0-based
+  const Vec2 e = b - k * eq->x;
+  eq->acov[0] += e.squaredNorm();
+  for (int lag = 1; lag <= kLags && lag <= i; ++lag) {
+    const long long slot = 2 * ((i - lag) % kLags);
+    eq->acov[lag] += e.x() * eq->ring[slot] + e.y() * eq->ring[slot + 1];
+  }
+  eq->ring[2 * (i % kLags)] = e.x();
+  eq->ring[2 * (i % kLags) + 1] = e.y();
+}
+
+void RlsEngine::Refresh() {
+  const double denom = d_ - static_cast<double>(n_) * options_.alpha_noise_variance;
+  if (!(denom > 0.0)) return;
+  l_eq_.x = l_eq_.ktb / denom;
+  r_eq_.x = r_eq_.ktb / denom;
+}
+
+void RlsEngine::Push(const RlsSample& s) {
+  if (s.is_static) return;
+  const double w2 = s.omega_sq_rad2_s2;
+  const double q2 = w2 * w2 + s.alpha_rad_s2 * s.alpha_rad_s2;
+  if (q2 < options_.min_excitation_rad2_s2 * options_.min_excitation_rad2_s2) return;
+  const Mat2 k = KinematicMatrix(w2, s.alpha_rad_s2);
+  ++n_;
+  d_ += q2;
+  Accumulate(&l_eq_, k, s.d_mps2);
+  Accumulate(&r_eq_, k, s.s_minus_g_mps2);
+  if (n_ == options_.min_samples || (n_ > options_.min_samples && n_ % kRefreshEvery == 0)) {
+    Refresh();
+  }
+}
+
+EngineEstimate RlsEngine::Estimate() const {
+  EngineEstimate e;
+  e.samples = n_;
+  const double denom = d_ - static_cast<double>(n_) * options_.alpha_noise_variance;
+  if (n_ < options_.min_samples || !(denom > 0.0)) return e;
+  e.valid = true;
+  e.l_in_a1 = l_eq_.ktb / denom;
+  e.r_in_a1 = r_eq_.ktb / denom;
+  // Residual sum Σ|b − K x|² = Σ|b|² − 2 x·Σ Kᵀb + |x|² Σ (omega⁴ + alpha²), per component.
+  auto variance = [&](const Equation& eq, const Vec2& x) {
+    const double rss = std::max(0.0, eq.btb - 2.0 * x.dot(eq.ktb) + x.squaredNorm() * d_);
+    const double sigma2 = rss / std::max(1.0, 2.0 * static_cast<double>(n_) - 2.0);
+    return sigma2 * eq.Tau() / denom;
+  };
+  e.cov_rl.setZero();
+  e.cov_rl.topLeftCorner<2, 2>() = variance(r_eq_, e.r_in_a1) * Mat2::Identity();
+  e.cov_rl.bottomRightCorner<2, 2>() = variance(l_eq_, e.l_in_a1) * Mat2::Identity();
+  return e;
+}
+
+}  // namespace accelpos::positioning

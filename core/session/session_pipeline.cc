@@ -1,0 +1,168 @@
+#include "core/session/session_pipeline.h"
+
+#include <cmath>
+
+#include <fmt/format.h>
+
+#include "core/io/recording_csv.h"
+
+namespace accelpos::session {
+
+using positioning::ConvergenceState;
+using positioning::EngineKind;
+
+Status SessionOptions::Validate() const {
+  if (engines.empty()) return InvalidArgument("session: engines must not be empty");
+  for (size_t i = 0; i < engines.size(); ++i) {
+    for (size_t j = 0; j < i; ++j) {
+      if (engines[i] == engines[j]) {
+        return InvalidArgument(fmt::format("session: engine '{}' listed twice",
+                                           positioning::EngineKindName(engines[i])));
+      }
+    }
+  }
+  if (estimate_every_samples < 1) {
+    return InvalidArgument("session: estimate_every_samples must be >= 1");
+  }
+  if (!(max_period_factor > 1.0)) return InvalidArgument("session: max_period_factor must be > 1");
+  return engine.Validate();
+}
+
+Result<std::unique_ptr<SessionPipeline>> SessionPipeline::Create(const Calibration& calibration,
+                                                                 RawUnits units,
+                                                                 const ChannelSet& channels,
+                                                                 double nominal_rate_hz,
+                                                                 const SessionOptions& options) {
+  ACCELPOS_RETURN_IF_ERROR(options.Validate());
+  if (!(nominal_rate_hz > 0.0) || !std::isfinite(nominal_rate_hz)) {
+    return InvalidArgument("session: nominal_rate_hz must be a positive number");
+  }
+  std::unique_ptr<SessionPipeline> p(new SessionPipeline());
+  p->options_ = options;
+  p->channels_ = channels;
+  p->nominal_period_s_ = 1.0 / nominal_rate_hz;
+  positioning::EngineRunOptions ro = options.engine;
+  ro.estimate_every = options.estimate_every_samples;
+  for (EngineKind kind : options.engines) {
+    ACCELPOS_ASSIGN_OR_RETURN(auto runner,
+                              positioning::EngineRunner::Create(calibration, units, channels,
+                                                                p->nominal_period_s_, kind, ro));
+    p->runners_.push_back(std::move(runner));
+    p->states_.push_back(p->runners_.back()->state());
+    p->estimates_seen_.push_back(0);
+  }
+  return p;
+}
+
+Status SessionPipeline::Validate(const Sample* samples, size_t n) const {
+  const double lo = nominal_period_s_ / options_.max_period_factor;
+  const double hi = nominal_period_s_ * options_.max_period_factor;
+  double prev = last_t_s_;
+  bool have_prev = samples_ > 0;
+  for (size_t i = 0; i < n; ++i) {
+    const Sample& s = samples[i];
+    if (!std::isfinite(s.t_s))
+      return InvalidArgument(fmt::format("sample {}: t_s is not finite", i));
+    if (!std::isfinite(s.gyro)) {
+      return InvalidArgument(
+          fmt::format("sample {} (t = {} s): gyro is missing or not finite", i, s.t_s));
+    }
+    for (int k = 0; k < kMaxAccelerometers; ++k) {
+      if (!channels_.accel[k]) continue;
+      if (!s.accel[k].allFinite()) {
+        return InvalidArgument(fmt::format("sample {} (t = {} s): {} is missing or not finite", i,
+                                           s.t_s, AccelName(k)));
+      }
+    }
+    if (have_prev) {
+      const double dt = s.t_s - prev;
+      if (!(dt > 0.0)) {
+        return InvalidArgument(
+            fmt::format("sample {}: t_s = {} s does not increase (previous {} s)", i, s.t_s, prev));
+      }
+      if (dt < lo || dt > hi) {
+        return InvalidArgument(fmt::format(
+            "sample {}: t_s step {} s is far from the nominal period {} s (gap or wrong rate)", i,
+            dt, nominal_period_s_));
+      }
+    }
+    prev = s.t_s;
+    have_prev = true;
+  }
+  return Status::Ok();
+}
+
+Status SessionPipeline::Push(const Sample* samples, size_t n, SessionSink* sink) {
+  ACCELPOS_RETURN_IF_ERROR(Validate(samples, n));
+  for (size_t i = 0; i < n; ++i) {
+    ++samples_;
+    last_t_s_ = samples[i].t_s;
+    for (size_t e = 0; e < runners_.size(); ++e) {
+      positioning::EngineRunner& r = *runners_[e];
+      // Validated above, so the runner cannot refuse the sample.
+      (void)r.PushSamples(&samples[i], 1);
+      const ConvergenceState now = r.state();
+      if (now != states_[e]) {
+        if (sink) {
+          ConvergenceEvent ev;
+          ev.engine = r.kind();
+          ev.sample_count = samples_;
+          ev.t_s = samples[i].t_s;
+          ev.from = states_[e];
+          ev.to = now;
+          sink->OnConvergence(ev);
+        }
+        states_[e] = now;
+      }
+      if (r.estimates() != estimates_seen_[e]) {
+        estimates_seen_[e] = r.estimates();
+        const positioning::EngineEstimate est = r.CurrentEstimate();
+        if (sink && est.valid) {
+          EstimateEvent ev;
+          ev.engine = r.kind();
+          ev.sample_count = samples_;
+          ev.t_s = r.last_sample().t_s;
+          ev.omega_rad_s = r.last_sample().omega_rad_s;
+          ev.alpha_rad_s2 = r.last_sample().alpha_rad_s2;
+          ev.estimate = est;
+          ev.distances = positioning::DistancesOf(est);
+          ev.state = now;
+          sink->OnEstimate(ev);
+        }
+      }
+    }
+  }
+  return Status::Ok();
+}
+
+std::vector<EngineOutcome> SessionPipeline::Results() {
+  std::vector<EngineOutcome> out;
+  for (auto& r : runners_) {
+    EngineOutcome o;
+    o.engine = r->kind();
+    auto run = r->Finish();
+    if (run.ok()) {
+      o.run = std::move(run).value();
+    } else {
+      o.status = run.status();
+    }
+    out.push_back(std::move(o));
+  }
+  return out;
+}
+
+Result<std::vector<EngineOutcome>> RunSessionOnRecording(const Recording& recording,
+                                                         const Calibration& calibration,
+                                                         const SessionOptions& options,
+                                                         SessionSink* sink) {
+  ACCELPOS_ASSIGN_OR_RETURN(const TimeBaseInfo time_base, AnalyzeTimeBase(recording));
+  ACCELPOS_ASSIGN_OR_RETURN(
+      auto pipeline,
+      SessionPipeline::Create(calibration, recording.header.units, recording.header.channels,
+                              1.0 / time_base.median_dt_s, options));
+  ACCELPOS_RETURN_IF_ERROR(
+      pipeline->Push(recording.samples.data(), recording.samples.size(), sink));
+  return pipeline->Results();
+}
+
+}  // namespace accelpos::session

@@ -1,0 +1,111 @@
+// The streaming least squares ("rls") through the offline driver on simulated recordings.
+#include "core/positioning/rls_engine.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+
+#include "core/positioning/engine_runner.h"
+#include "core/sim/simulator.h"
+
+namespace accelpos::positioning {
+namespace {
+
+sim::SimulationOutput SimulateScenario(const std::string& scenario, std::uint64_t seed, bool ideal,
+                                       double duration_s) {
+  sim::ScenarioOptions options;
+  options.name = scenario;
+  options.seed = seed;
+  options.ideal = ideal;
+  if (duration_s > 0.0) options.duration_s = duration_s;
+  auto out = sim::Simulate(options);
+  EXPECT_TRUE(out.ok()) << out.status().ToString();
+  return std::move(out).value();
+}
+
+double WorstRelativeError(const PositioningResult& r, const nlohmann::json& truth) {
+  double worst = 0.0;
+  for (const auto& [key, estimate] : {std::pair{"distance_a1_a2_m", r.distance_a1_a2_m},
+                                      std::pair{"distance_joint_a1_m", r.distance_joint_a1_m},
+                                      std::pair{"distance_joint_a2_m", r.distance_joint_a2_m}}) {
+    const double t = truth.at(key).get<double>();
+    worst = std::max(worst, std::abs(estimate - t) / t);
+  }
+  return worst;
+}
+
+TEST(RlsEngine, OptionsRejectNegativeVariance) {
+  RlsEngineOptions o;
+  o.alpha_noise_variance = -1.0;
+  EXPECT_FALSE(RlsEngine::Create(o).ok());
+}
+
+TEST(RlsEngine, NoEstimateBeforeMinimumSamples) {
+  auto e = RlsEngine::Create({});
+  ASSERT_TRUE(e.ok());
+  RlsSample s;
+  s.omega_sq_rad2_s2 = 1.0;
+  s.alpha_rad_s2 = 1.0;
+  for (int i = 0; i < 50; ++i) e->Push(s);
+  EXPECT_FALSE(e->Estimate().valid);
+}
+
+// Exact kinematics (no smoother, no noise): l and r are recovered to rounding.
+TEST(RlsEngine, ExactKinematicsRecoverGeometry) {
+  auto e = RlsEngine::Create({});
+  ASSERT_TRUE(e.ok());
+  const Vec2 l(0.43, -0.06), r(0.21, 0.62);
+  for (int i = 0; i < 5000; ++i) {
+    const double t = i * 1e-3;
+    const double omega = 1.2 * std::sin(2.0 * M_PI * 0.7 * t);
+    RlsSample s;
+    s.omega_sq_rad2_s2 = omega * omega;
+    s.alpha_rad_s2 = 1.2 * 2.0 * M_PI * 0.7 * std::cos(2.0 * M_PI * 0.7 * t);
+    Mat2 k;
+    k << -s.omega_sq_rad2_s2, -s.alpha_rad_s2, s.alpha_rad_s2, -s.omega_sq_rad2_s2;
+    s.d_mps2 = k * l;
+    s.s_minus_g_mps2 = k * r;
+    e->Push(s);
+  }
+  const EngineEstimate est = e->Estimate();
+  ASSERT_TRUE(est.valid);
+  constexpr double kRoundingTolerance_m = 1e-12;  // sums of 5000 exact products
+  EXPECT_NEAR((est.l_in_a1 - l).norm(), 0.0, kRoundingTolerance_m);
+  EXPECT_NEAR((est.r_in_a1 - r).norm(), 0.0, kRoundingTolerance_m);
+}
+
+// Ideal recording through the whole driver (conversion, five streaming smoothers, delay line,
+// psi): every term is smoothed alike, so the residue is the central difference's gain error
+// and the sample-level psi integration (measured 5e-6); 1e-4 leaves a margin of 20. Before
+// the forces were smoothed too, the same data gave +1.5e-3: this test catches that.
+TEST(RlsEngine, IdealThesisRecoveredThroughDriver) {
+  const auto sim = SimulateScenario("thesis", 11, /*ideal=*/true, 40.0);
+  auto run = RunEngineOnRecording(sim.recording, sim.true_calibration, EngineKind::kRls);
+  ASSERT_TRUE(run.ok()) << run.status().ToString();
+  constexpr double kIdealTolerance = 1e-4;
+  EXPECT_LT(WorstRelativeError(run->result, sim.truth), kIdealTolerance);
+}
+
+// Noisy thesis (datasheet noise, 14-bit ADC, sensor filters) with the true calibration:
+// measured worst errors 0.03 % (seed 1) and 0.05 % (seed 5) with sigma(|A1A2|) ≈ 0.3 mm
+// (0.07 %); 0.5 % is the best-engine target on thesis and ≈ 7 sigma. The perturbed
+// calibration's error (1.5–2.2 %, without in-session refinement) is printed, not asserted.
+TEST(RlsEngine, NoisyThesisTrueCalibrationWithinHalfPercent) {
+  constexpr double kTrueCalibrationTolerance = 0.005;
+  for (std::uint64_t seed : {1, 5}) {
+    const auto sim = SimulateScenario("thesis", seed, /*ideal=*/false, 0.0);
+    auto run = RunEngineOnRecording(sim.recording, sim.true_calibration, EngineKind::kRls);
+    ASSERT_TRUE(run.ok()) << run.status().ToString();
+    const double worst = WorstRelativeError(run->result, sim.truth);
+    auto pert = RunEngineOnRecording(sim.recording, sim.perturbed_calibration, EngineKind::kRls);
+    ASSERT_TRUE(pert.ok()) << pert.status().ToString();
+    std::printf("rls seed %d: worst %.4f (perturbed %.4f); sigma l %.2g m; %s\n",
+                static_cast<int>(seed), worst, WorstRelativeError(pert->result, sim.truth),
+                run->result.sigma.distance_a1_a2_m.value_or(-1.0), run->summary.message.c_str());
+    EXPECT_LT(worst, kTrueCalibrationTolerance);
+  }
+}
+
+}  // namespace
+}  // namespace accelpos::positioning

@@ -1,0 +1,138 @@
+// The session pipeline: batching invariance, whole-batch validation, events.
+#include "core/session/session_pipeline.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "core/sim/simulator.h"
+
+namespace accelpos::session {
+namespace {
+
+using positioning::ConvergenceState;
+using positioning::EngineKind;
+
+sim::SimulationOutput SimulateThesis(double duration_s) {
+  sim::ScenarioOptions options;
+  options.name = "thesis";
+  options.seed = 3;
+  options.duration_s = duration_s;
+  auto out = sim::Simulate(options);
+  EXPECT_TRUE(out.ok()) << out.status().ToString();
+  return std::move(out).value();
+}
+
+struct Recorder : SessionSink {
+  std::vector<EstimateEvent> estimates;
+  std::vector<ConvergenceEvent> changes;
+  void OnEstimate(const EstimateEvent& e) override { estimates.push_back(e); }
+  void OnConvergence(const ConvergenceEvent& e) override { changes.push_back(e); }
+};
+
+std::unique_ptr<SessionPipeline> MakePipeline(const sim::SimulationOutput& sim) {
+  SessionOptions options;
+  options.engines = {EngineKind::kRls, EngineKind::kEkfAugmented};
+  auto p = SessionPipeline::Create(sim.true_calibration, sim.recording.header.units,
+                                   sim.recording.header.channels, 1000.0, options);
+  EXPECT_TRUE(p.ok()) << p.status().ToString();
+  return std::move(p).value();
+}
+
+// Results must not depend on how samples are cut into batches: compare one big batch with
+// random batch sizes 1..200, bit for bit (the same arithmetic in the same order).
+TEST(SessionPipeline, EventsDoNotDependOnBatching) {
+  const auto sim = SimulateThesis(30.0);
+  const auto& samples = sim.recording.samples;
+  Recorder whole, pieces;
+  auto a = MakePipeline(sim);
+  ASSERT_TRUE(a->Push(samples.data(), samples.size(), &whole).ok());
+  auto b = MakePipeline(sim);
+  std::mt19937_64 rng(7);
+  std::uniform_int_distribution<size_t> size(1, 200);
+  for (size_t i = 0; i < samples.size();) {
+    const size_t n = std::min(size(rng), samples.size() - i);
+    ASSERT_TRUE(b->Push(samples.data() + i, n, &pieces).ok());
+    i += n;
+  }
+  ASSERT_FALSE(whole.estimates.empty());
+  ASSERT_EQ(whole.estimates.size(), pieces.estimates.size());
+  for (size_t i = 0; i < whole.estimates.size(); ++i) {
+    EXPECT_EQ(whole.estimates[i].sample_count, pieces.estimates[i].sample_count);
+    EXPECT_EQ(whole.estimates[i].estimate.l_in_a1, pieces.estimates[i].estimate.l_in_a1);
+    EXPECT_EQ(whole.estimates[i].estimate.r_in_a1, pieces.estimates[i].estimate.r_in_a1);
+  }
+  ASSERT_EQ(whole.changes.size(), pieces.changes.size());
+  // The first change leaves "waiting for static" (the alignment itself completes within the
+  // sample that ends the initial static block).
+  EXPECT_EQ(whole.changes.front().from, ConvergenceState::kWaitingForStatic);
+  EXPECT_NE(whole.changes.front().to, ConvergenceState::kWaitingForStatic);
+}
+
+// A bad batch is refused whole: the session continues as if it had never been sent.
+TEST(SessionPipeline, RejectedBatchChangesNothing) {
+  const auto sim = SimulateThesis(20.0);
+  const auto& samples = sim.recording.samples;
+  const size_t half = samples.size() / 2;
+  Recorder clean, dirty;
+  auto a = MakePipeline(sim);
+  ASSERT_TRUE(a->Push(samples.data(), samples.size(), &clean).ok());
+  auto b = MakePipeline(sim);
+  ASSERT_TRUE(b->Push(samples.data(), half, &dirty).ok());
+  std::vector<Sample> bad(samples.begin() + half, samples.begin() + half + 50);
+  bad[17].accel[1].x() = std::nan("");
+  const Status st = b->Push(bad.data(), bad.size(), &dirty);
+  ASSERT_EQ(st.code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(st.message().find("sample 17"), std::string::npos) << st.message();
+  EXPECT_NE(st.message().find("a2"), std::string::npos) << st.message();
+  EXPECT_EQ(b->samples(), static_cast<long long>(half));
+  ASSERT_TRUE(b->Push(samples.data() + half, samples.size() - half, &dirty).ok());
+  ASSERT_EQ(clean.estimates.size(), dirty.estimates.size());
+  for (size_t i = 0; i < clean.estimates.size(); ++i) {
+    EXPECT_EQ(clean.estimates[i].estimate.l_in_a1, dirty.estimates[i].estimate.l_in_a1);
+  }
+}
+
+TEST(SessionPipeline, RefusesTimeGoingBackAndGaps) {
+  const auto sim = SimulateThesis(10.0);
+  auto p = MakePipeline(sim);
+  std::vector<Sample> s(sim.recording.samples.begin(), sim.recording.samples.begin() + 10);
+  ASSERT_TRUE(p->Push(s.data(), 5, nullptr).ok());
+  // Resending an applied sample: t does not increase across batches.
+  Status st = p->Push(s.data() + 4, 2, nullptr);
+  EXPECT_EQ(st.code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(st.message().find("does not increase"), std::string::npos) << st.message();
+  // A gap of 10 periods.
+  std::vector<Sample> gap = {s[5]};
+  gap[0].t_s += 0.010;
+  st = p->Push(gap.data(), 1, nullptr);
+  EXPECT_NE(st.message().find("nominal period"), std::string::npos) << st.message();
+  EXPECT_EQ(p->samples(), 5);
+}
+
+TEST(SessionPipeline, OptionsRefuseDuplicateEngines) {
+  SessionOptions o;
+  o.engines = {EngineKind::kRls, EngineKind::kRls};
+  EXPECT_EQ(o.Validate().code(), StatusCode::kInvalidArgument);
+}
+
+// The offline entry point gives every engine's final result; rls on the noisy thesis with the
+// true calibration lands within the 0.5 % best-engine target (rls_engine_test.cc says why).
+TEST(SessionPipeline, OfflineRunGivesEveryEngine) {
+  const auto sim = SimulateThesis(60.0);
+  SessionOptions options;
+  options.engines = {EngineKind::kRls, EngineKind::kEkfAugmented};
+  Recorder rec;
+  auto out = RunSessionOnRecording(sim.recording, sim.true_calibration, options, &rec);
+  ASSERT_TRUE(out.ok()) << out.status().ToString();
+  ASSERT_EQ(out->size(), 2u);
+  ASSERT_TRUE((*out)[0].status.ok()) << (*out)[0].status.ToString();
+  const double truth = sim.truth.at("distance_a1_a2_m").get<double>();
+  constexpr double kRlsTolerance = 0.005;
+  EXPECT_NEAR((*out)[0].run.result.distance_a1_a2_m, truth, kRlsTolerance * truth);
+  EXPECT_EQ((*out)[0].run.result.method, "rls");
+}
+
+}  // namespace
+}  // namespace accelpos::session
