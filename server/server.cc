@@ -9,6 +9,7 @@
 #include <grpcpp/server_builder.h>
 
 #include "accelpos/v1/admin.grpc.pb.h"
+#include "server/positioning_service.h"
 #include "storage/sqlite_store.h"
 
 namespace accelpos::server {
@@ -58,6 +59,7 @@ Result<std::unique_ptr<storage::Store>> OpenStore(const std::string& database_pa
 
 struct AccelposServer::Services {
   std::unique_ptr<AdminServiceImpl> admin;
+  std::unique_ptr<PositioningServiceImpl> positioning;
 };
 
 Result<std::unique_ptr<AccelposServer>> AccelposServer::Start(const ServerConfig& config) {
@@ -68,12 +70,17 @@ Result<std::unique_ptr<AccelposServer>> AccelposServer::Start(const ServerConfig
   ACCELPOS_ASSIGN_OR_RETURN(self->store_, OpenStore(config.database_path));
   self->services_ = std::make_unique<Services>();
   self->services_->admin = std::make_unique<AdminServiceImpl>(config, &self->bound_address_);
+  self->services_->positioning =
+      std::make_unique<PositioningServiceImpl>(self->store_.get(), PositioningLimits{});
 
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
   builder.AddListeningPort(config.listen_address, grpc::InsecureServerCredentials(), &self->port_);
   builder.RegisterService(self->services_->admin.get());
+  builder.RegisterService(self->services_->positioning.get());
+  // A batch is at most PositioningLimits::max_batch_samples × 8 columns of doubles (640 kB).
+  builder.SetMaxReceiveMessageSize(4 * 1024 * 1024);
   self->server_ = builder.BuildAndStart();
   if (!self->server_ || self->port_ == 0) {
     return Unavailable("could not listen on " + config.listen_address +

@@ -1,0 +1,317 @@
+// `accelpos stream RECORDING --sensor-set ID`: behaves as a sensor gateway. Paces the
+// recording's samples in real time (or N× faster, or as fast as the server takes them), sends
+// them as numbered batches over PositioningService.Stream, prints estimates and convergence
+// changes as they arrive, then closes the session and prints each engine's final result
+// (with --json: one JSON object per line, the last line the formats.md result).
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <fstream>
+#include <mutex>
+#include <sstream>
+#include <string>
+#include <thread>
+
+#include <fmt/format.h>
+#include <grpcpp/grpcpp.h>
+#include <nlohmann/json.hpp>
+
+#include "accelpos/v1/positioning.grpc.pb.h"
+#include "client/command_registry.h"
+#include "core/io/recording_csv.h"
+
+namespace accelpos::cli {
+namespace {
+
+namespace v1 = accelpos::v1;
+
+struct StreamOptions {
+  std::string recording;
+  std::string sensor_set;
+  std::string server = "127.0.0.1:50061";
+  std::string calibration;  // a calibration file sent inline instead of the stored one
+  std::string speed = "1";  // 1 = real time, N = N× faster, max = no pacing
+  std::vector<std::string> engines;
+  int batch_samples = 50;
+  int estimate_every = 500;
+  bool create_sensor_set = false;
+  bool json = false;
+};
+
+v1::Units ToProtoUnits(RawUnits u) {
+  switch (u) {
+    case RawUnits::kVolts:
+      return v1::UNITS_VOLTS;
+    case RawUnits::kCounts:
+      return v1::UNITS_COUNTS;
+    case RawUnits::kSi:
+      return v1::UNITS_SI;
+  }
+  return v1::UNITS_UNSPECIFIED;
+}
+
+// What the reader thread saw; guarded by mu.
+struct StreamState {
+  std::mutex mu;
+  std::string session_id;
+  v1::SessionClosed closed;
+  bool have_closed = false;
+  int rejected = 0;
+};
+
+void PrintMessage(const v1::ServerMessage& m, bool json, StreamState* state) {
+  if (m.has_opened()) {
+    std::lock_guard<std::mutex> lock(state->mu);
+    state->session_id = m.opened().session_id();
+    if (json) {
+      std::printf("%s\n",
+                  nlohmann::json{{"event", "opened"}, {"session_id", m.opened().session_id()}}
+                      .dump()
+                      .c_str());
+    } else {
+      std::printf("session %s opened\n", m.opened().session_id().c_str());
+    }
+  } else if (m.has_estimate()) {
+    const v1::Estimate& e = m.estimate();
+    if (json) {
+      nlohmann::ordered_json j = {{"event", "estimate"},
+                                  {"engine", e.engine()},
+                                  {"t_s", e.t_s()},
+                                  {"state", e.state()},
+                                  {"distance_a1_a2_m", e.distance_a1_a2_m()},
+                                  {"distance_joint_a1_m", e.distance_joint_a1_m()},
+                                  {"distance_joint_a2_m", e.distance_joint_a2_m()},
+                                  {"sigma",
+                                   {{"distance_a1_a2_m", e.sigma_distance_a1_a2_m()},
+                                    {"distance_joint_a1_m", e.sigma_distance_joint_a1_m()},
+                                    {"distance_joint_a2_m", e.sigma_distance_joint_a2_m()}}}};
+      std::printf("%s\n", j.dump().c_str());
+    } else {
+      std::printf("t=%7.2f s %-8s %-24s |A1A2| %.4f±%.4f  |OA1| %.4f±%.4f  |OA2| %.4f±%.4f m\n",
+                  e.t_s(), e.engine().c_str(), e.state().c_str(), e.distance_a1_a2_m(),
+                  e.sigma_distance_a1_a2_m(), e.distance_joint_a1_m(),
+                  e.sigma_distance_joint_a1_m(), e.distance_joint_a2_m(),
+                  e.sigma_distance_joint_a2_m());
+    }
+  } else if (m.has_convergence()) {
+    const v1::ConvergenceChange& c = m.convergence();
+    if (json) {
+      std::printf("%s\n", nlohmann::json{{"event", "convergence"},
+                                         {"engine", c.engine()},
+                                         {"t_s", c.t_s()},
+                                         {"from", c.from_state()},
+                                         {"to", c.to_state()}}
+                              .dump()
+                              .c_str());
+    } else {
+      std::printf("t=%7.2f s %-8s %s -> %s\n", c.t_s(), c.engine().c_str(), c.from_state().c_str(),
+                  c.to_state().c_str());
+    }
+  } else if (m.has_rejected()) {
+    std::lock_guard<std::mutex> lock(state->mu);
+    ++state->rejected;
+    std::fprintf(stderr, "accelpos stream: batch %llu rejected (%s): %s\n",
+                 static_cast<unsigned long long>(m.rejected().seq()), m.rejected().code().c_str(),
+                 m.rejected().message().c_str());
+  } else if (m.has_closed()) {
+    std::lock_guard<std::mutex> lock(state->mu);
+    state->closed = m.closed();
+    state->have_closed = true;
+  }
+  std::fflush(stdout);
+}
+
+int ExitForStatus(const grpc::Status& st, const std::string& server) {
+  std::fprintf(stderr, "accelpos stream: %s: %s\n", server.c_str(), st.error_message().c_str());
+  return st.error_code() == grpc::StatusCode::UNAVAILABLE ||
+                 st.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED
+             ? kExitUnreachable
+             : kExitRefused;
+}
+
+int RunStream(const StreamOptions& options) {
+  double speed = 0.0;  // 0: as fast as possible
+  if (options.speed != "max") {
+    try {
+      speed = std::stod(options.speed);
+    } catch (...) {
+      speed = -1.0;
+    }
+    if (!(speed > 0.0)) {
+      std::fprintf(stderr, "accelpos stream: --speed must be a positive number or 'max'\n");
+      return kExitUsage;
+    }
+  }
+  if (options.batch_samples < 1 || options.batch_samples > 10000) {
+    std::fprintf(stderr, "accelpos stream: --batch must be in [1, 10000]\n");
+    return kExitUsage;
+  }
+  auto reader = RecordingCsvReader::Open(options.recording);
+  if (!reader.ok()) {
+    std::fprintf(stderr, "accelpos stream: %s\n", reader.status().message().c_str());
+    return kExitFailed;
+  }
+  const RecordingHeader header = reader->header();
+  if (!header.channels.gyro || !header.channels.accel[0] || !header.channels.accel[1]) {
+    std::fprintf(stderr, "accelpos stream: %s: needs the gyro, a1 and a2 columns\n",
+                 options.recording.c_str());
+    return kExitFailed;
+  }
+  // The nominal rate from the first samples (the server refuses steps far from it).
+  Sample first, second;
+  auto r1 = reader->Next(&first);
+  auto r2 = r1.ok() && *r1 ? reader->Next(&second) : Result<bool>(false);
+  if (!r1.ok() || !r2.ok() || !*r1 || !*r2 || !(second.t_s > first.t_s)) {
+    std::fprintf(stderr, "accelpos stream: %s: needs at least two samples with increasing t\n",
+                 options.recording.c_str());
+    return kExitFailed;
+  }
+  std::string calibration_text;
+  if (!options.calibration.empty()) {
+    std::ifstream in(options.calibration, std::ios::binary);
+    if (!in) {
+      std::fprintf(stderr, "accelpos stream: cannot read %s\n", options.calibration.c_str());
+      return kExitFailed;
+    }
+    std::ostringstream ss;
+    ss << in.rdbuf();
+    calibration_text = ss.str();
+  }
+
+  grpc::ChannelArguments args;
+  args.SetInt(GRPC_ARG_KEEPALIVE_TIME_MS, 20000);
+  args.SetInt(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 10000);
+  auto channel =
+      grpc::CreateCustomChannel(options.server, grpc::InsecureChannelCredentials(), args);
+  auto stub = v1::PositioningService::NewStub(channel);
+  grpc::ClientContext context;
+  context.AddMetadata("x-accelpos-sensor-set", options.sensor_set);
+  auto stream = stub->Stream(&context);
+
+  v1::GatewayMessage open;
+  v1::SessionOpen* o = open.mutable_open();
+  o->set_sensor_set(options.sensor_set);
+  o->set_units(ToProtoUnits(header.units));
+  o->set_nominal_rate_hz(1.0 / (second.t_s - first.t_s));
+  for (const auto& e : options.engines) o->add_engines(e);
+  o->set_estimate_every_samples(static_cast<std::uint32_t>(options.estimate_every));
+  o->set_calibration_json(calibration_text);
+  o->set_create_sensor_set(options.create_sensor_set);
+  if (!stream->Write(open)) return ExitForStatus(stream->Finish(), options.server);
+
+  StreamState state;
+  std::thread reader_thread([&] {
+    v1::ServerMessage m;
+    while (stream->Read(&m)) PrintMessage(m, options.json, &state);
+  });
+
+  const auto wall0 = std::chrono::steady_clock::now();
+  const double t0 = first.t_s;
+  std::uint64_t seq = 0;
+  v1::GatewayMessage msg;
+  bool more = true;
+  Sample pending[2] = {first, second};
+  int pending_n = 2;
+  int exit_code = kExitOk;
+  while (more) {
+    v1::SampleBatch* b = msg.mutable_batch();
+    b->Clear();
+    b->set_seq(++seq);
+    double last_t = t0;
+    auto add = [&](const Sample& s) {
+      b->add_t_s(s.t_s);
+      b->add_gyro(s.gyro);
+      b->add_a1x(s.accel[0].x());
+      b->add_a1y(s.accel[0].y());
+      b->add_a2x(s.accel[1].x());
+      b->add_a2y(s.accel[1].y());
+      last_t = s.t_s;
+    };
+    for (int i = 0; i < pending_n; ++i) add(pending[i]);
+    pending_n = 0;
+    while (b->t_s_size() < options.batch_samples) {
+      Sample s;
+      auto next = reader->Next(&s);
+      if (!next.ok()) {
+        std::fprintf(stderr, "accelpos stream: %s\n", next.status().message().c_str());
+        exit_code = kExitFailed;
+        more = false;
+        break;
+      }
+      if (!*next) {
+        more = false;
+        break;
+      }
+      add(s);
+    }
+    if (b->t_s_size() == 0) break;
+    if (speed > 0.0) {  // a gateway sends a batch once its newest sample exists
+      std::this_thread::sleep_until(wall0 +
+                                    std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                                        std::chrono::duration<double>((last_t - t0) / speed)));
+    }
+    if (!stream->Write(msg)) break;  // the server ended the stream: Finish() says why
+  }
+  v1::GatewayMessage close;
+  close.mutable_close();
+  stream->Write(close);
+  stream->WritesDone();
+  reader_thread.join();
+  const grpc::Status st = stream->Finish();
+  if (!st.ok()) return ExitForStatus(st, options.server);
+  std::lock_guard<std::mutex> lock(state.mu);
+  if (!state.have_closed) {
+    std::fprintf(stderr, "accelpos stream: the server did not send the final result\n");
+    return kExitFailed;
+  }
+  // Final results, the product's preferred engine (the first one listed) last.
+  std::string chosen;
+  for (const auto& r : state.closed.results()) {
+    if (!r.error().empty()) {
+      std::fprintf(stderr, "accelpos stream: %s: %s\n", r.engine().c_str(), r.error().c_str());
+      continue;
+    }
+    if (chosen.empty()) {
+      chosen = r.result_json();
+      continue;
+    }
+    std::printf("%s\n", r.result_json().c_str());
+  }
+  if (!chosen.empty()) std::printf("%s\n", chosen.c_str());
+  if (!options.json) {
+    std::printf("session %s closed after %llu batches, %d rejected\n",
+                state.closed.session_id().c_str(),
+                static_cast<unsigned long long>(state.closed.applied_seq()), state.rejected);
+  }
+  if (chosen.empty() || state.rejected > 0) return kExitFailed;
+  return exit_code;
+}
+
+ACCELPOS_REGISTER_COMMAND(stream, [](CLI::App& app) -> std::function<int()> {
+  auto options = std::make_shared<StreamOptions>();
+  if (const char* env = std::getenv("ACCELPOS_SERVER"); env && *env) options->server = env;
+  auto* cmd = app.add_subcommand(
+      "stream", "Stream a recording into a server session like a sensor gateway, paced in time");
+  cmd->footer(
+      "Example: accelpos stream out/thesis/recording.csv --sensor-set demo --speed 20 "
+      "--calibration out/thesis/calibration_perturbed.json --create-sensor-set");
+  cmd->add_option("recording", options->recording, "recording CSV (formats.md)")->required();
+  cmd->add_option("--sensor-set", options->sensor_set, "sensor set id")->required();
+  cmd->add_option("--server", options->server, "HOST:PORT (env ACCELPOS_SERVER)")
+      ->capture_default_str();
+  cmd->add_option("--calibration", options->calibration,
+                  "calibration JSON to use instead of the sensor set's stored one");
+  cmd->add_option("--speed", options->speed, "1 = real time, N = N times faster, max")
+      ->capture_default_str();
+  cmd->add_option("--engine", options->engines, "rls, ekf-aug, ekf, analytic (repeatable)");
+  cmd->add_option("--batch", options->batch_samples, "samples per batch")->capture_default_str();
+  cmd->add_option("--estimate-every", options->estimate_every, "samples between estimates")
+      ->capture_default_str();
+  cmd->add_flag("--create-sensor-set", options->create_sensor_set,
+                "create the sensor set when the server does not know it (development)");
+  cmd->add_flag("--json", options->json, "one JSON object per line; the last line the result");
+  return [options] { return RunStream(*options); };
+});
+
+}  // namespace
+}  // namespace accelpos::cli

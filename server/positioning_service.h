@@ -1,0 +1,50 @@
+#pragma once
+// PositioningService (proto/accelpos/v1/positioning.proto): live sessions. Each Stream call
+// is a ServerBidiReactor with one read and one write outstanding at a time: the next batch is
+// read only after the previous one was processed, so a slow session pushes back on its
+// gateway through HTTP/2 flow control instead of buffering; outbound estimates to a slow
+// reader are coalesced (the newest estimate of an engine replaces a queued older one).
+//
+// Sessions outlive their stream (a gateway that loses its connection resumes with
+// `resume {session_id}`); the registry enforces one live writer per sensor set.
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+
+#include "accelpos/v1/positioning.grpc.pb.h"
+#include "storage/store.h"
+
+namespace accelpos::server {
+
+struct LiveSession;
+
+struct PositioningLimits {
+  size_t max_batch_samples = 10000;
+  size_t max_sessions = 1000;
+};
+
+class PositioningServiceImpl final : public accelpos::v1::PositioningService::CallbackService {
+ public:
+  PositioningServiceImpl(storage::Store* store, PositioningLimits limits)
+      : store_(store), limits_(limits) {}
+  ~PositioningServiceImpl() override;
+
+  grpc::ServerBidiReactor<accelpos::v1::GatewayMessage, accelpos::v1::ServerMessage>* Stream(
+      grpc::CallbackServerContext* context) override;
+
+  // Registry operations used by the reactors (thread-safe).
+  std::shared_ptr<LiveSession> FindSession(const std::string& id);
+  Status Register(const std::shared_ptr<LiveSession>& s);
+  void Forget(const std::string& id);
+  storage::Store* store() { return store_; }
+  const PositioningLimits& limits() const { return limits_; }
+
+ private:
+  storage::Store* store_;
+  PositioningLimits limits_;
+  std::mutex mu_;
+  std::map<std::string, std::shared_ptr<LiveSession>> sessions_;  // by session id
+};
+
+}  // namespace accelpos::server

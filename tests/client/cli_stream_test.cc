@@ -1,0 +1,118 @@
+// `accelpos stream` as a subprocess against the real `accelpos-server` binary (a subprocess on
+// an ephemeral loopback port with a real SQLite file): the gateway path of the README's main
+// job, its --json contract and its exit codes.
+#include <gtest/gtest.h>
+
+#include <array>
+#include <csignal>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <string>
+
+#include <sys/wait.h>
+#include <unistd.h>
+#include <nlohmann/json.hpp>
+
+#include "tests/client/cli_testing.h"
+
+namespace {
+
+namespace fs = std::filesystem;
+using accelpos::cli_testing::CliRun;
+using accelpos::cli_testing::LastLine;
+using accelpos::cli_testing::RunCli;
+
+std::string ServerPath() {
+  const char* dir = std::getenv("ACCELPOS_BINARY_DIR");
+  return std::string(dir ? dir : "build") + "/server/accelpos-server";
+}
+
+class CliStream : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() /
+           ("accelpos_cli_stream_" + std::to_string(::getpid()) + "_" +
+            ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+    int out_pipe[2];
+    ASSERT_EQ(pipe(out_pipe), 0);
+    const std::string server = ServerPath();
+    const std::string db = (dir_ / "server.sqlite").string();
+    pid_ = fork();
+    ASSERT_GE(pid_, 0);
+    if (pid_ == 0) {
+      dup2(out_pipe[1], STDOUT_FILENO);
+      close(out_pipe[0]);
+      execl(server.c_str(), server.c_str(), "--listen", "127.0.0.1:0", "--db", db.c_str(), nullptr);
+      _exit(127);
+    }
+    close(out_pipe[1]);
+    out_ = fdopen(out_pipe[0], "r");
+    std::array<char, 256> line{};
+    ASSERT_NE(fgets(line.data(), line.size(), out_), nullptr);
+    const std::string first(line.data());
+    ASSERT_EQ(first.rfind("listening on ", 0), 0u) << first;
+    address_ = first.substr(13, first.find('\n') - 13);
+  }
+  void TearDown() override {
+    if (pid_ > 0) {
+      kill(pid_, SIGTERM);
+      int status = 0;
+      waitpid(pid_, &status, 0);
+    }
+    if (out_) fclose(out_);
+    fs::remove_all(dir_);
+  }
+  fs::path dir_;
+  pid_t pid_ = -1;
+  FILE* out_ = nullptr;
+  std::string address_;
+};
+
+TEST_F(CliStream, StreamsASimulatedRecordingAndPrintsTheResultLast) {
+  const std::string sim = (dir_ / "sim").string();
+  ASSERT_EQ(RunCli("sim --scenario thesis --seed 4 --duration 40 --out " + sim).exit_code, 0);
+  const CliRun run =
+      RunCli("stream " + sim + "/recording.csv --sensor-set cli-1 --server " + address_ +
+             " --speed max --create-sensor-set --json --calibration " + sim + "/calibration.json");
+  ASSERT_EQ(run.exit_code, 0) << run.out;
+  // Estimates and convergence events came before the result.
+  EXPECT_NE(run.out.find("\"event\":\"estimate\""), std::string::npos);
+  EXPECT_NE(run.out.find("\"event\":\"convergence\""), std::string::npos);
+  const auto result = nlohmann::json::parse(LastLine(run.out));
+  EXPECT_EQ(result.at("method"), "rls");
+  const auto truth =
+      nlohmann::json::parse(accelpos::cli_testing::ReadFileBytes(sim + "/truth.json"));
+  // rls with the true calibration on 40 s of the thesis: 0.5 % (rls_engine_test.cc says why).
+  constexpr double kTolerance = 0.005;
+  for (const char* key : {"distance_a1_a2_m", "distance_joint_a1_m", "distance_joint_a2_m"}) {
+    const double t = truth.at(key).get<double>();
+    EXPECT_NEAR(result.at(key).get<double>(), t, kTolerance * t) << key;
+  }
+}
+
+TEST_F(CliStream, UnknownSensorSetIsRefusedWithExitCodeFour) {
+  const std::string sim = (dir_ / "sim").string();
+  ASSERT_EQ(RunCli("sim --scenario thesis --seed 4 --duration 10 --out " + sim).exit_code, 0);
+  const CliRun run = RunCli("stream " + sim + "/recording.csv --sensor-set nobody --server " +
+                            address_ + " --speed max");
+  EXPECT_EQ(run.exit_code, 4) << run.out;
+  EXPECT_NE(run.out.find("nobody"), std::string::npos) << run.out;
+}
+
+TEST(CliStreamNoServer, UnreachableServerExitsWithThree) {
+  const auto dir =
+      fs::temp_directory_path() / ("accelpos_cli_stream_none_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  ASSERT_EQ(RunCli("sim --scenario thesis --seed 4 --duration 10 --out " + dir.string()).exit_code,
+            0);
+  // Port 1 on loopback: nothing listens there.
+  const CliRun run = RunCli("stream " + dir.string() +
+                            "/recording.csv --sensor-set x --server 127.0.0.1:1 --speed max");
+  EXPECT_EQ(run.exit_code, 3) << run.out;
+  fs::remove_all(dir);
+}
+
+}  // namespace

@@ -1,0 +1,299 @@
+// PositioningService.Stream against the real server on an ephemeral loopback port with a real
+// SQLite file, through the generated client: the happy path, every validation error, and the
+// resume-after-disconnect equivalence.
+#include "server/positioning_service.h"
+
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include <unistd.h>
+
+#include <grpcpp/grpcpp.h>
+
+#include "accelpos/v1/positioning.grpc.pb.h"
+#include "core/io/calibration_json.h"
+#include "core/io/result_json.h"
+#include "core/sim/simulator.h"
+#include "server/server.h"
+
+namespace accelpos::server {
+namespace {
+
+namespace v1 = accelpos::v1;
+
+std::string TempDbPath(const std::string& name) {
+  const auto dir = std::filesystem::temp_directory_path() /
+                   ("accelpos_positioning_test_" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  const auto path = dir / (name + ".sqlite");
+  std::filesystem::remove(path);
+  return path.string();
+}
+
+const sim::SimulationOutput& Thesis() {
+  static const sim::SimulationOutput* sim = [] {
+    sim::ScenarioOptions options;
+    options.name = "thesis";
+    options.seed = 2;
+    options.duration_s = 40.0;
+    auto out = sim::Simulate(options);
+    EXPECT_TRUE(out.ok()) << out.status().ToString();
+    return new sim::SimulationOutput(std::move(out).value());
+  }();
+  return *sim;
+}
+
+v1::GatewayMessage OpenMessage(const std::string& sensor_set, bool inline_calibration = true) {
+  v1::GatewayMessage m;
+  v1::SessionOpen* o = m.mutable_open();
+  o->set_sensor_set(sensor_set);
+  o->set_units(v1::UNITS_VOLTS);
+  o->set_nominal_rate_hz(1000.0);
+  o->set_create_sensor_set(true);
+  o->add_engines("rls");
+  if (inline_calibration) o->set_calibration_json(CalibrationToJson(Thesis().true_calibration));
+  return m;
+}
+
+v1::GatewayMessage BatchMessage(std::uint64_t seq, size_t begin, size_t n) {
+  const auto& samples = Thesis().recording.samples;
+  v1::GatewayMessage m;
+  v1::SampleBatch* b = m.mutable_batch();
+  b->set_seq(seq);
+  for (size_t i = begin; i < begin + n && i < samples.size(); ++i) {
+    const Sample& s = samples[i];
+    b->add_t_s(s.t_s);
+    b->add_gyro(s.gyro);
+    b->add_a1x(s.accel[0].x());
+    b->add_a1y(s.accel[0].y());
+    b->add_a2x(s.accel[1].x());
+    b->add_a2y(s.accel[1].y());
+  }
+  return m;
+}
+
+v1::GatewayMessage CloseMessage() {
+  v1::GatewayMessage m;
+  m.mutable_close();
+  return m;
+}
+
+class PositioningServiceTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    ServerConfig config;
+    config.listen_address = "127.0.0.1:0";
+    config.database_path =
+        TempDbPath(::testing::UnitTest::GetInstance()->current_test_info()->name());
+    auto server = AccelposServer::Start(config);
+    ASSERT_TRUE(server.ok()) << server.status().ToString();
+    server_ = std::move(server).value();
+    channel_ = grpc::CreateChannel(server_->listen_address(), grpc::InsecureChannelCredentials());
+    stub_ = v1::PositioningService::NewStub(channel_);
+  }
+  void TearDown() override {
+    if (server_) server_->Shutdown(std::chrono::milliseconds(200));
+  }
+
+  // One client stream: writes everything, half-closes, reads every message to the end.
+  struct Exchange {
+    std::vector<v1::ServerMessage> messages;
+    grpc::Status status;
+    const v1::SessionClosed* closed() const {
+      for (const auto& m : messages) {
+        if (m.has_closed()) return &m.closed();
+      }
+      return nullptr;
+    }
+    int Count(v1::ServerMessage::KindCase k) const {
+      int n = 0;
+      for (const auto& m : messages) n += m.kind_case() == k;
+      return n;
+    }
+  };
+  Exchange Run(const std::vector<v1::GatewayMessage>& in, const std::string& routed = "") {
+    grpc::ClientContext context;
+    if (!routed.empty()) context.AddMetadata("x-accelpos-sensor-set", routed);
+    auto stream = stub_->Stream(&context);
+    for (const auto& m : in) {
+      if (!stream->Write(m)) break;
+    }
+    stream->WritesDone();
+    Exchange ex;
+    v1::ServerMessage m;
+    while (stream->Read(&m)) ex.messages.push_back(m);
+    ex.status = stream->Finish();
+    return ex;
+  }
+
+  std::unique_ptr<AccelposServer> server_;
+  std::shared_ptr<grpc::Channel> channel_;
+  std::unique_ptr<v1::PositioningService::Stub> stub_;
+};
+
+std::vector<v1::GatewayMessage> WholeRecording(const std::string& sensor_set, size_t batch) {
+  std::vector<v1::GatewayMessage> in = {OpenMessage(sensor_set)};
+  const size_t n = Thesis().recording.samples.size();
+  std::uint64_t seq = 0;
+  for (size_t i = 0; i < n; i += batch) in.push_back(BatchMessage(++seq, i, batch));
+  in.push_back(CloseMessage());
+  return in;
+}
+
+// open → stream the thesis → estimates → close → final result returned and stored.
+TEST_F(PositioningServiceTest, HappyPathStoresTheFinalResult) {
+  const Exchange ex = Run(WholeRecording("bench-1", 50), "bench-1");
+  ASSERT_TRUE(ex.status.ok()) << ex.status.error_message();
+  ASSERT_TRUE(ex.messages.front().has_opened());
+  EXPECT_EQ(ex.Count(v1::ServerMessage::kRejected), 0);
+  EXPECT_GT(ex.Count(v1::ServerMessage::kEstimate), 10);
+  EXPECT_GT(ex.Count(v1::ServerMessage::kConvergence), 0);
+  const v1::SessionClosed* closed = ex.closed();
+  ASSERT_NE(closed, nullptr);
+  ASSERT_EQ(closed->results_size(), 1);
+  ASSERT_TRUE(closed->results(0).error().empty()) << closed->results(0).error();
+  auto result = ParsePositioningResultJson(closed->results(0).result_json());
+  ASSERT_TRUE(result.ok()) << result.status().ToString();
+  // rls with the true calibration: 0.5 % (rls_engine_test.cc says why) on 40 s of data.
+  constexpr double kTolerance = 0.005;
+  const double truth = Thesis().truth.at("distance_a1_a2_m").get<double>();
+  EXPECT_NEAR(result->distance_a1_a2_m, truth, kTolerance * truth);
+  auto stored = server_->store().ResultsForSession(closed->session_id());
+  ASSERT_TRUE(stored.ok());
+  ASSERT_EQ(stored->size(), 1u);
+  EXPECT_EQ((*stored)[0].result.method, "rls");
+  auto session = server_->store().GetSession(closed->session_id());
+  ASSERT_TRUE(session.ok());
+  EXPECT_EQ(session->state, storage::SessionState::kClosed);
+}
+
+TEST_F(PositioningServiceTest, FirstMessageMustOpenOrResume) {
+  const Exchange ex = Run({BatchMessage(1, 0, 10)});
+  EXPECT_EQ(ex.status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(ex.status.error_message().find("first message"), std::string::npos);
+}
+
+TEST_F(PositioningServiceTest, OpenErrorsNameTheField) {
+  v1::GatewayMessage unknown = OpenMessage("nobody");
+  unknown.mutable_open()->set_create_sensor_set(false);
+  EXPECT_EQ(Run({unknown}).status.error_code(), grpc::StatusCode::NOT_FOUND);
+
+  v1::GatewayMessage no_cal = OpenMessage("no-cal", /*inline_calibration=*/false);
+  const Exchange ex = Run({no_cal});
+  EXPECT_EQ(ex.status.error_code(), grpc::StatusCode::FAILED_PRECONDITION);
+  EXPECT_NE(ex.status.error_message().find("volts"), std::string::npos);
+
+  v1::GatewayMessage no_units = OpenMessage("units");
+  no_units.mutable_open()->set_units(v1::UNITS_UNSPECIFIED);
+  EXPECT_EQ(Run({no_units}).status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+
+  v1::GatewayMessage bad_engine = OpenMessage("engine");
+  bad_engine.mutable_open()->add_engines("kalman");
+  const Exchange e2 = Run({bad_engine});
+  EXPECT_EQ(e2.status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(e2.status.error_message().find("open.engines"), std::string::npos);
+
+  EXPECT_EQ(Run({OpenMessage("a")}, "b").status.error_code(),
+            grpc::StatusCode::INVALID_ARGUMENT);  // routing metadata mismatch
+}
+
+// Bad batches are rejected inside the stream with their seq; the session goes on, and what was
+// accepted before is kept.
+TEST_F(PositioningServiceTest, BadBatchesAreRejectedInTheStream) {
+  std::vector<v1::GatewayMessage> in = {OpenMessage("rejects"), BatchMessage(1, 0, 50)};
+  v1::GatewayMessage unequal = BatchMessage(2, 50, 50);
+  unequal.mutable_batch()->mutable_a2y()->RemoveLast();
+  in.push_back(unequal);
+  in.push_back(BatchMessage(3, 50, 50));  // gap: 2 was never applied
+  v1::GatewayMessage nan = BatchMessage(2, 50, 50);
+  nan.mutable_batch()->set_gyro(7, std::nan(""));
+  in.push_back(nan);
+  v1::GatewayMessage empty;
+  empty.mutable_batch()->set_seq(2);
+  in.push_back(empty);
+  in.push_back(BatchMessage(2, 50, 50));  // now fine
+  in.push_back(BatchMessage(2, 50, 50));  // duplicate: acknowledged, not applied twice
+  in.push_back(CloseMessage());
+  const Exchange ex = Run(in);
+  ASSERT_TRUE(ex.status.ok()) << ex.status.error_message();
+  std::vector<std::string> reasons;
+  for (const auto& m : ex.messages) {
+    if (m.has_rejected()) reasons.push_back(m.rejected().message());
+  }
+  ASSERT_EQ(reasons.size(), 4u);
+  EXPECT_NE(reasons[0].find("a2y"), std::string::npos) << reasons[0];
+  EXPECT_NE(reasons[1].find("gap"), std::string::npos) << reasons[1];
+  EXPECT_NE(reasons[2].find("sample 7"), std::string::npos) << reasons[2];
+  EXPECT_NE(reasons[3].find("empty"), std::string::npos) << reasons[3];
+  ASSERT_NE(ex.closed(), nullptr);
+  EXPECT_EQ(ex.closed()->applied_seq(), 2u);
+}
+
+TEST_F(PositioningServiceTest, SecondLiveWriterForASensorSetIsRefused) {
+  grpc::ClientContext first;
+  auto s1 = stub_->Stream(&first);
+  ASSERT_TRUE(s1->Write(OpenMessage("shared")));
+  v1::ServerMessage m;
+  ASSERT_TRUE(s1->Read(&m));
+  ASSERT_TRUE(m.has_opened());
+  const Exchange second = Run({OpenMessage("shared")});
+  EXPECT_EQ(second.status.error_code(), grpc::StatusCode::ALREADY_EXISTS);
+  s1->Write(CloseMessage());
+  s1->WritesDone();
+  while (s1->Read(&m)) {
+  }
+  EXPECT_TRUE(s1->Finish().ok());
+}
+
+// A gateway that loses its connection resumes and resends what was not yet durable: the
+// final result is bit-identical to an uninterrupted run (duplicates dropped by seq).
+TEST_F(PositioningServiceTest, ResumeAfterDisconnectGivesTheSameResult) {
+  const Exchange whole = Run(WholeRecording("uninterrupted", 50));
+  ASSERT_NE(whole.closed(), nullptr);
+
+  const size_t n = Thesis().recording.samples.size();
+  const size_t batches = (n + 49) / 50;
+  std::string session_id;
+  std::uint64_t sent = 0;
+  {
+    grpc::ClientContext context;
+    auto stream = stub_->Stream(&context);
+    ASSERT_TRUE(stream->Write(OpenMessage("interrupted")));
+    v1::ServerMessage m;
+    ASSERT_TRUE(stream->Read(&m));
+    session_id = m.opened().session_id();
+    for (; sent < batches / 3; ++sent)
+      ASSERT_TRUE(stream->Write(BatchMessage(sent + 1, sent * 50, 50)));
+    context.TryCancel();  // the connection drops
+    while (stream->Read(&m)) {
+    }
+    stream->Finish();
+  }
+  // Resume until it attaches (the server notices the drop asynchronously).
+  for (int attempt = 0; attempt < 50; ++attempt) {
+    v1::GatewayMessage resume;
+    resume.mutable_resume()->set_session_id(session_id);
+    std::vector<v1::GatewayMessage> in = {resume};
+    // durable_seq is 0 (no checkpoints yet): resend from the start; applied ones are dropped.
+    for (std::uint64_t b = 0; b < batches; ++b) in.push_back(BatchMessage(b + 1, b * 50, 50));
+    in.push_back(CloseMessage());
+    const Exchange ex = Run(in);
+    if (ex.status.error_code() == grpc::StatusCode::FAILED_PRECONDITION) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+      continue;
+    }
+    ASSERT_TRUE(ex.status.ok()) << ex.status.error_message();
+    ASSERT_NE(ex.closed(), nullptr);
+    ASSERT_EQ(ex.closed()->results_size(), whole.closed()->results_size());
+    EXPECT_EQ(ex.closed()->results(0).result_json(), whole.closed()->results(0).result_json());
+    return;
+  }
+  FAIL() << "the dropped stream never detached from its session";
+}
+
+}  // namespace
+}  // namespace accelpos::server
