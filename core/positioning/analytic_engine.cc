@@ -186,4 +186,58 @@ EngineEstimate AnalyticEngine::Estimate() {
   return e;
 }
 
+void AnalyticEngine::Save(ArchiveWriter* w) const {
+  w->Tag(0x414e4101);  // "ANA" v1
+  w->I64(window_write_);
+  w->I64(window_count_);
+  w->I64(dynamic_count_);
+  for (const TwoMomentSample& s : window_) {
+    w->F64(s.omega_rad_s);
+    w->Matrix(s.d_mps2);
+    w->Matrix(s.s_mps2);
+    w->F64(s.psi_rad);
+  }
+  w->Doubles(reservoir_);
+  w->I64(reservoir_write_);
+  w->I64(reservoir_count_);
+  w->I64(samples_);
+  const AnalyticEngineSummary& m = summary_;
+  for (long long v : {m.pairs_tried, m.pairs_accepted, m.skipped_small_omega,
+                      m.skipped_small_omega2_difference, m.skipped_small_u, m.skipped_solver}) {
+    w->I64(v);
+  }
+  w->Doubles(m.bandwidth, 4);
+}
+
+Status AnalyticEngine::Load(ArchiveReader* r) {
+  ACCELPOS_RETURN_IF_ERROR(r->Tag(0x414e4101, "analytic"));
+  std::int64_t v[3];
+  for (auto& x : v) ACCELPOS_RETURN_IF_ERROR(r->I64(&x, "analytic counters"));
+  window_write_ = static_cast<int>(v[0]);
+  window_count_ = static_cast<int>(v[1]);
+  dynamic_count_ = v[2];
+  for (TwoMomentSample& s : window_) {
+    ACCELPOS_RETURN_IF_ERROR(r->F64(&s.omega_rad_s, "analytic window"));
+    ACCELPOS_RETURN_IF_ERROR(r->Matrix(&s.d_mps2, "analytic window"));
+    ACCELPOS_RETURN_IF_ERROR(r->Matrix(&s.s_mps2, "analytic window"));
+    ACCELPOS_RETURN_IF_ERROR(r->F64(&s.psi_rad, "analytic window"));
+  }
+  ACCELPOS_RETURN_IF_ERROR(r->Doubles(reservoir_.data(), reservoir_.size(), "analytic reservoir"));
+  std::int64_t rw = 0, rc = 0, n = 0;
+  ACCELPOS_RETURN_IF_ERROR(r->I64(&rw, "analytic reservoir write"));
+  ACCELPOS_RETURN_IF_ERROR(r->I64(&rc, "analytic reservoir count"));
+  ACCELPOS_RETURN_IF_ERROR(r->I64(&n, "analytic samples"));
+  reservoir_write_ = static_cast<int>(rw);
+  reservoir_count_ = static_cast<int>(rc);
+  samples_ = n;
+  AnalyticEngineSummary& m = summary_;
+  for (long long* p : {&m.pairs_tried, &m.pairs_accepted, &m.skipped_small_omega,
+                       &m.skipped_small_omega2_difference, &m.skipped_small_u, &m.skipped_solver}) {
+    std::int64_t x = 0;
+    ACCELPOS_RETURN_IF_ERROR(r->I64(&x, "analytic summary"));
+    *p = x;
+  }
+  return r->Doubles(m.bandwidth, 4, "analytic bandwidth");
+}
+
 }  // namespace accelpos::positioning

@@ -25,6 +25,7 @@
 
 #include <vector>
 
+#include "core/common/archive.h"
 #include "core/common/status.h"
 #include "core/positioning/engine_sample.h"
 #include "core/positioning/two_moment.h"
@@ -76,6 +77,11 @@ class AnalyticEngine {
  private:
   AnalyticEngine() = default;
 
+ public:
+  void Save(ArchiveWriter* w) const;
+  Status Load(ArchiveReader* r);
+
+ private:
   AnalyticEngineOptions options_;
   TwoMomentOptions two_moment_;
   std::vector<TwoMomentSample> window_;  // ring of dynamic samples

@@ -167,4 +167,84 @@ ConvergenceState ConvergenceMonitor::Update(double t_s, const EngineEstimate& e)
   return state_;
 }
 
+void ConvergenceMonitor::Save(ArchiveWriter* w) const {
+  w->Tag(0x434f4e01);  // "CON" v1
+  w->I64(static_cast<std::int64_t>(state_));
+  w->F64(excitation_);
+  w->F64(motion_time_s_);
+  // Only the entries a later Update() can reach, oldest first: its backward scan stops at
+  // the first entry a stability window of motion older than the newest, and motion time only
+  // grows, so entries before that one are never read again (bounded checkpoint: ~10 s of
+  // estimates instead of the whole ring).
+  const int cap = static_cast<int>(history_.size());
+  int keep = history_count_;
+  if (history_count_ > 0) {
+    const double newest = history_[(history_write_ - 1 + cap) % cap].motion_time_s;
+    for (int i = 1; i < history_count_; ++i) {
+      const HistoryEntry& old = history_[(history_write_ - 1 - i + 2 * cap) % cap];
+      if (newest - old.motion_time_s >= options_.stability_window_s) {
+        keep = i + 1;
+        break;
+      }
+    }
+  }
+  w->I64(keep);
+  for (int i = 0; i < keep; ++i) {
+    const HistoryEntry& h = history_[(history_write_ - keep + i + cap) % cap];
+    w->F64(h.motion_time_s);
+    w->Doubles(h.d, 3);
+  }
+  // The NIS values in use, oldest first (engines without innovations leave the ring empty).
+  const int nis_cap = static_cast<int>(nis_.size());
+  w->I64(nis_count_);
+  for (int i = 0; i < nis_count_; ++i)
+    w->F64(nis_[(nis_write_ - nis_count_ + i + nis_cap) % nis_cap]);
+  w->F64(nis_sum_);
+  w->F64(nis_threshold_);
+  w->F64(last_nis_mean_);
+  w->I64(holdoff_);
+  w->I64(slips_);
+  w->Bool(diverged_pending_);
+  w->F64(converged_since_s_);
+}
+
+Status ConvergenceMonitor::Load(ArchiveReader* r) {
+  ACCELPOS_RETURN_IF_ERROR(r->Tag(0x434f4e01, "convergence"));
+  std::int64_t state = 0, hc = 0, nc = 0, holdoff = 0, slips = 0;
+  ACCELPOS_RETURN_IF_ERROR(r->I64(&state, "convergence state"));
+  if (state < 0 || state > static_cast<std::int64_t>(ConvergenceState::kDiverged)) {
+    return DataLoss("checkpoint: bad convergence state");
+  }
+  state_ = static_cast<ConvergenceState>(state);
+  ACCELPOS_RETURN_IF_ERROR(r->F64(&excitation_, "convergence excitation"));
+  ACCELPOS_RETURN_IF_ERROR(r->F64(&motion_time_s_, "convergence motion time"));
+  ACCELPOS_RETURN_IF_ERROR(r->I64(&hc, "convergence history count"));
+  const int cap = static_cast<int>(history_.size());
+  if (hc < 0 || hc > cap) return DataLoss("checkpoint: convergence history too long");
+  history_count_ = static_cast<int>(hc);
+  history_write_ = history_count_ % cap;
+  for (int i = 0; i < history_count_; ++i) {
+    HistoryEntry& h = history_[i];
+    ACCELPOS_RETURN_IF_ERROR(r->F64(&h.motion_time_s, "convergence history"));
+    ACCELPOS_RETURN_IF_ERROR(r->Doubles(h.d, 3, "convergence history"));
+  }
+  ACCELPOS_RETURN_IF_ERROR(r->I64(&nc, "convergence nis count"));
+  const int nis_cap = static_cast<int>(nis_.size());
+  if (nc < 0 || nc > nis_cap) return DataLoss("checkpoint: convergence NIS ring too long");
+  nis_count_ = static_cast<int>(nc);
+  nis_write_ = nis_count_ % nis_cap;
+  for (int i = 0; i < nis_count_; ++i) {
+    ACCELPOS_RETURN_IF_ERROR(r->F64(&nis_[i], "convergence nis"));
+  }
+  ACCELPOS_RETURN_IF_ERROR(r->F64(&nis_sum_, "convergence nis sum"));
+  ACCELPOS_RETURN_IF_ERROR(r->F64(&nis_threshold_, "convergence nis threshold"));
+  ACCELPOS_RETURN_IF_ERROR(r->F64(&last_nis_mean_, "convergence nis mean"));
+  ACCELPOS_RETURN_IF_ERROR(r->I64(&holdoff, "convergence holdoff"));
+  ACCELPOS_RETURN_IF_ERROR(r->I64(&slips, "convergence slips"));
+  holdoff_ = static_cast<int>(holdoff);
+  slips_ = static_cast<int>(slips);
+  ACCELPOS_RETURN_IF_ERROR(r->Bool(&diverged_pending_, "convergence pending"));
+  return r->F64(&converged_since_s_, "convergence since");
+}
+
 }  // namespace accelpos::positioning

@@ -23,6 +23,7 @@
 #include <string>
 #include <vector>
 
+#include "core/common/archive.h"
 #include "core/common/status.h"
 #include "core/positioning/engine_sample.h"
 
@@ -73,6 +74,8 @@ class ConvergenceMonitor {
   double converged_since_s() const { return converged_since_s_; }
   double nis_threshold() const { return nis_threshold_; }
   double last_nis_mean() const { return last_nis_mean_; }
+  void Save(ArchiveWriter* w) const;
+  Status Load(ArchiveReader* r);
 
  private:
   ConvergenceMonitor() = default;

@@ -159,4 +159,25 @@ EngineEstimate EkfAugmented::Estimate() const {
   return e;
 }
 
+void EkfAugmented::Save(ArchiveWriter* w) const {
+  w->Tag(0x454b4101);
+  w->Matrix(x_);
+  w->Matrix(p_);
+  w->Matrix(r_);
+  w->F64(last_t_s_);
+  w->I64(samples_);
+}
+
+Status EkfAugmented::Load(ArchiveReader* r) {
+  ACCELPOS_RETURN_IF_ERROR(r->Tag(0x454b4101, "EkfAugmented"));
+  ACCELPOS_RETURN_IF_ERROR(r->Matrix(&x_, "EkfAugmented x"));
+  ACCELPOS_RETURN_IF_ERROR(r->Matrix(&p_, "EkfAugmented P"));
+  ACCELPOS_RETURN_IF_ERROR(r->Matrix(&r_, "EkfAugmented R"));
+  ACCELPOS_RETURN_IF_ERROR(r->F64(&last_t_s_, "EkfAugmented t"));
+  std::int64_t n = 0;
+  ACCELPOS_RETURN_IF_ERROR(r->I64(&n, "EkfAugmented samples"));
+  samples_ = n;
+  return Status::Ok();
+}
+
 }  // namespace accelpos::positioning

@@ -54,6 +54,8 @@ class EkfAugmented {
   const Vec8& state() const { return x_; }
   const Mat8& covariance() const { return p_; }
   void ReopenDistances();
+  void Save(ArchiveWriter* w) const;
+  Status Load(ArchiveReader* r);
   void Reset();
 
   static Vec5 Measurement(const Vec8& x, double gravity_mps2);

@@ -135,4 +135,25 @@ EngineEstimate EkfSeed::Estimate() const {
   return e;
 }
 
+void EkfSeed::Save(ArchiveWriter* w) const {
+  w->Tag(0x454b4601);
+  w->Matrix(x_);
+  w->Matrix(p_);
+  w->Matrix(r_);
+  w->F64(last_t_s_);
+  w->I64(samples_);
+}
+
+Status EkfSeed::Load(ArchiveReader* r) {
+  ACCELPOS_RETURN_IF_ERROR(r->Tag(0x454b4601, "EkfSeed"));
+  ACCELPOS_RETURN_IF_ERROR(r->Matrix(&x_, "EkfSeed x"));
+  ACCELPOS_RETURN_IF_ERROR(r->Matrix(&p_, "EkfSeed P"));
+  ACCELPOS_RETURN_IF_ERROR(r->Matrix(&r_, "EkfSeed R"));
+  ACCELPOS_RETURN_IF_ERROR(r->F64(&last_t_s_, "EkfSeed t"));
+  std::int64_t n = 0;
+  ACCELPOS_RETURN_IF_ERROR(r->I64(&n, "EkfSeed samples"));
+  samples_ = n;
+  return Status::Ok();
+}
+
 }  // namespace accelpos::positioning

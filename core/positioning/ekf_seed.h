@@ -13,6 +13,7 @@
 // Update: Joseph form, covariance symmetrised after every step. Fixed-size Eigen only, no
 // allocation in Push().
 
+#include "core/common/archive.h"
 #include "core/common/eigen_types.h"
 #include "core/common/status.h"
 #include "core/positioning/engine_sample.h"
@@ -53,6 +54,8 @@ class EkfSeed {
   // initial_sigma_m² and the cross terms cleared; the mean is kept.
   void ReopenDistances();
   void Reset();
+  void Save(ArchiveWriter* w) const;
+  Status Load(ArchiveReader* r);
 
   // h(X) and its Jacobian (§3), exposed for the finite-difference test.
   static Vec5 Measurement(const Vec6& x);

@@ -146,6 +146,9 @@ void EngineRunner::Anchor() {
   anchored_ = true;
   monitor_->SetPhase(ConvergenceState::kAligning);
   for (const Sample& s : static_raw_) ProcessRaw(s);
+  // Never needed again: release it (bounded memory and a small checkpoint).
+  static_raw_.clear();
+  static_raw_.shrink_to_fit();
 }
 
 void EngineRunner::ProcessRaw(const Sample& raw) {
@@ -262,6 +265,8 @@ void EngineRunner::ProcessAligned(const EngineSample& s) {
       auto e = EkfAugmented::Create(o);
       if (e.ok()) ekf_aug_ = std::move(e).value();
     }
+    static_aligned_.clear();
+    static_aligned_.shrink_to_fit();
     engine_started_ = true;
     monitor_->SetPhase(ConvergenceState::kInsufficientExcitation);
     last_t_s_ = s.t_s;
@@ -358,6 +363,194 @@ Result<EngineRunResult> RunEngineOnRecording(const Recording& recording,
                            time_base.median_dt_s, kind, options));
   ACCELPOS_RETURN_IF_ERROR(runner->PushSamples(recording.samples.data(), recording.samples.size()));
   return runner->Finish();
+}
+
+namespace {
+constexpr std::uint32_t kRunnerTag = 0x52554e01;  // "RUN" v1
+
+void SaveEngineSample(ArchiveWriter* w, const EngineSample& s) {
+  for (double v : {s.t_s, s.omega_rad_s, s.alpha_rad_s2, s.omega_gyro_rad_s, s.psi_rad}) w->F64(v);
+  w->Matrix(s.f1_in_a1);
+  w->Matrix(s.f2_in_a1);
+  w->Bool(s.is_static);
+}
+Status LoadEngineSample(ArchiveReader* r, EngineSample* s) {
+  for (double* v :
+       {&s->t_s, &s->omega_rad_s, &s->alpha_rad_s2, &s->omega_gyro_rad_s, &s->psi_rad}) {
+    ACCELPOS_RETURN_IF_ERROR(r->F64(v, "engine sample"));
+  }
+  ACCELPOS_RETURN_IF_ERROR(r->Matrix(&s->f1_in_a1, "engine sample f1"));
+  ACCELPOS_RETURN_IF_ERROR(r->Matrix(&s->f2_in_a1, "engine sample f2"));
+  return r->Bool(&s->is_static, "engine sample static");
+}
+}  // namespace
+
+void EngineRunner::Save(ArchiveWriter* w) const {
+  w->Tag(kRunnerTag);
+  w->I64(static_cast<std::int64_t>(kind_));
+  w->Bool(anchored_);
+  w->I64(static_cast<std::int64_t>(static_raw_.size()));
+  for (const Sample& s : static_raw_) {
+    w->F64(s.t_s);
+    w->F64(s.gyro);
+    w->Matrix(s.accel[0]);
+    w->Matrix(s.accel[1]);
+  }
+  for (const Converted& c : delay_) {
+    w->F64(c.t_s);
+    w->F64(c.omega);
+    w->Matrix(c.f1);
+    w->Matrix(c.f2);
+  }
+  w->I64(raw_count_);
+  sg_->Save(w);
+  w->I64(static_cast<std::int64_t>(static_aligned_.size()));
+  for (const EngineSample& s : static_aligned_) SaveEngineSample(w, s);
+  for (double v : {psi_, prev_omega_, prev_t_, gyro_offset_, last_t_s_}) w->F64(v);
+  w->Bool(have_prev_);
+  w->Bool(engine_started_);
+  for (long long v : {aligned_count_, engine_samples_, estimates_}) w->I64(v);
+  w->Bool(last_estimate_.valid);
+  w->Matrix(last_estimate_.l_in_a1);
+  w->Matrix(last_estimate_.r_in_a1);
+  w->Matrix(last_estimate_.cov_rl);
+  w->I64(last_estimate_.samples);
+  SaveEngineSample(w, last_sample_);
+  w->Matrix(r_);
+  monitor_->Save(w);
+  w->Bool(analytic_.has_value());
+  if (analytic_) analytic_->Save(w);
+  w->Bool(ekf_.has_value());
+  if (ekf_) ekf_->Save(w);
+  w->Bool(ekf_aug_.has_value());
+  if (ekf_aug_) ekf_aug_->Save(w);
+  w->Bool(rls_.has_value());
+  if (rls_) rls_->Save(w);
+  for (const auto& f : rls_sg_) f.Save(w);
+  for (double v :
+       {omega_raw_var_, psi_raw_, prev_raw_omega_, prev_raw_t_, rls_prev_omega_, rls_prev_t_,
+        rls_cur_omega_, rls_cur_t_, rls_alpha_n_, rls_alpha_sum_, rls_alpha_sum_sq_}) {
+    w->F64(v);
+  }
+  w->Bool(have_prev_raw_);
+  w->I64(rls_outputs_);
+  w->F64(rls_cur_.omega_sq_rad2_s2);
+  w->F64(rls_cur_.alpha_rad_s2);
+  w->Matrix(rls_cur_.d_mps2);
+  w->Matrix(rls_cur_.s_minus_g_mps2);
+  w->Bool(rls_cur_.is_static);
+  w->Doubles(rls_latest_, 5);
+  w->Bool(rls_latest_ready_);
+}
+
+Status EngineRunner::Load(ArchiveReader* r) {
+  ACCELPOS_RETURN_IF_ERROR(r->Tag(kRunnerTag, "engine runner"));
+  std::int64_t kind = 0, n = 0;
+  ACCELPOS_RETURN_IF_ERROR(r->I64(&kind, "engine kind"));
+  if (kind != static_cast<std::int64_t>(kind_)) {
+    return DataLoss("checkpoint: the engine differs from the session's configuration");
+  }
+  ACCELPOS_RETURN_IF_ERROR(r->Bool(&anchored_, "anchored"));
+  ACCELPOS_RETURN_IF_ERROR(r->I64(&n, "static buffer size"));
+  if (n < 0 || static_cast<size_t>(n) > static_needed_) {
+    return DataLoss("checkpoint: static buffer larger than the configuration allows");
+  }
+  static_raw_.clear();
+  if (!anchored_) static_raw_.reserve(static_needed_);
+  for (std::int64_t i = 0; i < n; ++i) {
+    Sample s;
+    ACCELPOS_RETURN_IF_ERROR(r->F64(&s.t_s, "static buffer"));
+    ACCELPOS_RETURN_IF_ERROR(r->F64(&s.gyro, "static buffer"));
+    ACCELPOS_RETURN_IF_ERROR(r->Matrix(&s.accel[0], "static buffer"));
+    ACCELPOS_RETURN_IF_ERROR(r->Matrix(&s.accel[1], "static buffer"));
+    static_raw_.push_back(s);
+  }
+  for (Converted& c : delay_) {
+    ACCELPOS_RETURN_IF_ERROR(r->F64(&c.t_s, "delay line"));
+    ACCELPOS_RETURN_IF_ERROR(r->F64(&c.omega, "delay line"));
+    ACCELPOS_RETURN_IF_ERROR(r->Matrix(&c.f1, "delay line"));
+    ACCELPOS_RETURN_IF_ERROR(r->Matrix(&c.f2, "delay line"));
+  }
+  std::int64_t raw_count = 0;
+  ACCELPOS_RETURN_IF_ERROR(r->I64(&raw_count, "raw count"));
+  raw_count_ = raw_count;
+  ACCELPOS_RETURN_IF_ERROR(sg_->Load(r));
+  ACCELPOS_RETURN_IF_ERROR(r->I64(&n, "aligned static size"));
+  if (n < 0 || static_cast<size_t>(n) > static_needed_) {
+    return DataLoss("checkpoint: aligned static buffer too large");
+  }
+  static_aligned_.clear();
+  if (!engine_started_ || n > 0) static_aligned_.reserve(static_needed_);
+  for (std::int64_t i = 0; i < n; ++i) {
+    EngineSample s;
+    ACCELPOS_RETURN_IF_ERROR(LoadEngineSample(r, &s));
+    static_aligned_.push_back(s);
+  }
+  for (double* v : {&psi_, &prev_omega_, &prev_t_, &gyro_offset_, &last_t_s_}) {
+    ACCELPOS_RETURN_IF_ERROR(r->F64(v, "runner state"));
+  }
+  ACCELPOS_RETURN_IF_ERROR(r->Bool(&have_prev_, "runner have_prev"));
+  ACCELPOS_RETURN_IF_ERROR(r->Bool(&engine_started_, "runner engine_started"));
+  for (long long* v : {&aligned_count_, &engine_samples_, &estimates_}) {
+    std::int64_t x = 0;
+    ACCELPOS_RETURN_IF_ERROR(r->I64(&x, "runner counters"));
+    *v = x;
+  }
+  ACCELPOS_RETURN_IF_ERROR(r->Bool(&last_estimate_.valid, "last estimate"));
+  ACCELPOS_RETURN_IF_ERROR(r->Matrix(&last_estimate_.l_in_a1, "last estimate"));
+  ACCELPOS_RETURN_IF_ERROR(r->Matrix(&last_estimate_.r_in_a1, "last estimate"));
+  ACCELPOS_RETURN_IF_ERROR(r->Matrix(&last_estimate_.cov_rl, "last estimate"));
+  std::int64_t est_samples = 0;
+  ACCELPOS_RETURN_IF_ERROR(r->I64(&est_samples, "last estimate"));
+  last_estimate_.samples = est_samples;
+  ACCELPOS_RETURN_IF_ERROR(LoadEngineSample(r, &last_sample_));
+  ACCELPOS_RETURN_IF_ERROR(r->Matrix(&r_, "runner R"));
+  ACCELPOS_RETURN_IF_ERROR(monitor_->Load(r));
+  bool has = false;
+  ACCELPOS_RETURN_IF_ERROR(r->Bool(&has, "analytic present"));
+  if (has != analytic_.has_value()) return DataLoss("checkpoint: analytic engine mismatch");
+  if (analytic_) ACCELPOS_RETURN_IF_ERROR(analytic_->Load(r));
+  ACCELPOS_RETURN_IF_ERROR(r->Bool(&has, "ekf present"));
+  if (has) {
+    EkfSeedOptions o = options_.ekf;
+    o.r = r_;
+    o.gravity_mps2 = gravity_mps2_;
+    ACCELPOS_ASSIGN_OR_RETURN(EkfSeed e, EkfSeed::Create(o));
+    ACCELPOS_RETURN_IF_ERROR(e.Load(r));
+    ekf_ = std::move(e);
+  }
+  ACCELPOS_RETURN_IF_ERROR(r->Bool(&has, "ekf-aug present"));
+  if (has) {
+    EkfAugmentedOptions o = options_.ekf_aug;
+    o.r = r_;
+    o.gravity_mps2 = gravity_mps2_;
+    ACCELPOS_ASSIGN_OR_RETURN(EkfAugmented e, EkfAugmented::Create(o));
+    ACCELPOS_RETURN_IF_ERROR(e.Load(r));
+    ekf_aug_ = std::move(e);
+  }
+  ACCELPOS_RETURN_IF_ERROR(r->Bool(&has, "rls present"));
+  if (has) {
+    ACCELPOS_ASSIGN_OR_RETURN(RlsEngine e, RlsEngine::Create(options_.rls));
+    ACCELPOS_RETURN_IF_ERROR(e.Load(r));
+    rls_ = std::move(e);
+  }
+  for (auto& f : rls_sg_) ACCELPOS_RETURN_IF_ERROR(f.Load(r));
+  for (double* v :
+       {&omega_raw_var_, &psi_raw_, &prev_raw_omega_, &prev_raw_t_, &rls_prev_omega_, &rls_prev_t_,
+        &rls_cur_omega_, &rls_cur_t_, &rls_alpha_n_, &rls_alpha_sum_, &rls_alpha_sum_sq_}) {
+    ACCELPOS_RETURN_IF_ERROR(r->F64(v, "rls front end"));
+  }
+  ACCELPOS_RETURN_IF_ERROR(r->Bool(&have_prev_raw_, "rls front end"));
+  std::int64_t outputs = 0;
+  ACCELPOS_RETURN_IF_ERROR(r->I64(&outputs, "rls outputs"));
+  rls_outputs_ = outputs;
+  ACCELPOS_RETURN_IF_ERROR(r->F64(&rls_cur_.omega_sq_rad2_s2, "rls sample"));
+  ACCELPOS_RETURN_IF_ERROR(r->F64(&rls_cur_.alpha_rad_s2, "rls sample"));
+  ACCELPOS_RETURN_IF_ERROR(r->Matrix(&rls_cur_.d_mps2, "rls sample"));
+  ACCELPOS_RETURN_IF_ERROR(r->Matrix(&rls_cur_.s_minus_g_mps2, "rls sample"));
+  ACCELPOS_RETURN_IF_ERROR(r->Bool(&rls_cur_.is_static, "rls sample"));
+  ACCELPOS_RETURN_IF_ERROR(r->Doubles(rls_latest_, 5, "rls latest"));
+  return r->Bool(&rls_latest_ready_, "rls latest ready");
 }
 
 }  // namespace accelpos::positioning

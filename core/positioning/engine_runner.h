@@ -90,6 +90,11 @@ class EngineRunner {
   // The last time-aligned sample the engine consumed (omega, alpha, t of the estimate).
   const EngineSample& last_sample() const { return last_sample_; }
   EngineKind kind() const { return kind_; }
+  // Checkpoint: the whole streaming state. Load() needs a runner created with the same
+  // calibration, units, channels, dt and options; continuing after Load() gives bit-identical
+  // estimates to never having stopped.
+  void Save(ArchiveWriter* w) const;
+  Status Load(ArchiveReader* r);
 
  private:
   EngineRunner() = default;

@@ -80,6 +80,40 @@ void RlsEngine::Push(const RlsSample& s) {
   }
 }
 
+void RlsEngine::Save(ArchiveWriter* w) const {
+  w->Tag(0x524c5301);  // "RLS" v1
+  w->F64(options_.alpha_noise_variance);
+  w->F64(d_);
+  w->I64(n_);
+  w->I64(pushed_);
+  for (const Equation* eq : {&l_eq_, &r_eq_}) {
+    w->Matrix(eq->ktb);
+    w->F64(eq->btb);
+    w->Doubles(eq->ring.data(), eq->ring.size());
+    w->Doubles(eq->acov.data(), eq->acov.size());
+    w->Matrix(eq->x);
+  }
+}
+
+Status RlsEngine::Load(ArchiveReader* r) {
+  ACCELPOS_RETURN_IF_ERROR(r->Tag(0x524c5301, "rls"));
+  ACCELPOS_RETURN_IF_ERROR(r->F64(&options_.alpha_noise_variance, "rls alpha variance"));
+  ACCELPOS_RETURN_IF_ERROR(r->F64(&d_, "rls normal scalar"));
+  std::int64_t n = 0, pushed = 0;
+  ACCELPOS_RETURN_IF_ERROR(r->I64(&n, "rls n"));
+  ACCELPOS_RETURN_IF_ERROR(r->I64(&pushed, "rls pushed"));
+  n_ = n;
+  pushed_ = pushed;
+  for (Equation* eq : {&l_eq_, &r_eq_}) {
+    ACCELPOS_RETURN_IF_ERROR(r->Matrix(&eq->ktb, "rls ktb"));
+    ACCELPOS_RETURN_IF_ERROR(r->F64(&eq->btb, "rls btb"));
+    ACCELPOS_RETURN_IF_ERROR(r->Doubles(eq->ring.data(), eq->ring.size(), "rls ring"));
+    ACCELPOS_RETURN_IF_ERROR(r->Doubles(eq->acov.data(), eq->acov.size(), "rls acov"));
+    ACCELPOS_RETURN_IF_ERROR(r->Matrix(&eq->x, "rls x"));
+  }
+  return Status::Ok();
+}
+
 EngineEstimate RlsEngine::Estimate() const {
   EngineEstimate e;
   e.samples = n_;

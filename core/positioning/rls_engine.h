@@ -25,6 +25,7 @@
 
 #include <array>
 
+#include "core/common/archive.h"
 #include "core/common/eigen_types.h"
 #include "core/common/status.h"
 #include "core/positioning/engine_sample.h"
@@ -55,6 +56,8 @@ class RlsEngine {
   void Push(const RlsSample& s);
   EngineEstimate Estimate() const;
   long long samples_used() const { return n_; }
+  void Save(ArchiveWriter* w) const;
+  Status Load(ArchiveReader* r);
 
  private:
   RlsEngine() = default;

@@ -1,6 +1,7 @@
 #include "core/session/session_pipeline.h"
 
 #include <cmath>
+#include <cstring>
 
 #include <fmt/format.h>
 
@@ -132,6 +133,62 @@ Status SessionPipeline::Push(const Sample* samples, size_t n, SessionSink* sink)
       }
     }
   }
+  return Status::Ok();
+}
+
+namespace {
+constexpr char kCheckpointMagic[4] = {'A', 'P', 'C', 'K'};
+constexpr std::uint32_t kCheckpointVersion = 1;
+}  // namespace
+
+std::string SessionPipeline::Checkpoint() const {
+  ArchiveWriter w;
+  std::uint32_t magic = 0;
+  std::memcpy(&magic, kCheckpointMagic, 4);
+  w.U32(magic);
+  w.U32(kCheckpointVersion);
+  w.I64(samples_);
+  w.F64(last_t_s_);
+  w.I64(static_cast<std::int64_t>(runners_.size()));
+  for (size_t e = 0; e < runners_.size(); ++e) {
+    w.I64(static_cast<std::int64_t>(states_[e]));
+    w.I64(estimates_seen_[e]);
+    runners_[e]->Save(&w);
+  }
+  return w.Release();
+}
+
+Status SessionPipeline::Restore(const std::string& blob) {
+  ArchiveReader r(blob);
+  std::uint32_t magic = 0, version = 0, expected = 0;
+  std::memcpy(&expected, kCheckpointMagic, 4);
+  ACCELPOS_RETURN_IF_ERROR(r.U32(&magic, "magic"));
+  if (magic != expected) return DataLoss("checkpoint: not an accelpos session checkpoint");
+  ACCELPOS_RETURN_IF_ERROR(r.U32(&version, "version"));
+  if (version != kCheckpointVersion) {
+    return DataLoss(fmt::format("checkpoint: format version {} (this build reads {})", version,
+                                kCheckpointVersion));
+  }
+  std::int64_t samples = 0, engines = 0;
+  ACCELPOS_RETURN_IF_ERROR(r.I64(&samples, "samples"));
+  ACCELPOS_RETURN_IF_ERROR(r.F64(&last_t_s_, "last t"));
+  ACCELPOS_RETURN_IF_ERROR(r.I64(&engines, "engines"));
+  if (engines != static_cast<std::int64_t>(runners_.size())) {
+    return DataLoss("checkpoint: the engine list differs from the session's configuration");
+  }
+  samples_ = samples;
+  for (size_t e = 0; e < runners_.size(); ++e) {
+    std::int64_t state = 0, seen = 0;
+    ACCELPOS_RETURN_IF_ERROR(r.I64(&state, "engine state"));
+    ACCELPOS_RETURN_IF_ERROR(r.I64(&seen, "estimates seen"));
+    if (state < 0 || state > static_cast<std::int64_t>(ConvergenceState::kDiverged)) {
+      return DataLoss("checkpoint: bad engine state");
+    }
+    states_[e] = static_cast<ConvergenceState>(state);
+    estimates_seen_[e] = seen;
+    ACCELPOS_RETURN_IF_ERROR(runners_[e]->Load(&r));
+  }
+  if (!r.AtEnd()) return DataLoss("checkpoint: trailing bytes");
   return Status::Ok();
 }
 

@@ -81,6 +81,13 @@ class SessionPipeline {
   // Every engine's current result (the session goes on; call at close for the final one).
   std::vector<EngineOutcome> Results();
 
+  // The full state in a versioned binary form (core/common/archive.h), for checkpoints.
+  // Restore() needs a pipeline created with the same calibration, units, channels, rate and
+  // options; continuing after it gives bit-identical events to never having stopped. A blob
+  // that does not fit is refused (DataLoss) and leaves the pipeline unusable.
+  std::string Checkpoint() const;
+  Status Restore(const std::string& blob);
+
   long long samples() const { return samples_; }
   double last_t_s() const { return last_t_s_; }
   const SessionOptions& options() const { return options_; }

@@ -370,6 +370,35 @@ void StreamingSavitzkyGolay::Reset() {
   count_ = 0;
 }
 
+void StreamingSavitzkyGolay::Save(ArchiveWriter* w) const {
+  w->Tag(0x53470001);  // "SG" v1
+  w->I64(write_);
+  w->I64(count_);
+  w->Doubles(ring_.data(), static_cast<size_t>(window_));
+}
+
+Status StreamingSavitzkyGolay::Load(ArchiveReader* r) {
+  ACCELPOS_RETURN_IF_ERROR(r->Tag(0x53470001, "savitzky-golay"));
+  std::int64_t write = 0, count = 0;
+  ACCELPOS_RETURN_IF_ERROR(r->I64(&write, "savitzky-golay write"));
+  ACCELPOS_RETURN_IF_ERROR(r->I64(&count, "savitzky-golay count"));
+  if (write < 0 || write >= window_ || count < 0) {
+    return DataLoss("checkpoint: savitzky-golay positions out of range");
+  }
+  ACCELPOS_RETURN_IF_ERROR(r->Doubles(ring_.data(), static_cast<size_t>(window_), "sg ring"));
+  // Invariants of Push(): ring_ holds each value twice (j and j + W) and reversed_ mirrors it
+  // (the value at ring_ slot j sits at reversed_ slot W − 1 − j, twice), write_reversed_ =
+  // W − 1 − write_.
+  for (int j = 0; j < window_; ++j) {
+    ring_[j + window_] = ring_[j];
+    reversed_[window_ - 1 - j] = reversed_[2 * window_ - 1 - j] = ring_[j];
+  }
+  write_ = static_cast<int>(write);
+  write_reversed_ = window_ - 1 - write_;
+  count_ = count;
+  return Status::Ok();
+}
+
 bool StreamingSavitzkyGolay::Push(double x, SavitzkyGolayEstimate* estimate) {
   ring_[write_] = ring_[write_ + window_] = x;
   reversed_[write_reversed_] = reversed_[write_reversed_ + window_] = x;

@@ -11,6 +11,8 @@
 #include <string>
 #include <vector>
 
+#include "core/common/archive.h"
+
 #include <Eigen/Core>
 
 #include "core/common/status.h"
@@ -100,6 +102,10 @@ class StreamingSavitzkyGolay {
   // Returns false while the window is filling (estimate untouched).
   bool Push(double x, SavitzkyGolayEstimate* estimate);
   void Reset();
+  // Checkpoint (session pipeline): the window's samples and positions; Load() needs a filter
+  // created with the same options.
+  void Save(ArchiveWriter* w) const;
+  Status Load(ArchiveReader* r);
 
   int latency_samples() const { return half_width_; }
   int window_length() const { return window_; }

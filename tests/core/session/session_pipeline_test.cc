@@ -136,3 +136,84 @@ TEST(SessionPipeline, OfflineRunGivesEveryEngine) {
 
 }  // namespace
 }  // namespace accelpos::session
+
+namespace accelpos::session {
+namespace {
+
+// Checkpoint at several points, restore into a fresh pipeline, continue: every later event and
+// the final result are bit-identical to the uninterrupted run (positioning issue). Covers every
+// engine kind, before the alignment, during it and in motion.
+TEST(SessionPipeline, RestoredCheckpointContinuesBitIdentically) {
+  const auto sim = SimulateThesis(30.0);
+  const auto& samples = sim.recording.samples;
+  SessionOptions options;
+  options.engines = {EngineKind::kRls, EngineKind::kEkfAugmented, EngineKind::kEkf,
+                     EngineKind::kAnalytic};
+  options.estimate_every_samples = 250;
+  auto make = [&] {
+    auto p = SessionPipeline::Create(sim.true_calibration, sim.recording.header.units,
+                                     sim.recording.header.channels, 1000.0, options);
+    EXPECT_TRUE(p.ok()) << p.status().ToString();
+    return std::move(p).value();
+  };
+  Recorder whole;
+  auto reference = make();
+  ASSERT_TRUE(reference->Push(samples.data(), samples.size(), &whole).ok());
+  const auto final_reference = reference->Results();
+  for (size_t cut : {size_t{500}, size_t{2800}, samples.size() / 2}) {
+    SCOPED_TRACE(cut);
+    Recorder before, after;
+    auto first = make();
+    ASSERT_TRUE(first->Push(samples.data(), cut, &before).ok());
+    const std::string blob = first->Checkpoint();
+    auto second = make();
+    ASSERT_TRUE(second->Restore(blob).ok());
+    ASSERT_TRUE(second->Push(samples.data() + cut, samples.size() - cut, &after).ok());
+    ASSERT_EQ(before.estimates.size() + after.estimates.size(), whole.estimates.size());
+    for (size_t i = 0; i < after.estimates.size(); ++i) {
+      const auto& a = after.estimates[i];
+      const auto& w = whole.estimates[before.estimates.size() + i];
+      ASSERT_EQ(a.engine, w.engine);
+      ASSERT_EQ(a.sample_count, w.sample_count);
+      ASSERT_EQ(a.estimate.l_in_a1, w.estimate.l_in_a1);
+      ASSERT_EQ(a.estimate.r_in_a1, w.estimate.r_in_a1);
+      ASSERT_EQ(a.estimate.cov_rl, w.estimate.cov_rl);
+    }
+    const auto final_restored = second->Results();
+    ASSERT_EQ(final_restored.size(), final_reference.size());
+    for (size_t e = 0; e < final_reference.size(); ++e) {
+      EXPECT_EQ(final_restored[e].run.result, final_reference[e].run.result)
+          << positioning::EngineKindName(final_reference[e].engine);
+    }
+    if (cut == samples.size() / 2) {
+      std::printf("checkpoint of 4 engines in motion: %zu bytes\n", blob.size());
+    }
+  }
+}
+
+TEST(SessionPipeline, RestoreRefusesForeignOrTruncatedBlobs) {
+  const auto sim = SimulateThesis(10.0);
+  auto p = MakePipeline(sim);
+  ASSERT_TRUE(p->Push(sim.recording.samples.data(), 5000, nullptr).ok());
+  const std::string blob = p->Checkpoint();
+  // The issue's target for a typical checkpoint (rls + ekf-aug, in motion): <= 64 KB.
+  constexpr size_t kTypicalCheckpointBytes = 64 * 1024;
+  EXPECT_LE(blob.size(), kTypicalCheckpointBytes);
+  std::printf("checkpoint of rls + ekf-aug after 5 s: %zu bytes\n", blob.size());
+  auto q = MakePipeline(sim);
+  EXPECT_EQ(q->Restore("not a checkpoint").code(), StatusCode::kDataLoss);
+  auto t = MakePipeline(sim);
+  const Status st = t->Restore(blob.substr(0, blob.size() / 2));
+  EXPECT_EQ(st.code(), StatusCode::kDataLoss);
+  EXPECT_NE(st.message().find("truncated"), std::string::npos) << st.message();
+  // A pipeline with other engines cannot take it.
+  SessionOptions other;
+  other.engines = {EngineKind::kRls};
+  auto o = SessionPipeline::Create(sim.true_calibration, sim.recording.header.units,
+                                   sim.recording.header.channels, 1000.0, other);
+  ASSERT_TRUE(o.ok());
+  EXPECT_EQ((*o)->Restore(blob).code(), StatusCode::kDataLoss);
+}
+
+}  // namespace
+}  // namespace accelpos::session
