@@ -50,3 +50,13 @@ foreach(_t accelpos_test_server accelpos_test_client)
     endif()
   endif()
 endforeach()
+
+# The Python gateway example (scripts/gateway.py) against the real server: the proto is usable
+# outside C++. The script exits 77 (SKIPPED) without Debian's python3-grpcio/python3-protobuf
+# or /usr/bin/grpc_python_plugin (scripts/setup --profile test installs them).
+if(ACCELPOS_BUILD_SERVICE AND TARGET accelpos-server)
+  add_test(NAME python_gateway
+    COMMAND bash "${CMAKE_CURRENT_SOURCE_DIR}/server/python_gateway_test.sh"
+            $<TARGET_FILE:accelpos> $<TARGET_FILE:accelpos-server> "${PROJECT_SOURCE_DIR}")
+  set_tests_properties(python_gateway PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600)
+endif()
