@@ -30,6 +30,13 @@ int main(int argc, char** argv) {
   app.add_option("--drain-deadline", config.drain_deadline_s,
                  "seconds to let calls finish on SIGTERM")
       ->capture_default_str();
+  app.add_option("--checkpoint-every", config.checkpoint_every_s,
+                 "seconds of a session's data between durable checkpoints")
+      ->capture_default_str();
+  app.add_option("--max-sessions", config.max_sessions, "sessions held at once")
+      ->capture_default_str();
+  app.add_option("--max-batch-samples", config.max_batch_samples, "samples per batch at most")
+      ->capture_default_str();
   std::string backup_path;
   app.add_option("--backup", backup_path,
                  "copy the database online to FILE (sqlite3_backup) and exit");

@@ -3,7 +3,12 @@
 #include <atomic>
 #include <chrono>
 #include <deque>
+#include <functional>
+#include <future>
+#include <limits>
 #include <random>
+
+#include <nlohmann/json.hpp>
 
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
@@ -19,13 +24,19 @@ namespace v1 = accelpos::v1;
 using positioning::ConvergenceStateName;
 using positioning::EngineKindName;
 
-// A session's state; owned by the registry, used by at most one stream at a time.
+// A session's state; owned by the registry, used by at most one stream at a time. `mu`
+// guards the pipeline and applied_seq (a stream's batches, and checkpoints taken from other
+// threads at shutdown); durable_seq is raised by the storage writer thread.
 struct LiveSession {
   std::string id;
   std::string sensor_set;
+  nlohmann::json config;  // everything needed to rebuild the pipeline (stored with the session)
+  std::mutex mu;
   std::unique_ptr<session::SessionPipeline> pipeline;
   std::uint64_t applied_seq = 0;
-  std::uint64_t durable_seq = 0;
+  std::uint64_t checkpointed_seq = 0;  // newest seq handed to the store
+  double last_checkpoint_t_s = -std::numeric_limits<double>::infinity();
+  std::atomic<std::uint64_t> durable_seq{0};
   std::vector<v1::CalibrationVersionRef> versions;
   std::atomic<bool> attached{false};
   bool closed = false;
@@ -86,6 +97,67 @@ Status SamplesFromBatch(const v1::SampleBatch& b, size_t max_samples, std::vecto
     if (b.encoder_rad_size() > 0) s.encoder_rad = b.encoder_rad(k);
   }
   return Status::Ok();
+}
+
+// The pipeline a session configuration describes (Open() writes the configuration; a restart
+// reads it back from the store).
+Result<std::unique_ptr<session::SessionPipeline>> PipelineFromConfig(const nlohmann::json& c) {
+  try {
+    ACCELPOS_ASSIGN_OR_RETURN(Calibration calibration, CalibrationFromJson(c.at("calibration")));
+    RawUnits units = RawUnits::kSi;
+    const std::string u = c.at("units").get<std::string>();
+    if (u == "volts") {
+      units = RawUnits::kVolts;
+    } else if (u == "counts") {
+      units = RawUnits::kCounts;
+    } else if (u != "si") {
+      return InvalidArgument("session config: bad units '" + u + "'");
+    }
+    session::SessionOptions options;
+    options.engines.clear();
+    for (const auto& name : c.at("engines")) {
+      ACCELPOS_ASSIGN_OR_RETURN(auto kind, positioning::ParseEngineKind(name.get<std::string>()));
+      options.engines.push_back(kind);
+    }
+    options.estimate_every_samples = c.at("estimate_every_samples").get<int>();
+    ChannelSet channels;
+    channels.gyro = true;
+    channels.accel[0] = channels.accel[1] = true;
+    return session::SessionPipeline::Create(calibration, units, channels,
+                                            c.at("nominal_rate_hz").get<double>(), options);
+  } catch (const nlohmann::json::exception& e) {
+    return DataLoss(std::string("session config: ") + e.what());
+  }
+}
+
+// Hands the session's state to the store (asynchronously); durable_seq follows the commit.
+// Caller holds s->mu.
+void CheckpointLocked(storage::Store* store, const std::shared_ptr<LiveSession>& s,
+                      std::function<void(const Status&)> done = nullptr) {
+  if (s->applied_seq == 0 || s->applied_seq <= s->checkpointed_seq) {
+    if (done) done(Status::Ok());
+    return;
+  }
+  storage::Checkpoint c;
+  c.session_id = s->id;
+  c.seq = static_cast<std::int64_t>(s->applied_seq);
+  c.state = s->pipeline->Checkpoint();
+  s->checkpointed_seq = s->applied_seq;
+  s->last_checkpoint_t_s = s->pipeline->last_t_s();
+  const std::uint64_t seq = s->applied_seq;
+  std::weak_ptr<LiveSession> weak = s;
+  store->WriteCheckpointAsync(std::move(c), [weak, seq, done](const Status& st) {
+    if (st.ok()) {
+      if (auto live = weak.lock()) {
+        std::uint64_t cur = live->durable_seq.load();
+        while (cur < seq && !live->durable_seq.compare_exchange_weak(cur, seq)) {
+        }
+      }
+    } else {
+      spdlog::error("checkpoint at seq {} failed: {}", seq, st.message());
+    }
+    if (done) done(st);
+  });
 }
 
 class StreamReactor final : public grpc::ServerBidiReactor<v1::GatewayMessage, v1::ServerMessage>,
@@ -250,25 +322,29 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::GatewayMessage, v
                             o.sensor_set(), o.units() == v1::UNITS_VOLTS ? "volts" : "counts")};
       }
     }
-    session::SessionOptions options;
-    if (o.engines_size() > 0) {
-      options.engines.clear();
-      for (const auto& name : o.engines()) {
-        auto kind = positioning::ParseEngineKind(name);
-        if (!kind.ok()) {
-          return {grpc::StatusCode::INVALID_ARGUMENT, "open.engines: " + kind.status().message()};
-        }
-        options.engines.push_back(*kind);
+    nlohmann::json engines = nlohmann::json::array();
+    for (const auto& name : o.engines()) {
+      auto kind = positioning::ParseEngineKind(name);
+      if (!kind.ok()) {
+        return {grpc::StatusCode::INVALID_ARGUMENT, "open.engines: " + kind.status().message()};
+      }
+      engines.push_back(name);
+    }
+    if (engines.empty()) {
+      for (auto kind : session::SessionOptions{}.engines) {
+        engines.push_back(positioning::EngineKindName(kind));
       }
     }
-    if (o.estimate_every_samples() > 0) {
-      options.estimate_every_samples = static_cast<int>(o.estimate_every_samples());
-    }
-    ChannelSet channels;
-    channels.gyro = true;
-    channels.accel[0] = channels.accel[1] = true;
-    auto pipeline = session::SessionPipeline::Create(calibration, *units, channels,
-                                                     o.nominal_rate_hz(), options);
+    const nlohmann::json config = {
+        {"units", RawUnitsName(*units)},
+        {"nominal_rate_hz", o.nominal_rate_hz()},
+        {"engines", engines},
+        {"estimate_every_samples", o.estimate_every_samples() > 0
+                                       ? static_cast<int>(o.estimate_every_samples())
+                                       : session::SessionOptions{}.estimate_every_samples},
+        {"inline_calibration", !o.calibration_json().empty()},
+        {"calibration", nlohmann::json::parse(CalibrationToJson(calibration))}};
+    auto pipeline = PipelineFromConfig(config);
     if (!pipeline.ok()) {
       return {static_cast<grpc::StatusCode>(pipeline.status().code()),
               "open: " + pipeline.status().message()};
@@ -278,13 +354,11 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::GatewayMessage, v
     s->sensor_set = o.sensor_set();
     s->pipeline = std::move(pipeline).value();
     s->versions = versions;
+    s->config = config;
     storage::SessionRecord record;
     record.id = s->id;
     record.sensor_set = s->sensor_set;
-    record.config = {{"units", RawUnitsName(*units)},
-                     {"nominal_rate_hz", o.nominal_rate_hz()},
-                     {"estimate_every_samples", options.estimate_every_samples},
-                     {"inline_calibration", !o.calibration_json().empty()}};
+    record.config = config;
     for (const auto& v : versions)
       record.calibration_versions.push_back({v.component(), v.version()});
     if (Status st = service_->Register(s); !st.ok()) return ToGrpcStatus(st);
@@ -301,10 +375,12 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::GatewayMessage, v
   grpc::Status Resume(const v1::SessionResume& r) {
     auto s = service_->FindSession(r.session_id());
     if (!s) {
-      return {grpc::StatusCode::NOT_FOUND,
-              fmt::format("resume: no live session '{}' (closed, expired, or lost in a server "
-                          "restart: open a new one)",
-                          r.session_id())};
+      auto restored = service_->RestoreSession(r.session_id());
+      if (!restored.ok()) {
+        return {static_cast<grpc::StatusCode>(restored.status().code()),
+                "resume: " + restored.status().message()};
+      }
+      s = std::move(restored).value();
     }
     bool expected = false;
     if (!s->attached.compare_exchange_strong(expected, true)) {
@@ -322,8 +398,11 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::GatewayMessage, v
     o->set_session_id(session_->id);
     for (const auto& v : session_->versions) *o->add_calibration_versions() = v;
     o->set_resumed(resumed);
-    o->set_applied_seq(session_->applied_seq);
-    o->set_durable_seq(session_->durable_seq);
+    {
+      std::lock_guard<std::mutex> lock(session_->mu);
+      o->set_applied_seq(session_->applied_seq);
+    }
+    o->set_durable_seq(session_->durable_seq.load());
     Enqueue(std::move(m), false);
   }
 
@@ -339,11 +418,12 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::GatewayMessage, v
   void SendAck() {
     v1::ServerMessage m;
     m.mutable_ack()->set_applied_seq(session_->applied_seq);
-    m.mutable_ack()->set_durable_seq(session_->durable_seq);
+    m.mutable_ack()->set_durable_seq(session_->durable_seq.load());
     Enqueue(std::move(m), false);
   }
 
   void Batch(const v1::SampleBatch& b) {
+    std::lock_guard<std::mutex> lock(session_->mu);
     if (b.seq() <= session_->applied_seq) {  // a resent batch: exactly once
       SendAck();
       return;
@@ -363,10 +443,15 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::GatewayMessage, v
       return;
     }
     session_->applied_seq = b.seq();
+    if (session_->pipeline->last_t_s() - session_->last_checkpoint_t_s >=
+        service_->limits().checkpoint_every_s) {
+      CheckpointLocked(service_->store(), session_);
+    }
     SendAck();
   }
 
   void Close() {
+    std::lock_guard<std::mutex> lock(session_->mu);
     v1::ServerMessage m;
     v1::SessionClosed* c = m.mutable_closed();
     c->set_session_id(session_->id);
@@ -409,7 +494,13 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::GatewayMessage, v
       std::lock_guard<std::mutex> lock(mu_);
       s = std::move(session_);
     }
-    if (s) s->attached = false;
+    if (!s) return;
+    {
+      // A dropped stream: make what was applied durable so that a restart loses nothing.
+      std::lock_guard<std::mutex> lock(s->mu);
+      if (!s->closed) CheckpointLocked(service_->store(), s);
+    }
+    s->attached = false;
   }
 
   void Enqueue(v1::ServerMessage m, bool coalescable) {
@@ -495,6 +586,63 @@ Status PositioningServiceImpl::Register(const std::shared_ptr<LiveSession>& s) {
   s->attached = true;
   sessions_[s->id] = s;
   return Status::Ok();
+}
+
+void PositioningServiceImpl::CheckpointAll() {
+  std::vector<std::shared_ptr<LiveSession>> all;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    for (const auto& [id, s] : sessions_) all.push_back(s);
+  }
+  std::vector<std::future<Status>> pending;
+  for (const auto& s : all) {
+    auto promise = std::make_shared<std::promise<Status>>();
+    pending.push_back(promise->get_future());
+    std::lock_guard<std::mutex> lock(s->mu);
+    if (s->closed) {
+      promise->set_value(Status::Ok());
+      continue;
+    }
+    CheckpointLocked(store_, s, [promise](const Status& st) { promise->set_value(st); });
+  }
+  for (auto& f : pending) {
+    if (Status st = f.get(); !st.ok()) spdlog::error("shutdown checkpoint: {}", st.message());
+  }
+}
+
+Result<std::shared_ptr<LiveSession>> PositioningServiceImpl::RestoreSession(const std::string& id) {
+  auto record = store_->GetSession(id);
+  if (!record.ok()) {
+    return NotFound(fmt::format("no session '{}' (open a new one)", id));
+  }
+  if (record->state != storage::SessionState::kOpen) {
+    return FailedPrecondition(
+        fmt::format("session '{}' is {}", id, storage::SessionStateName(record->state)));
+  }
+  auto s = std::make_shared<LiveSession>();
+  s->id = id;
+  s->sensor_set = record->sensor_set;
+  s->config = record->config;
+  for (const auto& v : record->calibration_versions) {
+    v1::CalibrationVersionRef ref;
+    ref.set_component(v.component);
+    ref.set_version(v.version);
+    s->versions.push_back(ref);
+  }
+  ACCELPOS_ASSIGN_OR_RETURN(s->pipeline, PipelineFromConfig(record->config));
+  auto checkpoint = store_->GetCheckpoint(id);
+  if (checkpoint.ok()) {
+    ACCELPOS_RETURN_IF_ERROR(s->pipeline->Restore(checkpoint->state));
+    s->applied_seq = s->checkpointed_seq = static_cast<std::uint64_t>(checkpoint->seq);
+    s->durable_seq = s->applied_seq;
+    s->last_checkpoint_t_s = s->pipeline->last_t_s();
+  } else if (checkpoint.status().code() != StatusCode::kNotFound) {
+    return checkpoint.status();
+  }
+  ACCELPOS_RETURN_IF_ERROR(Register(s));
+  s->attached = false;  // the resuming stream attaches itself
+  spdlog::info("session {} restored at seq {}", id, s->applied_seq);
+  return s;
 }
 
 void PositioningServiceImpl::Forget(const std::string& id) {

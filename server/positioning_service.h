@@ -22,6 +22,7 @@ struct LiveSession;
 struct PositioningLimits {
   size_t max_batch_samples = 10000;
   size_t max_sessions = 1000;
+  double checkpoint_every_s = 5.0;  // seconds of session data between checkpoints
 };
 
 class PositioningServiceImpl final : public accelpos::v1::PositioningService::CallbackService {
@@ -38,6 +39,11 @@ class PositioningServiceImpl final : public accelpos::v1::PositioningService::Ca
   Status Register(const std::shared_ptr<LiveSession>& s);
   void Forget(const std::string& id);
   storage::Store* store() { return store_; }
+  // Writes a checkpoint of every live session and waits for the commits (shutdown).
+  void CheckpointAll();
+  // A session of the store (state open) rebuilt from its configuration and last checkpoint,
+  // after a server restart. NotFound when the store has no such open session.
+  Result<std::shared_ptr<LiveSession>> RestoreSession(const std::string& id);
   const PositioningLimits& limits() const { return limits_; }
 
  private:

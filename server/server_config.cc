@@ -33,6 +33,9 @@ Status ServerConfig::Validate() const {
                               " without TLS and tokens; pass --insecure to do it anyway");
   }
   if (!(drain_deadline_s > 0.0)) return InvalidArgument("--drain-deadline must be positive");
+  if (!(checkpoint_every_s > 0.0)) return InvalidArgument("--checkpoint-every must be positive");
+  if (max_sessions < 1) return InvalidArgument("--max-sessions must be >= 1");
+  if (max_batch_samples < 1) return InvalidArgument("--max-batch-samples must be >= 1");
   return Status::Ok();
 }
 

@@ -11,6 +11,11 @@ struct ServerConfig {
   std::string database_path = "var/accelpos.sqlite";
   bool insecure = false;  // allow a non-loopback listener without TLS and tokens
   double drain_deadline_s = 10.0;
+  // service.md: a checkpoint every this many seconds of a session's data (and at a dropped
+  // stream and at shutdown); durable_seq advances when one commits.
+  double checkpoint_every_s = 5.0;
+  int max_sessions = 1000;
+  int max_batch_samples = 10000;
 
   // Fills unset values from ACCELPOS_LISTEN / ACCELPOS_DB (flags win over the environment).
   void ApplyEnvironment(bool listen_from_flag, bool db_from_flag);

@@ -8,6 +8,7 @@
 #include <chrono>
 #include <filesystem>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include <unistd.h>
@@ -293,6 +294,109 @@ TEST_F(PositioningServiceTest, ResumeAfterDisconnectGivesTheSameResult) {
     return;
   }
   FAIL() << "the dropped stream never detached from its session";
+}
+
+}  // namespace
+}  // namespace accelpos::server
+
+namespace accelpos::server {
+namespace {
+
+// Checkpoints advance durable_seq; after a server restart the gateway resumes from the
+// durable batch and the final result is bit-identical to an uninterrupted run.
+TEST(PositioningServiceRestart, ResumeAfterRestartGivesTheSameResult) {
+  const size_t n = Thesis().recording.samples.size();
+  const size_t batches = (n + 49) / 50;
+  auto start = [](const std::string& db) {
+    ServerConfig config;
+    config.listen_address = "127.0.0.1:0";
+    config.database_path = db;
+    config.checkpoint_every_s = 1.0;
+    auto server = AccelposServer::Start(config);
+    EXPECT_TRUE(server.ok()) << server.status().ToString();
+    return std::move(server).value();
+  };
+  auto run_all = [&](v1::PositioningService::Stub* stub, std::vector<v1::GatewayMessage> in) {
+    grpc::ClientContext context;
+    auto stream = stub->Stream(&context);
+    for (const auto& m : in) stream->Write(m);
+    stream->WritesDone();
+    std::vector<v1::ServerMessage> out;
+    v1::ServerMessage m;
+    while (stream->Read(&m)) out.push_back(m);
+    EXPECT_TRUE(stream->Finish().ok());
+    return out;
+  };
+  // The reference: one uninterrupted session.
+  std::string reference;
+  {
+    auto server = start(TempDbPath("restart_reference"));
+    auto stub = v1::PositioningService::NewStub(
+        grpc::CreateChannel(server->listen_address(), grpc::InsecureChannelCredentials()));
+    for (const auto& m : run_all(stub.get(), WholeRecording("ref", 50))) {
+      if (m.has_closed()) reference = m.closed().results(0).result_json();
+    }
+    server->Shutdown(std::chrono::milliseconds(200));
+  }
+  ASSERT_FALSE(reference.empty());
+
+  const std::string db = TempDbPath("restart");
+  std::string session_id;
+  std::uint64_t durable = 0;
+  {
+    auto server = start(db);
+    auto stub = v1::PositioningService::NewStub(
+        grpc::CreateChannel(server->listen_address(), grpc::InsecureChannelCredentials()));
+    grpc::ClientContext context;
+    auto stream = stub->Stream(&context);
+    ASSERT_TRUE(stream->Write(OpenMessage("restarted")));
+    v1::ServerMessage m;
+    ASSERT_TRUE(stream->Read(&m));
+    session_id = m.opened().session_id();
+    // Two thirds of the recording; durable_seq must advance (a checkpoint per second of data).
+    for (std::uint64_t b = 0; b < 2 * batches / 3; ++b) {
+      ASSERT_TRUE(stream->Write(BatchMessage(b + 1, b * 50, 50)));
+      ASSERT_TRUE(stream->Read(&m));  // one ack per batch (estimates may come in between)
+      while (!m.has_ack() && stream->Read(&m)) {
+      }
+      durable = m.ack().durable_seq();
+    }
+    // Commits take an fsync each (synchronous=FULL): a duplicate batch is acknowledged again
+    // with the current durable_seq, so poll with one until a checkpoint has committed.
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+    while (durable == 0 && std::chrono::steady_clock::now() < deadline) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+      ASSERT_TRUE(stream->Write(BatchMessage(1, 0, 50)));
+      while (stream->Read(&m) && !m.has_ack()) {
+      }
+      durable = m.ack().durable_seq();
+    }
+    EXPECT_GT(durable, 0u);
+    EXPECT_LE(durable, 2 * batches / 3);
+    server->Shutdown(std::chrono::milliseconds(200));  // checkpoints every session, then stops
+    stream->Finish();
+  }
+  auto server = start(db);  // a new process would do the same: state from SQLite only
+  auto stub = v1::PositioningService::NewStub(
+      grpc::CreateChannel(server->listen_address(), grpc::InsecureChannelCredentials()));
+  v1::GatewayMessage resume;
+  resume.mutable_resume()->set_session_id(session_id);
+  std::vector<v1::GatewayMessage> in = {resume};
+  // Resend from the start: the server drops what its checkpoint already covers.
+  for (std::uint64_t b = 0; b < batches; ++b) in.push_back(BatchMessage(b + 1, b * 50, 50));
+  in.push_back(CloseMessage());
+  const auto out = run_all(stub.get(), in);
+  ASSERT_FALSE(out.empty());
+  ASSERT_TRUE(out.front().has_opened());
+  EXPECT_TRUE(out.front().opened().resumed());
+  // The shutdown checkpoint covers everything that was applied.
+  EXPECT_EQ(out.front().opened().applied_seq(), 2 * batches / 3);
+  std::string result;
+  for (const auto& m : out) {
+    if (m.has_closed()) result = m.closed().results(0).result_json();
+  }
+  EXPECT_EQ(result, reference);
+  server->Shutdown(std::chrono::milliseconds(200));
 }
 
 }  // namespace
