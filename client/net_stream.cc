@@ -6,11 +6,13 @@
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
+#include <deque>
 #include <fstream>
 #include <mutex>
 #include <sstream>
 #include <string>
 #include <thread>
+#include <vector>
 
 #include <fmt/format.h>
 #include <grpcpp/grpcpp.h>
@@ -36,6 +38,7 @@ struct StreamOptions {
   int estimate_every = 500;
   bool create_sensor_set = false;
   bool json = false;
+  double retry_for_s = 60.0;  // give up after this long without a working connection
 };
 
 v1::Units ToProtoUnits(RawUnits u) {
@@ -57,12 +60,14 @@ struct StreamState {
   v1::SessionClosed closed;
   bool have_closed = false;
   int rejected = 0;
+  int opened = 0;  // SessionOpened messages seen (one per successful connection)
 };
 
 void PrintMessage(const v1::ServerMessage& m, bool json, StreamState* state) {
   if (m.has_opened()) {
     std::lock_guard<std::mutex> lock(state->mu);
     state->session_id = m.opened().session_id();
+    ++state->opened;
     if (json) {
       std::printf("%s\n",
                   nlohmann::json{{"event", "opened"}, {"session_id", m.opened().session_id()}}
@@ -181,12 +186,12 @@ int RunStream(const StreamOptions& options) {
   grpc::ChannelArguments args;
   args.SetInt(GRPC_ARG_KEEPALIVE_TIME_MS, 20000);
   args.SetInt(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 10000);
+  // Reconnect promptly after a server restart (gRPC's own backoff would start at 1 s).
+  args.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, 100);
+  args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, 2000);
   auto channel =
       grpc::CreateCustomChannel(options.server, grpc::InsecureChannelCredentials(), args);
   auto stub = v1::PositioningService::NewStub(channel);
-  grpc::ClientContext context;
-  context.AddMetadata("x-accelpos-sensor-set", options.sensor_set);
-  auto stream = stub->Stream(&context);
 
   v1::GatewayMessage open;
   v1::SessionOpen* o = open.mutable_open();
@@ -197,27 +202,30 @@ int RunStream(const StreamOptions& options) {
   o->set_estimate_every_samples(static_cast<std::uint32_t>(options.estimate_every));
   o->set_calibration_json(calibration_text);
   o->set_create_sensor_set(options.create_sensor_set);
-  if (!stream->Write(open)) return ExitForStatus(stream->Finish(), options.server);
 
   StreamState state;
-  std::thread reader_thread([&] {
-    v1::ServerMessage m;
-    while (stream->Read(&m)) PrintMessage(m, options.json, &state);
-  });
+  // Batches sent but not yet covered by durable_seq (service.md: a gateway may discard a batch
+  // only then), oldest first; resent after a reconnection. Guarded by state.mu.
+  std::deque<v1::GatewayMessage> retained;
+  std::uint64_t durable = 0;
 
   const auto wall0 = std::chrono::steady_clock::now();
   const double t0 = first.t_s;
   std::uint64_t seq = 0;
-  v1::GatewayMessage msg;
   bool more = true;
   Sample pending[2] = {first, second};
   int pending_n = 2;
   int exit_code = kExitOk;
-  while (more) {
-    v1::SampleBatch* b = msg.mutable_batch();
+  bool close_sent = false;
+  // Reconnection: exponential backoff from 100 ms to 2 s, for at most --retry-for seconds of
+  // consecutive failures.
+  auto backoff = std::chrono::milliseconds(100);
+  auto failing_since = std::chrono::steady_clock::time_point::max();
+
+  // Reads the next batch of the recording into *msg (false at the end).
+  auto next_batch = [&](v1::GatewayMessage* msg) -> bool {
+    v1::SampleBatch* b = msg->mutable_batch();
     b->Clear();
-    b->set_seq(++seq);
-    double last_t = t0;
     auto add = [&](const Sample& s) {
       b->add_t_s(s.t_s);
       b->add_gyro(s.gyro);
@@ -225,11 +233,10 @@ int RunStream(const StreamOptions& options) {
       b->add_a1y(s.accel[0].y());
       b->add_a2x(s.accel[1].x());
       b->add_a2y(s.accel[1].y());
-      last_t = s.t_s;
     };
     for (int i = 0; i < pending_n; ++i) add(pending[i]);
     pending_n = 0;
-    while (b->t_s_size() < options.batch_samples) {
+    while (more && b->t_s_size() < options.batch_samples) {
       Sample s;
       auto next = reader->Next(&s);
       if (!next.ok()) {
@@ -244,26 +251,122 @@ int RunStream(const StreamOptions& options) {
       }
       add(s);
     }
-    if (b->t_s_size() == 0) break;
-    if (speed > 0.0) {  // a gateway sends a batch once its newest sample exists
-      std::this_thread::sleep_until(wall0 +
-                                    std::chrono::duration_cast<std::chrono::steady_clock::duration>(
-                                        std::chrono::duration<double>((last_t - t0) / speed)));
+    if (b->t_s_size() == 0) return false;
+    b->set_seq(++seq);
+    return true;
+  };
+
+  for (;;) {
+    int opened_before = 0;
+    {
+      std::lock_guard<std::mutex> lock(state.mu);
+      opened_before = state.opened;
     }
-    if (!stream->Write(msg)) break;  // the server ended the stream: Finish() says why
+    grpc::ClientContext context;
+    context.AddMetadata("x-accelpos-sensor-set", options.sensor_set);
+    auto stream = stub->Stream(&context);
+    std::string session_id;
+    {
+      std::lock_guard<std::mutex> lock(state.mu);
+      session_id = state.session_id;
+    }
+    v1::GatewayMessage first_message = open;
+    if (!session_id.empty()) {
+      first_message.Clear();
+      first_message.mutable_resume()->set_session_id(session_id);
+      first_message.mutable_resume()->set_last_acked_seq(durable);
+    }
+    bool broken = !stream->Write(first_message);
+    std::thread reader_thread([&] {
+      v1::ServerMessage m;
+      while (stream->Read(&m)) {
+        if (m.has_ack() || m.has_opened()) {
+          const std::uint64_t d = m.has_ack() ? m.ack().durable_seq() : m.opened().durable_seq();
+          std::lock_guard<std::mutex> lock(state.mu);
+          durable = std::max(durable, d);
+          while (!retained.empty() && retained.front().batch().seq() <= durable) {
+            retained.pop_front();
+          }
+          if (m.has_ack()) continue;
+        }
+        PrintMessage(m, options.json, &state);
+      }
+    });
+    if (!broken) {  // resend what the server may not have made durable, in order
+      std::vector<v1::GatewayMessage> resend;
+      {
+        std::lock_guard<std::mutex> lock(state.mu);
+        resend.assign(retained.begin(), retained.end());
+      }
+      for (const auto& m : resend) {
+        if (!stream->Write(m)) {
+          broken = true;
+          break;
+        }
+      }
+    }
+    v1::GatewayMessage msg;
+    while (!broken && !close_sent) {
+      if (!next_batch(&msg)) {
+        v1::GatewayMessage close;
+        close.mutable_close();
+        broken = !stream->Write(close);
+        if (!broken) {
+          close_sent = true;
+          stream->WritesDone();
+        }
+        break;
+      }
+      const v1::SampleBatch& b = msg.batch();
+      if (speed > 0.0) {  // a gateway sends a batch once its newest sample exists
+        const double last_t = b.t_s(b.t_s_size() - 1);
+        std::this_thread::sleep_until(
+            wall0 + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                        std::chrono::duration<double>((last_t - t0) / speed)));
+      }
+      {
+        std::lock_guard<std::mutex> lock(state.mu);
+        retained.push_back(msg);
+      }
+      broken = !stream->Write(msg);
+    }
+    // A failed Write means the stream has ended (the server finished it or the connection
+    // broke), so the reader stops by itself; after a close it waits for the final result.
+    reader_thread.join();
+    const grpc::Status st = stream->Finish();
+    {
+      std::lock_guard<std::mutex> lock(state.mu);
+      if (state.have_closed) break;
+    }
+    const bool transient = st.error_code() == grpc::StatusCode::UNAVAILABLE ||
+                           st.error_code() == grpc::StatusCode::CANCELLED ||
+                           st.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED ||
+                           st.error_code() == grpc::StatusCode::OK;
+    std::string sid;
+    bool connected = false;
+    {
+      std::lock_guard<std::mutex> lock(state.mu);
+      sid = state.session_id;
+      connected = state.opened > opened_before;
+    }
+    // A server never reached, or a refusal (bad sensor set, bad calibration, ...): no retry.
+    if (!transient || sid.empty()) return ExitForStatus(st, options.server);
+    if (connected) {
+      failing_since = std::chrono::steady_clock::time_point::max();
+      backoff = std::chrono::milliseconds(100);
+    }
+    const auto now = std::chrono::steady_clock::now();
+    if (failing_since == std::chrono::steady_clock::time_point::max()) failing_since = now;
+    if (now - failing_since > std::chrono::duration<double>(options.retry_for_s)) {
+      return ExitForStatus(st, options.server);
+    }
+    std::fprintf(stderr, "accelpos stream: connection lost (%s); resuming in %lld ms\n",
+                 st.error_message().c_str(), static_cast<long long>(backoff.count()));
+    std::this_thread::sleep_for(backoff);
+    backoff = std::min(backoff * 2, std::chrono::milliseconds(2000));
+    close_sent = false;  // a close the server never answered is sent again after the resume
   }
-  v1::GatewayMessage close;
-  close.mutable_close();
-  stream->Write(close);
-  stream->WritesDone();
-  reader_thread.join();
-  const grpc::Status st = stream->Finish();
-  if (!st.ok()) return ExitForStatus(st, options.server);
   std::lock_guard<std::mutex> lock(state.mu);
-  if (!state.have_closed) {
-    std::fprintf(stderr, "accelpos stream: the server did not send the final result\n");
-    return kExitFailed;
-  }
   // Final results, the product's preferred engine (the first one listed) last.
   std::string chosen;
   for (const auto& r : state.closed.results()) {
@@ -309,6 +412,9 @@ ACCELPOS_REGISTER_COMMAND(stream, [](CLI::App& app) -> std::function<int()> {
       ->capture_default_str();
   cmd->add_flag("--create-sensor-set", options->create_sensor_set,
                 "create the sensor set when the server does not know it (development)");
+  cmd->add_option("--retry-for", options->retry_for_s,
+                  "seconds to keep reconnecting (then resuming the session) after a failure")
+      ->capture_default_str();
   cmd->add_flag("--json", options->json, "one JSON object per line; the last line the result");
   return [options] { return RunStream(*options); };
 });

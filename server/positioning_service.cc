@@ -174,6 +174,12 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::GatewayMessage, v
       FinishWhenDrained(grpc::Status::OK);
       return;
     }
+    if (service_->shutting_down() && session_) {
+      Detach();  // checkpoints the session
+      FinishWhenDrained({grpc::StatusCode::UNAVAILABLE,
+                         "the server is shutting down: resume the session after it restarts"});
+      return;
+    }
     const grpc::Status st = Handle(in_);
     if (!st.ok()) {
       Detach();

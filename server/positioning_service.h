@@ -7,6 +7,7 @@
 //
 // Sessions outlive their stream (a gateway that loses its connection resumes with
 // `resume {session_id}`); the registry enforces one live writer per sensor set.
+#include <atomic>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -41,6 +42,10 @@ class PositioningServiceImpl final : public accelpos::v1::PositioningService::Ca
   storage::Store* store() { return store_; }
   // Writes a checkpoint of every live session and waits for the commits (shutdown).
   void CheckpointAll();
+  // From now on every stream ends at its next message with UNAVAILABLE ("resume"), after a
+  // checkpoint of its session, so gateways move on at once instead of holding the drain.
+  void BeginShutdown() { shutting_down_ = true; }
+  bool shutting_down() const { return shutting_down_; }
   // A session of the store (state open) rebuilt from its configuration and last checkpoint,
   // after a server restart. NotFound when the store has no such open session.
   Result<std::shared_ptr<LiveSession>> RestoreSession(const std::string& id);
@@ -49,6 +54,7 @@ class PositioningServiceImpl final : public accelpos::v1::PositioningService::Ca
  private:
   storage::Store* store_;
   PositioningLimits limits_;
+  std::atomic<bool> shutting_down_{false};
   std::mutex mu_;
   std::map<std::string, std::shared_ptr<LiveSession>> sessions_;  // by session id
 };

@@ -4,11 +4,13 @@
 #include <gtest/gtest.h>
 
 #include <array>
+#include <chrono>
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <string>
+#include <thread>
 
 #include <sys/wait.h>
 #include <unistd.h>
@@ -36,6 +38,9 @@ class CliStream : public ::testing::Test {
             ::testing::UnitTest::GetInstance()->current_test_info()->name());
     fs::remove_all(dir_);
     fs::create_directories(dir_);
+    StartServer("127.0.0.1:0");
+  }
+  void StartServer(const std::string& listen) {
     int out_pipe[2];
     ASSERT_EQ(pipe(out_pipe), 0);
     const std::string server = ServerPath();
@@ -45,7 +50,8 @@ class CliStream : public ::testing::Test {
     if (pid_ == 0) {
       dup2(out_pipe[1], STDOUT_FILENO);
       close(out_pipe[0]);
-      execl(server.c_str(), server.c_str(), "--listen", "127.0.0.1:0", "--db", db.c_str(), nullptr);
+      execl(server.c_str(), server.c_str(), "--listen", listen.c_str(), "--db", db.c_str(),
+            "--checkpoint-every", "1", nullptr);
       _exit(127);
     }
     close(out_pipe[1]);
@@ -56,13 +62,18 @@ class CliStream : public ::testing::Test {
     ASSERT_EQ(first.rfind("listening on ", 0), 0u) << first;
     address_ = first.substr(13, first.find('\n') - 13);
   }
-  void TearDown() override {
+  void StopServer() {
     if (pid_ > 0) {
       kill(pid_, SIGTERM);
       int status = 0;
       waitpid(pid_, &status, 0);
+      pid_ = -1;
     }
     if (out_) fclose(out_);
+    out_ = nullptr;
+  }
+  void TearDown() override {
+    StopServer();
     fs::remove_all(dir_);
   }
   fs::path dir_;
@@ -100,6 +111,40 @@ TEST_F(CliStream, UnknownSensorSetIsRefusedWithExitCodeFour) {
                             address_ + " --speed max");
   EXPECT_EQ(run.exit_code, 4) << run.out;
   EXPECT_NE(run.out.find("nobody"), std::string::npos) << run.out;
+}
+
+// The gateway's promise (CLI issue): after a server restart in mid-stream it reconnects with
+// backoff, resumes the session from its last durable checkpoint, resends what was not
+// durable, and the final result is identical to an uninterrupted run.
+TEST_F(CliStream, ResumesAfterAServerRestartWithTheSameResult) {
+  const std::string sim = (dir_ / "sim").string();
+  ASSERT_EQ(RunCli("sim --scenario thesis --seed 4 --duration 30 --out " + sim).exit_code, 0);
+  const std::string common = " --speed 10 --create-sensor-set --json --calibration " + sim +
+                             "/calibration.json --server " + address_;
+  const CliRun whole = RunCli("stream " + sim + "/recording.csv --sensor-set whole" + common);
+  ASSERT_EQ(whole.exit_code, 0) << whole.out;
+
+  const std::string log = (dir_ / "restarted.txt").string();
+  const std::string cmd = accelpos::cli_testing::CliPath() + " stream " + sim +
+                          "/recording.csv --sensor-set restarted" + common + " > " + log + " 2>&1";
+  const pid_t cli = fork();
+  ASSERT_GE(cli, 0);
+  if (cli == 0) {
+    execl("/bin/sh", "sh", "-c", cmd.c_str(), nullptr);
+    _exit(127);
+  }
+  // 30 s of data at 10x: 3 s of streaming; restart the server about a third of the way in.
+  std::this_thread::sleep_for(std::chrono::milliseconds(1000));
+  const std::string address = address_;
+  StopServer();  // SIGTERM: drains, checkpoints every session
+  StartServer(address);
+  int status = 0;
+  waitpid(cli, &status, 0);
+  const std::string out = accelpos::cli_testing::ReadFileBytes(log);
+  ASSERT_TRUE(WIFEXITED(status)) << out;
+  ASSERT_EQ(WEXITSTATUS(status), 0) << out;
+  EXPECT_NE(out.find("resuming"), std::string::npos) << out;  // it did lose the connection
+  EXPECT_EQ(LastLine(out), LastLine(whole.out));
 }
 
 TEST(CliStreamNoServer, UnreachableServerExitsWithThree) {
