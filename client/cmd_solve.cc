@@ -15,6 +15,7 @@
 #include "core/io/result_json.h"
 #include "core/positioning/batch_ls.h"
 #include "core/positioning/engine_runner.h"
+#include "core/positioning/refined_solve.h"
 
 namespace accelpos::cli {
 namespace {
@@ -25,6 +26,7 @@ struct SolveOptions {
   std::string method = "batch-ls";
   std::string truth;  // a simulator truth.json: print relative errors against it
   bool json = false;
+  bool no_refine = false;  // batch-ls: use the stored calibration as it is
 };
 
 int RunSolve(const SolveOptions& options) {
@@ -41,10 +43,32 @@ int RunSolve(const SolveOptions& options) {
   // One engine -> its result and a one-line summary.
   auto run = [&](const std::string& method, PositioningResult* r, std::string* message) {
     if (method == "batch-ls") {
-      auto solved = positioning::SolveBatchLs(*recording, calibration);
+      // Default: refine the calibration from the recording's own holds first
+      // (positioning-math.md §10, §11); the report goes out before the result.
+      positioning::RefinedSolveOptions ro;
+      ro.refine = !options.no_refine;
+      auto solved = positioning::SolveBatchLsRefined(*recording, calibration, ro);
       if (!solved.ok()) return solved.status();
-      *r = solved->result;
-      *message = solved->summary.message;
+      if (ro.refine) {
+        if (solved->refinement) {
+          const auto& ref = solved->refinement->refinement;
+          if (options.json) {
+            std::printf("%s\n", ref.ReportJson().dump().c_str());
+          } else {
+            std::printf("%s", ref.ReportText().c_str());
+          }
+        } else {
+          const std::string why = solved->refinement_status.message();
+          if (options.json) {
+            const nlohmann::json j = {{"refinement", {{"accepted", false}, {"message", why}}}};
+            std::printf("%s\n", j.dump().c_str());
+          }
+          std::fprintf(stderr, "accelpos solve: calibration not refined: %s\n", why.c_str());
+        }
+      }
+      *r = solved->solve.result;
+      *message = solved->solve.summary.message +
+                 (solved->refined() ? " (calibration refined in-session)" : "");
       return Status::Ok();
     }
     auto kind = positioning::ParseEngineKind(method);
@@ -130,7 +154,10 @@ ACCELPOS_REGISTER_COMMAND(solve, [](CLI::App& app) -> std::function<int()> {
   cmd->add_option("--truth", options->truth,
                   "simulator truth.json: also print the relative errors against it")
       ->check(CLI::ExistingFile);
-  cmd->add_flag("--json", options->json, "print only the result JSON line");
+  cmd->add_flag("--json", options->json,
+                "print JSON lines only: the refinement report (batch-ls) and, last, the result");
+  cmd->add_flag("--no-refine", options->no_refine,
+                "batch-ls: do not refine the calibration from the recording's static holds");
   return [options] { return RunSolve(*options); };
 });
 

@@ -91,6 +91,16 @@ Hold Statistics(const std::vector<Sample>& samples, const ChannelSet& channels, 
   double rho = den > 0.0 ? num / den : 0.0;
   rho = std::clamp(rho, 0.0, 0.999);
   h.accel_effective_samples = std::max(1.0, n * (1.0 - rho) / (1.0 + rho));
+  if (channels.gyro) {
+    double gnum = 0.0, gden = 0.0;
+    for (std::int64_t i = b; i <= e; ++i) {
+      const double x = samples[static_cast<std::size_t>(i)].gyro - h.mean_gyro;
+      gden += x * x;
+      if (i > b) gnum += x * (samples[static_cast<std::size_t>(i - 1)].gyro - h.mean_gyro);
+    }
+    const double grho = std::clamp(gden > 0.0 ? gnum / gden : 0.0, 0.0, 0.999);
+    h.gyro_effective_samples = std::max(1.0, n * (1.0 - grho) / (1.0 + grho));
+  }
   h.gyro_angle_rad = Sample::kAbsent;
   return h;
 }

@@ -32,6 +32,9 @@ struct Hold {
   // Effective samples of the accelerometer mean (lag-1 autocorrelation rho of a1's x axis:
   // N (1 − rho) / (1 + rho), an AR(1) approximation of the sensors' 50 Hz low-pass).
   double accel_effective_samples = 0.0;
+  // The same for the gyro's mean (its own lag-1 autocorrelation; the gyro's 80 Hz pole
+  // differs from the accelerometers' 50 Hz one). 0 without a gyro.
+  double gyro_effective_samples = 0.0;
   // Link angle from the gyro, rad, cumulative from the first hold (0 there); NaN until
   // IntegrateGyroAngles() ran.
   double gyro_angle_rad = 0.0;

@@ -201,7 +201,22 @@ Result<BatchLsResult> SolveBatchLs(const Recording& recording, const Calibration
   ACCELPOS_ASSIGN_OR_RETURN(const Eigen::VectorXd sgy, smooth(gy, 0));
 
   const Eigen::VectorXd a_static = alpha.segment(static_begin, static_end - static_begin);
-  const double alpha_var = (a_static.array() - a_static.mean()).square().mean();
+  double alpha_var = (a_static.array() - a_static.mean()).square().mean();
+  if (!options.noise_ranges.empty()) {
+    // Pooled over the given holds (see BatchLsOptions::noise_ranges): Σ (x − mean_h)² / Σ (n_h −
+    // 1).
+    double ss = 0.0;
+    Eigen::Index dof = 0;
+    for (const auto& [b0, e0] : options.noise_ranges) {
+      const Eigen::Index b = std::max<Eigen::Index>(0, b0 + window / 2);
+      const Eigen::Index e = std::min<Eigen::Index>(n - 1, e0 - window / 2);
+      if (e - b + 1 < 10) continue;
+      const Eigen::VectorXd a = alpha.segment(b, e - b + 1);
+      ss += (a.array() - a.mean()).square().sum();
+      dof += e - b;
+    }
+    if (dof > 0) alpha_var = ss / static_cast<double>(dof);
+  }
 
   BatchLsResult out;
   out.summary.psi0_rad = psi0;
@@ -211,10 +226,17 @@ Result<BatchLsResult> SolveBatchLs(const Recording& recording, const Calibration
   rows.reserve(n);
   d_obs.reserve(n);
   s_obs.reserve(n);
+  // Sample selection must not depend on alpha's own noise: a sample picked because its noisy
+  // alpha crossed the threshold carries E[e² | picked] > var(e), more than the
+  // errors-in-variables correction removes, and biases the geometry low where the excitation
+  // is small (≈ −1…−2 % in `slow`). So the test uses alpha smoothed a second time (its noise
+  // is several times smaller; only the selection sees it).
+  ACCELPOS_ASSIGN_OR_RETURN(const Eigen::VectorXd alpha_sel, smooth(alpha, 0));
   for (Eigen::Index i = 0; i < n; ++i) {
     const double w2 = w2s[i];
+    const double q_sel = std::sqrt(w2 * w2 + alpha_sel[i] * alpha_sel[i]);
+    if (q_sel < options.min_excitation_rad2_s2) continue;
     const double q = std::sqrt(w2 * w2 + alpha[i] * alpha[i]);
-    if (q < options.min_excitation_rad2_s2) continue;
     Mat2 a;  // alpha J − omega² I (§3)
     a << -w2, -alpha[i], alpha[i], -w2;
     rows.push_back(a);

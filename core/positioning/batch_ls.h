@@ -4,11 +4,16 @@
 // equation d = (alpha J − omega² I) l and the mean equation s − g(psi) = (alpha J − omega² I) r
 // are linear in l and r. Each is solved by Huber-weighted IRLS with the errors-in-variables
 // correction of §10 (noise in the derived alpha shrinks the estimate; its variance is
-// measured in the initial static period and removed from the normal matrix).
+// measured in the initial static period, or pooled over given holds, and removed from the
+// normal matrix; samples are selected on a twice-smoothed alpha so the selection does not
+// pick alpha noise).
 //
 // Memory: the converted channels of the whole recording, 8 doubles per sample (64 B/sample).
 
+#include <cstdint>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include "core/common/calibration.h"
 #include "core/common/positioning_result.h"
@@ -25,6 +30,14 @@ struct BatchLsOptions {
   double huber_k = 1.345;                // Huber threshold in robust sigmas (95 % efficiency)
   int max_irls_iterations = 20;
   bool errors_in_variables_correction = true;
+  // Static holds (inclusive sample index ranges, e.g. from calibration::FindHolds) over which
+  // the alpha and omega noise variances of the errors-in-variables corrections are measured
+  // (pooled, each hold's own mean removed, half a smoother window cut at both ends where the
+  // smoother spreads the motion in). Empty: the initial static period alone. The initial
+  // second holds only a few independent values of the smoothed alpha (its correlation time
+  // is ≈ a tenth of the window), so its variance comes out low and noisy; the pooled holds
+  // of a session give many more.
+  std::vector<std::pair<std::int64_t, std::int64_t>> noise_ranges;
   Status Validate() const;
 };
 
