@@ -10,12 +10,15 @@
 
 #include "client/cli_common.h"
 #include "client/command_registry.h"
+#include "core/calibration/session_refinement.h"
 #include "core/common/calibration.h"
 #include "core/io/recording_csv.h"
 #include "core/io/result_json.h"
 #include "core/positioning/batch_ls.h"
 #include "core/positioning/engine_runner.h"
+#include "core/positioning/norm_constraint.h"
 #include "core/positioning/refined_solve.h"
+#include "core/session/session_pipeline.h"
 
 namespace accelpos::cli {
 namespace {
@@ -23,8 +26,8 @@ namespace {
 struct SolveOptions {
   std::string recording;
   std::string calibration;
-  std::string method = "batch-ls";
-  std::string truth;  // a simulator truth.json: print relative errors against it
+  std::string method;  // empty: the engine the product trusts most for the data
+  std::string truth;   // a simulator truth.json: print relative errors against it
   bool json = false;
   bool no_refine = false;  // batch-ls: use the stored calibration as it is
 };
@@ -71,19 +74,49 @@ int RunSolve(const SolveOptions& options) {
                  (solved->refined() ? " (calibration refined in-session)" : "");
       return Status::Ok();
     }
+    if (method == "norm") {
+      // The norm constraint estimates biases but not the gyro scale (its largest error), so it
+      // also starts from the in-session refined calibration when the holds allow one.
+      Calibration used = calibration;
+      std::string note;
+      if (!options.no_refine) {
+        auto refined = calibration::RefineCalibrationFromRecording(*recording, calibration);
+        if (refined.ok() && refined->refinement.summary.accepted) {
+          used = refined->refinement.calibration;
+          note = " (calibration refined in-session)";
+        }
+      }
+      auto solved = positioning::SolveNormConstraint(*recording, used);
+      if (!solved.ok()) return solved.status();
+      *r = solved->result;
+      *message = solved->summary.BriefReport() + note;
+      return Status::Ok();
+    }
+    // The streaming engines run through the session pipeline, exactly as in a server session
+    // (same options, same events), so offline and online results agree.
     auto kind = positioning::ParseEngineKind(method);
     if (!kind.ok()) return kind.status();
-    auto solved = positioning::RunEngineOnRecording(*recording, calibration, *kind);
-    if (!solved.ok()) return solved.status();
-    *r = solved->result;
-    *message = solved->summary.message;
+    session::SessionOptions so;
+    so.engines = {*kind};
+    auto outcomes = session::RunSessionOnRecording(*recording, calibration, so, nullptr);
+    if (!outcomes.ok()) return outcomes.status();
+    const session::EngineOutcome& o = outcomes->front();
+    if (!o.status.ok()) return o.status;
+    *r = o.run.result;
+    *message = o.run.summary.message;
     return Status::Ok();
   };
-  // --method all: every engine, one JSON line each, then the chosen one (batch-ls: the most
-  // accurate on the simulator so far) again as the last line.
-  const std::string chosen = options.method == "all" ? "batch-ls" : options.method;
+  // Without --method (or with all): the engine the product trusts most for the data: batch-ls
+  // with in-session refinement (the most accurate on the simulator's scenarios, see the
+  // README's accuracy table) when a2 is present, else the norm constraint (the only engine
+  // for a single accelerometer). --method all prints every engine first, one JSON line each.
+  const bool has_a2 = recording->header.channels.accel[1];
+  const std::string trusted = has_a2 ? "batch-ls" : "norm";
+  const std::string chosen =
+      options.method.empty() || options.method == "all" ? trusted : options.method;
   if (options.method == "all") {
-    for (const char* m : {"analytic", "ekf", "ekf-aug", "batch-ls"}) {
+    for (const char* m : {"analytic", "ekf", "ekf-aug", "rls", "norm", "batch-ls"}) {
+      if (m == chosen) continue;  // printed last, once
       PositioningResult r;
       std::string message;
       const Status st = run(m, &r, &message);
@@ -147,10 +180,10 @@ ACCELPOS_REGISTER_COMMAND(solve, [](CLI::App& app) -> std::function<int()> {
                   "calibration JSON (required for volts/counts recordings)")
       ->check(CLI::ExistingFile);
   cmd->add_option("--method", options->method,
-                  "engine: analytic | ekf | ekf-aug | batch-ls | all (all: one JSON line per "
-                  "engine, then the chosen one, batch-ls, last)")
-      ->check(CLI::IsMember({"analytic", "ekf", "ekf-aug", "batch-ls", "all"}))
-      ->capture_default_str();
+                  "engine: analytic | ekf | ekf-aug | rls | norm | batch-ls | all (default: "
+                  "batch-ls with refinement, norm for a single accelerometer; all: one JSON "
+                  "line per engine, the default one last)")
+      ->check(CLI::IsMember({"analytic", "ekf", "ekf-aug", "rls", "norm", "batch-ls", "all"}));
   cmd->add_option("--truth", options->truth,
                   "simulator truth.json: also print the relative errors against it")
       ->check(CLI::ExistingFile);
