@@ -1,15 +1,19 @@
-// `accelpos calib compute KIND RECORDING [--calibration EXISTING] --out FILE`: runs one
-// calibration procedure (formats.md KIND list) locally and writes the existing calibration
-// with the new components merged in (each with its provenance and sigma). Later issues add
-// get/list/... as further sub-subcommands of `calib`.
+// `accelpos calib`: the calibration commands. This file registers `calib` and its local
+// `compute KIND RECORDING [--calibration EXISTING] --out FILE`, which runs one calibration
+// procedure (formats.md KIND list) and writes the existing calibration with the new
+// components merged in (each with its provenance and sigma). The networked sub-subcommands
+// (get, list, history, put, accept, pin, compute --store) come from net_calib.cc through
+// CalibExtensions() (calib_command.h) when the service is built.
 #include <cstdio>
 #include <memory>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
+#include "client/calib_command.h"
 #include "client/command_registry.h"
 #include "core/calibration/compute.h"
 #include "core/io/calibration_json.h"
@@ -20,23 +24,18 @@
 namespace accelpos::cli {
 namespace {
 
-struct CalibComputeOptions {
-  std::string kind;
-  std::string recording;
-  std::string calibration;
-  std::string out;
-  std::string report;
-  double adc_step = -1.0;
-  double gyro_saturation = -1.0;
-  double sweep_window_s = 0.5;
-};
-
 int Fail(const std::string& what, const Status& status) {
   std::fprintf(stderr, "accelpos calib compute: %s: %s\n", what.c_str(), status.message().c_str());
   return kExitFailed;
 }
 
-int RunCompute(const CalibComputeOptions& cli) {
+int RunCompute(const CalibComputeArgs& cli) {
+  if (cli.out.empty()) {
+    // --store exists only when net_calib.cc is built (with the service).
+    std::fprintf(stderr, "accelpos calib compute: --out FILE is required%s\n",
+                 CalibExtensions().empty() ? "" : " (or --store --sensor-set ID)");
+    return kExitUsage;
+  }
   auto kind = calibration::ParseCalibrationKind(cli.kind);
   if (!kind.ok()) {
     std::fprintf(stderr, "accelpos calib compute: %s\n", kind.status().message().c_str());
@@ -75,8 +74,10 @@ int RunCompute(const CalibComputeOptions& cli) {
 }
 
 ACCELPOS_REGISTER_COMMAND(calib, [](CLI::App& app) -> std::function<int()> {
-  auto options = std::make_shared<CalibComputeOptions>();
-  auto* calib = app.add_subcommand("calib", "Sensor calibration procedures");
+  auto options = std::make_shared<CalibComputeArgs>();
+  auto* calib =
+      app.add_subcommand("calib", "Sensor calibrations: compute, and the server's versions");
+  calib->require_subcommand(1);
   auto* compute = calib->add_subcommand(
       "compute", "Compute one calibration component from a recording, merged into EXISTING");
   compute->footer(fmt::format(
@@ -87,7 +88,7 @@ ACCELPOS_REGISTER_COMMAND(calib, [](CLI::App& app) -> std::function<int()> {
   compute->add_option("RECORDING", options->recording, "recording CSV")->required();
   compute->add_option("--calibration", options->calibration,
                       "existing calibration JSON: the start (converts volts) and merge target");
-  compute->add_option("--out", options->out, "output calibration JSON")->required();
+  compute->add_option("--out", options->out, "output calibration JSON (required unless --store)");
   compute->add_option("--report", options->report, "write what was found (JSON) to this file");
   compute->add_option("--adc-step", options->adc_step,
                       "ADC step in raw units (default: 20 V/2^14 for volts, 0 for si)");
@@ -96,7 +97,14 @@ ACCELPOS_REGISTER_COMMAND(calib, [](CLI::App& app) -> std::function<int()> {
   compute
       ->add_option("--sweep-window", options->sweep_window_s, "window of the sweep regression, s")
       ->capture_default_str();
-  return [options, calib, compute]() -> int {
+  std::vector<std::function<std::optional<int>()>> extension_runners;
+  for (const auto& extension : CalibExtensions()) {
+    extension_runners.push_back(extension(*calib, *compute, options));
+  }
+  return [options, calib, compute, extension_runners]() -> int {
+    for (const auto& run : extension_runners) {
+      if (std::optional<int> code = run()) return *code;
+    }
     if (compute->parsed()) return RunCompute(*options);
     std::fprintf(stderr, "%s", calib->help().c_str());
     return kExitUsage;

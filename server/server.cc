@@ -9,7 +9,9 @@
 #include <grpcpp/server_builder.h>
 
 #include "accelpos/v1/admin.grpc.pb.h"
+#include "server/calibration_service.h"
 #include "server/positioning_service.h"
+#include "server/sensor_set_service.h"
 #include "storage/sqlite_store.h"
 
 namespace accelpos::server {
@@ -60,6 +62,8 @@ Result<std::unique_ptr<storage::Store>> OpenStore(const std::string& database_pa
 struct AccelposServer::Services {
   std::unique_ptr<AdminServiceImpl> admin;
   std::unique_ptr<PositioningServiceImpl> positioning;
+  std::unique_ptr<CalibrationServiceImpl> calibration;
+  std::unique_ptr<SensorSetServiceImpl> sensor_sets;
 };
 
 Result<std::unique_ptr<AccelposServer>> AccelposServer::Start(const ServerConfig& config) {
@@ -71,7 +75,13 @@ Result<std::unique_ptr<AccelposServer>> AccelposServer::Start(const ServerConfig
   self->services_ = std::make_unique<Services>();
   self->services_->admin = std::make_unique<AdminServiceImpl>(config, &self->bound_address_);
   self->services_->positioning =
-      std::make_unique<PositioningServiceImpl>(self->store_.get(), PositioningLimits{});
+      std::make_unique<PositioningServiceImpl>(self->store_.get(), PositioningLimits{
+                                                   static_cast<size_t>(config.max_batch_samples),
+                                                   static_cast<size_t>(config.max_sessions),
+                                                   config.checkpoint_every_s});
+  self->services_->calibration =
+      std::make_unique<CalibrationServiceImpl>(self->store_.get(), CalibrationLimits{});
+  self->services_->sensor_sets = std::make_unique<SensorSetServiceImpl>(self->store_.get());
 
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
@@ -79,6 +89,8 @@ Result<std::unique_ptr<AccelposServer>> AccelposServer::Start(const ServerConfig
   builder.AddListeningPort(config.listen_address, grpc::InsecureServerCredentials(), &self->port_);
   builder.RegisterService(self->services_->admin.get());
   builder.RegisterService(self->services_->positioning.get());
+  builder.RegisterService(self->services_->calibration.get());
+  builder.RegisterService(self->services_->sensor_sets.get());
   // A batch is at most PositioningLimits::max_batch_samples × 8 columns of doubles (640 kB).
   builder.SetMaxReceiveMessageSize(4 * 1024 * 1024);
   self->server_ = builder.BuildAndStart();
@@ -100,8 +112,12 @@ AccelposServer::~AccelposServer() {
 void AccelposServer::Shutdown(std::chrono::milliseconds drain_deadline) {
   if (!server_) return;
   server_->GetHealthCheckService()->SetServingStatus(false);
+  services_->positioning->BeginShutdown();
   server_->Shutdown(std::chrono::system_clock::now() + drain_deadline);
   server_->Wait();
+  // Every stream has ended: no session is being processed, so each one's final state can be
+  // written (service.md: checkpoints at shutdown) and the gateways resume from it.
+  services_->positioning->CheckpointAll();
   server_.reset();
 }
 
