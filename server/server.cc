@@ -74,11 +74,10 @@ Result<std::unique_ptr<AccelposServer>> AccelposServer::Start(const ServerConfig
   ACCELPOS_ASSIGN_OR_RETURN(self->store_, OpenStore(config.database_path));
   self->services_ = std::make_unique<Services>();
   self->services_->admin = std::make_unique<AdminServiceImpl>(config, &self->bound_address_);
-  self->services_->positioning =
-      std::make_unique<PositioningServiceImpl>(self->store_.get(), PositioningLimits{
-                                                   static_cast<size_t>(config.max_batch_samples),
-                                                   static_cast<size_t>(config.max_sessions),
-                                                   config.checkpoint_every_s});
+  self->services_->positioning = std::make_unique<PositioningServiceImpl>(
+      self->store_.get(),
+      PositioningLimits{static_cast<size_t>(config.max_batch_samples),
+                        static_cast<size_t>(config.max_sessions), config.checkpoint_every_s});
   self->services_->calibration =
       std::make_unique<CalibrationServiceImpl>(self->store_.get(), CalibrationLimits{});
   self->services_->sensor_sets = std::make_unique<SensorSetServiceImpl>(self->store_.get());

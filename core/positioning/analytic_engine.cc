@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <vector>
 
 #include <fmt/format.h>
 
@@ -107,10 +108,11 @@ void AnalyticEngine::Push(const EngineSample& s) {
 
 double AnalyticEngine::KdeMode(const double* values, int n, int grid, double* scratch,
                                double* bandwidth, double* robust_sd) {
+  // One sort serves the quantiles and the windowed mean-shift below.
   std::copy(values, values + n, scratch);
+  std::sort(scratch, scratch + n);
   auto quantile = [&](double q) {
     const int i = std::clamp(static_cast<int>(q * (n - 1) + 0.5), 0, n - 1);
-    std::nth_element(scratch, scratch + i, scratch + n);
     return scratch[i];
   };
   const double median = quantile(0.5);
@@ -131,35 +133,51 @@ double AnalyticEngine::KdeMode(const double* values, int n, int grid, double* sc
   // then mean-shift (the fixed-point iteration of a Gaussian KDE's mode) from the best node.
   const double lo = median - 3.0 * spread, hi = median + 3.0 * spread;
   const double inv2h2 = 1.0 / (2.0 * h * h);
-  auto density = [&](double x) {
-    double sum = 0.0;
-    for (int i = 0; i < n; ++i) {
-      const double z = values[i] - x;
-      sum += std::exp(-z * z * inv2h2);
-    }
-    return sum;
-  };
+  // The coarse search uses a binned KDE (linear binning onto the grid, then the discrete
+  // convolution with the Gaussian kernel truncated at 4 h; Wand 1994): O(n + grid·kernel)
+  // instead of O(n·grid) exponentials, which made Estimate() cost ≈ 9 ms for 4096 pairs. Its
+  // node only seeds the exact mean-shift below, so the returned mode is unchanged in kind.
+  const double step = (hi - lo) / (grid - 1);
+  std::vector<double> counts(static_cast<size_t>(grid), 0.0);
+  for (int i = 0; i < n; ++i) {
+    const double u = (values[i] - lo) / step;
+    if (!(u >= 0.0) || u > grid - 1) continue;  // beyond ±3 spreads: the tails
+    const int g = std::min(static_cast<int>(u), grid - 2);
+    const double frac = u - g;
+    counts[g] += 1.0 - frac;
+    counts[g + 1] += frac;
+  }
+  const int half = std::clamp(static_cast<int>(std::ceil(4.0 * h / step)), 0, grid - 1);
+  std::vector<double> kernel(static_cast<size_t>(half) + 1);
+  for (int j = 0; j <= half; ++j) kernel[j] = std::exp(-(j * step) * (j * step) * inv2h2);
   double best_x = median, best_f = -1.0;
   for (int g = 0; g < grid; ++g) {
-    const double x = lo + (hi - lo) * g / (grid - 1);
-    const double f = density(x);
+    double f = 0.0;
+    for (int j = std::max(0, g - half); j <= std::min(grid - 1, g + half); ++j) {
+      f += counts[j] * kernel[std::abs(j - g)];
+    }
     if (f > best_f) {
       best_f = f;
-      best_x = x;
+      best_x = lo + step * g;
     }
   }
+  // Mean-shift over the sorted values within ±4 h of x (the kernel beyond is < e^-8 of its
+  // peak), stopping when a step is below 1e-6 h: far below the estimate's own spread.
   double x = best_x;
-  for (int it = 0; it < 100; ++it) {
+  for (int it = 0; it < 200; ++it) {
+    const double* first = std::lower_bound(scratch, scratch + n, x - 4.0 * h);
+    const double* last =
+        std::upper_bound(first, static_cast<const double*>(scratch + n), x + 4.0 * h);
     double num = 0.0, den = 0.0;
-    for (int i = 0; i < n; ++i) {
-      const double z = values[i] - x;
+    for (const double* v = first; v != last; ++v) {
+      const double z = *v - x;
       const double k = std::exp(-z * z * inv2h2);
-      num += k * values[i];
+      num += k * *v;
       den += k;
     }
     if (!(den > 0.0)) break;
     const double next = num / den;
-    const bool done = std::abs(next - x) <= 1e-12 * std::max(1.0, std::abs(x));
+    const bool done = std::abs(next - x) <= 1e-6 * h;
     x = next;
     if (done) break;
   }

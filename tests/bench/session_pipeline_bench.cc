@@ -1,0 +1,77 @@
+// Samples/s of the whole session pipeline (core/session): raw volts → conversion → smoothers →
+// alignment → engines → events, as a server session runs it. The positioning issue's target:
+// the seed's configuration at ≥ 1 M samples/s on one core. Input: 60 s of the simulated
+// `thesis` recording (every sensor imperfection), pushed in batches of 50 like a gateway's;
+// each iteration is a fresh session over the whole recording. Also reports the checkpoint
+// size at the end (bytes) — the issue's ≤ 64 KB typical.
+#include <benchmark/benchmark.h>
+
+#include <vector>
+
+#include "core/session/session_pipeline.h"
+#include "core/sim/simulator.h"
+
+namespace accelpos::session {
+namespace {
+
+using positioning::EngineKind;
+
+const sim::SimulationOutput& Thesis() {
+  static const sim::SimulationOutput out = [] {
+    sim::ScenarioOptions o;
+    o.name = "thesis";
+    o.seed = 1;
+    o.duration_s = 60.0;
+    auto s = sim::Simulate(o);
+    return s.ok() ? std::move(s).value() : sim::SimulationOutput{};
+  }();
+  return out;
+}
+
+void RunPipeline(benchmark::State& state, std::vector<EngineKind> engines) {
+  const auto& sim = Thesis();
+  const auto& samples = sim.recording.samples;
+  if (samples.empty()) {
+    state.SkipWithError("simulation failed");
+    return;
+  }
+  SessionOptions options;
+  options.engines = std::move(engines);
+  size_t checkpoint_bytes = 0;
+  for (auto _ : state) {
+    auto p = SessionPipeline::Create(sim.true_calibration, sim.recording.header.units,
+                                     sim.recording.header.channels, 1000.0, options);
+    if (!p.ok()) {
+      state.SkipWithError(p.status().message().c_str());
+      return;
+    }
+    for (size_t i = 0; i < samples.size(); i += 50) {
+      const size_t n = std::min<size_t>(50, samples.size() - i);
+      if (!(*p)->Push(samples.data() + i, n, nullptr).ok()) {
+        state.SkipWithError("push failed");
+        return;
+      }
+    }
+    state.PauseTiming();
+    checkpoint_bytes = (*p)->Checkpoint().size();
+    state.ResumeTiming();
+  }
+  state.SetItemsProcessed(state.iterations() * static_cast<int64_t>(samples.size()));
+  state.counters["checkpoint_bytes"] = static_cast<double>(checkpoint_bytes);
+  state.SetLabel(ACCELPOS_BUILD_TYPE);
+}
+
+void BM_SessionRls(benchmark::State& s) { RunPipeline(s, {EngineKind::kRls}); }
+void BM_SessionDefault(benchmark::State& s) {
+  RunPipeline(s, {EngineKind::kRls, EngineKind::kEkfAugmented});
+}
+// The seed's configuration: analytic + seed EKF + augmented EKF (the speed target).
+void BM_SessionSeedConfiguration(benchmark::State& s) {
+  RunPipeline(s, {EngineKind::kAnalytic, EngineKind::kEkf, EngineKind::kEkfAugmented});
+}
+BENCHMARK(BM_SessionRls)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_SessionDefault)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_SessionSeedConfiguration)->Unit(benchmark::kMillisecond);
+
+}  // namespace
+}  // namespace accelpos::session
