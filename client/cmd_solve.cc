@@ -5,20 +5,16 @@
 #include <fstream>
 #include <memory>
 #include <string>
+#include <utility>
 
 #include <fmt/format.h>
 
 #include "client/cli_common.h"
 #include "client/command_registry.h"
-#include "core/calibration/session_refinement.h"
 #include "core/common/calibration.h"
 #include "core/io/recording_csv.h"
 #include "core/io/result_json.h"
-#include "core/positioning/batch_ls.h"
-#include "core/positioning/engine_runner.h"
-#include "core/positioning/norm_constraint.h"
-#include "core/positioning/refined_solve.h"
-#include "core/session/session_pipeline.h"
+#include "core/positioning/solve_methods.h"
 
 namespace accelpos::cli {
 namespace {
@@ -43,75 +39,39 @@ int RunSolve(const SolveOptions& options) {
   if (auto rc = LoadCalibrationFor("solve", options.calibration, *recording, &calibration)) {
     return *rc;
   }
-  // One engine -> its result and a one-line summary.
+  // One engine -> its result and a one-line summary (the dispatch the server's Upload shares).
   auto run = [&](const std::string& method, PositioningResult* r, std::string* message) {
-    if (method == "batch-ls") {
-      // Default: refine the calibration from the recording's own holds first
-      // (positioning-math.md §10, §11); the report goes out before the result.
-      positioning::RefinedSolveOptions ro;
-      ro.refine = !options.no_refine;
-      auto solved = positioning::SolveBatchLsRefined(*recording, calibration, ro);
-      if (!solved.ok()) return solved.status();
-      if (ro.refine) {
-        if (solved->refinement) {
-          const auto& ref = solved->refinement->refinement;
-          if (options.json) {
-            std::printf("%s\n", ref.ReportJson().dump().c_str());
-          } else {
-            std::printf("%s", ref.ReportText().c_str());
-          }
+    positioning::SolveMethodOptions so;
+    so.refine = !options.no_refine;
+    auto solved = positioning::SolveWithMethod(*recording, calibration, method, so);
+    if (!solved.ok()) return solved.status();
+    if (solved->refinement_attempted) {
+      // positioning-math.md §10, §11: the report goes out before the result.
+      if (solved->refinement) {
+        const auto& ref = solved->refinement->refinement;
+        if (options.json) {
+          std::printf("%s\n", ref.ReportJson().dump().c_str());
         } else {
-          const std::string why = solved->refinement_status.message();
-          if (options.json) {
-            const nlohmann::json j = {{"refinement", {{"accepted", false}, {"message", why}}}};
-            std::printf("%s\n", j.dump().c_str());
-          }
-          std::fprintf(stderr, "accelpos solve: calibration not refined: %s\n", why.c_str());
+          std::printf("%s", ref.ReportText().c_str());
         }
-      }
-      *r = solved->solve.result;
-      *message = solved->solve.summary.message +
-                 (solved->refined() ? " (calibration refined in-session)" : "");
-      return Status::Ok();
-    }
-    if (method == "norm") {
-      // The norm constraint estimates biases but not the gyro scale (its largest error), so it
-      // also starts from the in-session refined calibration when the holds allow one.
-      Calibration used = calibration;
-      std::string note;
-      if (!options.no_refine) {
-        auto refined = calibration::RefineCalibrationFromRecording(*recording, calibration);
-        if (refined.ok() && refined->refinement.summary.accepted) {
-          used = refined->refinement.calibration;
-          note = " (calibration refined in-session)";
+      } else {
+        const std::string why = solved->refinement_status.message();
+        if (options.json) {
+          const nlohmann::json j = {{"refinement", {{"accepted", false}, {"message", why}}}};
+          std::printf("%s\n", j.dump().c_str());
         }
+        std::fprintf(stderr, "accelpos solve: calibration not refined: %s\n", why.c_str());
       }
-      auto solved = positioning::SolveNormConstraint(*recording, used);
-      if (!solved.ok()) return solved.status();
-      *r = solved->result;
-      *message = solved->summary.BriefReport() + note;
-      return Status::Ok();
     }
-    // The streaming engines run through the session pipeline, exactly as in a server session
-    // (same options, same events), so offline and online results agree.
-    auto kind = positioning::ParseEngineKind(method);
-    if (!kind.ok()) return kind.status();
-    session::SessionOptions so;
-    so.engines = {*kind};
-    auto outcomes = session::RunSessionOnRecording(*recording, calibration, so, nullptr);
-    if (!outcomes.ok()) return outcomes.status();
-    const session::EngineOutcome& o = outcomes->front();
-    if (!o.status.ok()) return o.status;
-    *r = o.run.result;
-    *message = o.run.summary.message;
+    *r = std::move(solved->result);
+    *message = std::move(solved->message);
     return Status::Ok();
   };
   // Without --method (or with all): the engine the product trusts most for the data: batch-ls
   // with in-session refinement (the most accurate on the simulator's scenarios, see the
   // README's accuracy table) when a2 is present, else the norm constraint (the only engine
   // for a single accelerometer). --method all prints every engine first, one JSON line each.
-  const bool has_a2 = recording->header.channels.accel[1];
-  const std::string trusted = has_a2 ? "batch-ls" : "norm";
+  const std::string trusted = positioning::TrustedMethod(*recording);
   const std::string chosen =
       options.method.empty() || options.method == "all" ? trusted : options.method;
   if (options.method == "all") {

@@ -17,30 +17,13 @@
 #include "core/io/result_json.h"
 #include "core/session/session_pipeline.h"
 #include "server/grpc_status.h"
+#include "server/live_session.h"
 
 namespace accelpos::server {
 
 namespace v1 = accelpos::v1;
 using positioning::ConvergenceStateName;
 using positioning::EngineKindName;
-
-// A session's state; owned by the registry, used by at most one stream at a time. `mu`
-// guards the pipeline and applied_seq (a stream's batches, and checkpoints taken from other
-// threads at shutdown); durable_seq is raised by the storage writer thread.
-struct LiveSession {
-  std::string id;
-  std::string sensor_set;
-  nlohmann::json config;  // everything needed to rebuild the pipeline (stored with the session)
-  std::mutex mu;
-  std::unique_ptr<session::SessionPipeline> pipeline;
-  std::uint64_t applied_seq = 0;
-  std::uint64_t checkpointed_seq = 0;  // newest seq handed to the store
-  double last_checkpoint_t_s = -std::numeric_limits<double>::infinity();
-  std::atomic<std::uint64_t> durable_seq{0};
-  std::vector<v1::CalibrationVersionRef> versions;
-  std::atomic<bool> attached{false};
-  bool closed = false;
-};
 
 namespace {
 
@@ -159,6 +142,40 @@ void CheckpointLocked(storage::Store* store, const std::shared_ptr<LiveSession>&
     if (done) done(st);
   });
 }
+
+}  // namespace
+
+void FinalizeSessionLocked(storage::Store* store, LiveSession* s, v1::SessionClosed* out) {
+  out->set_session_id(s->id);
+  out->set_applied_seq(s->applied_seq);
+  for (const auto& outcome : s->pipeline->Results()) {
+    v1::EngineResult* r = out->add_results();
+    r->set_engine(EngineKindName(outcome.engine));
+    if (!outcome.status.ok()) {
+      r->set_error(outcome.status.message());
+      continue;
+    }
+    r->set_result_json(PositioningResultToJsonLine(outcome.run.result));
+    storage::StoredResult stored;
+    stored.session_id = s->id;
+    stored.data_t_s = s->pipeline->last_t_s();
+    stored.kind = storage::ResultKind::kFinal;
+    stored.convergence = outcome.run.result.converged ? storage::ConvergenceState::kConverged
+                                                      : storage::ConvergenceState::kNotConverged;
+    stored.result = outcome.run.result;
+    if (auto added = store->AddResult(stored); !added.ok()) {
+      spdlog::error("session {}: storing the {} result failed: {}", s->id, r->engine(),
+                    added.status().message());
+    }
+  }
+  if (Status st = store->SetSessionState(s->id, storage::SessionState::kClosed); !st.ok()) {
+    spdlog::error("session {}: closing in the store failed: {}", s->id, st.message());
+  }
+  s->closed = true;
+  spdlog::info("session {} closed after seq {}", s->id, s->applied_seq);
+}
+
+namespace {
 
 class StreamReactor final : public grpc::ServerBidiReactor<v1::GatewayMessage, v1::ServerMessage>,
                             public session::SessionSink {
@@ -457,39 +474,12 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::GatewayMessage, v
   }
 
   void Close() {
-    std::lock_guard<std::mutex> lock(session_->mu);
     v1::ServerMessage m;
-    v1::SessionClosed* c = m.mutable_closed();
-    c->set_session_id(session_->id);
-    c->set_applied_seq(session_->applied_seq);
-    storage::Store* store = service_->store();
-    for (const auto& outcome : session_->pipeline->Results()) {
-      v1::EngineResult* r = c->add_results();
-      r->set_engine(EngineKindName(outcome.engine));
-      if (!outcome.status.ok()) {
-        r->set_error(outcome.status.message());
-        continue;
-      }
-      r->set_result_json(PositioningResultToJsonLine(outcome.run.result));
-      storage::StoredResult stored;
-      stored.session_id = session_->id;
-      stored.data_t_s = session_->pipeline->last_t_s();
-      stored.kind = storage::ResultKind::kFinal;
-      stored.convergence = outcome.run.result.converged ? storage::ConvergenceState::kConverged
-                                                        : storage::ConvergenceState::kNotConverged;
-      stored.result = outcome.run.result;
-      if (auto added = store->AddResult(stored); !added.ok()) {
-        spdlog::error("session {}: storing the {} result failed: {}", session_->id, r->engine(),
-                      added.status().message());
-      }
+    {
+      std::lock_guard<std::mutex> lock(session_->mu);
+      FinalizeSessionLocked(service_->store(), session_.get(), m.mutable_closed());
     }
-    if (Status st = store->SetSessionState(session_->id, storage::SessionState::kClosed);
-        !st.ok()) {
-      spdlog::error("session {}: closing in the store failed: {}", session_->id, st.message());
-    }
-    session_->closed = true;
     service_->Forget(session_->id);
-    spdlog::info("session {} closed after seq {}", session_->id, session_->applied_seq);
     Enqueue(std::move(m), false);
     closing_ = true;
   }

@@ -34,6 +34,22 @@ class PositioningServiceImpl final : public accelpos::v1::PositioningService::Ca
 
   grpc::ServerBidiReactor<accelpos::v1::GatewayMessage, accelpos::v1::ServerMessage>* Stream(
       grpc::CallbackServerContext* context) override;
+  // positioning_upload.cc
+  grpc::ServerReadReactor<accelpos::v1::UploadChunk>* Upload(
+      grpc::CallbackServerContext* context, accelpos::v1::UploadResult* result) override;
+  // positioning_queries.cc
+  grpc::ServerUnaryReactor* GetSession(grpc::CallbackServerContext* context,
+                                       const accelpos::v1::GetSessionRequest* request,
+                                       accelpos::v1::SessionInfo* response) override;
+  grpc::ServerUnaryReactor* ListSessions(grpc::CallbackServerContext* context,
+                                         const accelpos::v1::ListSessionsRequest* request,
+                                         accelpos::v1::ListSessionsResponse* response) override;
+  grpc::ServerUnaryReactor* CloseSession(grpc::CallbackServerContext* context,
+                                         const accelpos::v1::CloseSessionRequest* request,
+                                         accelpos::v1::SessionClosed* response) override;
+  grpc::ServerUnaryReactor* GetResults(grpc::CallbackServerContext* context,
+                                       const accelpos::v1::GetResultsRequest* request,
+                                       accelpos::v1::GetResultsResponse* response) override;
 
   // Registry operations used by the reactors (thread-safe).
   std::shared_ptr<LiveSession> FindSession(const std::string& id);

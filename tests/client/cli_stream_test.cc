@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <sstream>
 #include <string>
 #include <thread>
 
@@ -102,6 +103,30 @@ TEST_F(CliStream, StreamsASimulatedRecordingAndPrintsTheResultLast) {
     const double t = truth.at(key).get<double>();
     EXPECT_NEAR(result.at(key).get<double>(), t, kTolerance * t) << key;
   }
+  // The session and its stored result, through `sessions` and `results`.
+  const CliRun sessions = RunCli("sessions list --sensor-set cli-1 --json --server " + address_);
+  ASSERT_EQ(sessions.exit_code, 0) << sessions.out;
+  const auto info = nlohmann::json::parse(LastLine(sessions.out));
+  EXPECT_EQ(info.at("state"), "closed");
+  const CliRun show = RunCli("sessions show " + info.at("session_id").get<std::string>() +
+                             " --json --server " + address_);
+  ASSERT_EQ(show.exit_code, 0) << show.out;
+  const CliRun stored = RunCli("results cli-1 --final-only --json --server " + address_);
+  ASSERT_EQ(stored.exit_code, 0) << stored.out;
+  // One final result per engine of the session (rls and ekf-aug): the rls one is the one the
+  // stream printed last.
+  int rows = 0;
+  std::istringstream lines(stored.out);
+  for (std::string line; std::getline(lines, line);) {
+    if (line.empty()) continue;
+    const auto row = nlohmann::json::parse(line);
+    ++rows;
+    if (row.at("result").at("method") == "rls") {
+      EXPECT_EQ(row.at("result").at("distance_a1_a2_m"), result.at("distance_a1_a2_m"));
+    }
+  }
+  EXPECT_EQ(rows, 2);
+  EXPECT_EQ(RunCli("sessions show s-unknown --server " + address_).exit_code, 4);
 }
 
 TEST_F(CliStream, UnknownSensorSetIsRefusedWithExitCodeFour) {

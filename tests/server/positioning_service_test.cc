@@ -401,3 +401,89 @@ TEST(PositioningServiceRestart, ResumeAfterRestartGivesTheSameResult) {
 
 }  // namespace
 }  // namespace accelpos::server
+
+namespace accelpos::server {
+namespace {
+
+// GetSession / ListSessions / GetResults after a streamed session, and CloseSession of a
+// session whose gateway went away (its results are computed and stored by the close).
+TEST_F(PositioningServiceTest, QueriesAndCloseOfAnAbandonedSession) {
+  const Exchange done = Run(WholeRecording("queries", 50));
+  ASSERT_NE(done.closed(), nullptr);
+  const std::string closed_id = done.closed()->session_id();
+
+  // A second session of the same sensor set whose gateway disappears mid-way.
+  std::string abandoned;
+  {
+    grpc::ClientContext context;
+    auto stream = stub_->Stream(&context);
+    ASSERT_TRUE(stream->Write(OpenMessage("queries")));
+    v1::ServerMessage m;
+    ASSERT_TRUE(stream->Read(&m));
+    abandoned = m.opened().session_id();
+    for (std::uint64_t b = 0; b < 400; ++b)
+      ASSERT_TRUE(stream->Write(BatchMessage(b + 1, b * 50, 50)));
+    stream->WritesDone();
+    while (stream->Read(&m)) {
+    }
+    stream->Finish();
+  }
+  auto list = [&](const std::string& state) {
+    grpc::ClientContext c;
+    v1::ListSessionsRequest req;
+    req.set_sensor_set("queries");
+    req.set_state(state);
+    v1::ListSessionsResponse resp;
+    EXPECT_TRUE(stub_->ListSessions(&c, req, &resp).ok());
+    return resp;
+  };
+  EXPECT_EQ(list("").sessions_size(), 2);
+  ASSERT_EQ(list("open").sessions_size(), 1);
+  EXPECT_EQ(list("open").sessions(0).session_id(), abandoned);
+
+  // Its stream has ended, so nothing is attached any more (the server may take a moment to
+  // notice the half-close: FAILED_PRECONDITION until then).
+  v1::SessionClosed closed;
+  grpc::Status st;
+  for (int attempt = 0; attempt < 50; ++attempt) {
+    grpc::ClientContext c;
+    v1::CloseSessionRequest req;
+    req.set_session_id(abandoned);
+    closed.Clear();
+    st = stub_->CloseSession(&c, req, &closed);
+    if (st.error_code() != grpc::StatusCode::FAILED_PRECONDITION) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  ASSERT_TRUE(st.ok()) << st.error_message();
+  EXPECT_EQ(closed.applied_seq(), 400u);
+  ASSERT_EQ(closed.results_size(), 1);
+
+  grpc::ClientContext gc;
+  v1::GetSessionRequest greq;
+  greq.set_session_id(abandoned);
+  v1::SessionInfo info;
+  ASSERT_TRUE(stub_->GetSession(&gc, greq, &info).ok());
+  EXPECT_EQ(info.state(), "closed");
+  EXPECT_NE(info.config_json().find("nominal_rate_hz"), std::string::npos);
+
+  grpc::ClientContext rc;
+  v1::GetResultsRequest rreq;
+  rreq.set_sensor_set("queries");
+  rreq.set_final_only(true);
+  v1::GetResultsResponse results;
+  ASSERT_TRUE(stub_->GetResults(&rc, rreq, &results).ok());
+  ASSERT_EQ(results.results_size(), 2);  // one final result per closed session (rls only)
+  EXPECT_EQ(results.results(0).session_id(), closed_id);
+
+  grpc::ClientContext bad;
+  greq.set_session_id("nope");
+  EXPECT_EQ(stub_->GetSession(&bad, greq, &info).error_code(), grpc::StatusCode::NOT_FOUND);
+  grpc::ClientContext bad_time;
+  rreq.set_since("yesterday");
+  const grpc::Status bt = stub_->GetResults(&bad_time, rreq, &results);
+  EXPECT_EQ(bt.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(bt.error_message().find("since"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace accelpos::server

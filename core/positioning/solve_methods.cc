@@ -1,0 +1,63 @@
+#include "core/positioning/solve_methods.h"
+
+#include <utility>
+
+#include "core/positioning/engine_runner.h"
+#include "core/positioning/norm_constraint.h"
+#include "core/positioning/refined_solve.h"
+#include "core/session/session_pipeline.h"
+
+namespace accelpos::positioning {
+
+Result<MethodOutcome> SolveWithMethod(const Recording& recording, const Calibration& calibration,
+                                      std::string_view method, const SolveMethodOptions& options) {
+  ACCELPOS_RETURN_IF_ERROR(options.Validate());
+  MethodOutcome out;
+  if (method == "batch-ls") {
+    RefinedSolveOptions ro;
+    ro.refine = options.refine;
+    ACCELPOS_ASSIGN_OR_RETURN(RefinedSolveResult solved,
+                              SolveBatchLsRefined(recording, calibration, ro));
+    out.refinement_attempted = ro.refine;
+    out.message = solved.solve.summary.message +
+                  (solved.refined() ? " (calibration refined in-session)" : "");
+    out.result = std::move(solved.solve.result);
+    out.refinement = std::move(solved.refinement);
+    out.refinement_status = solved.refinement_status;
+    return out;
+  }
+  if (method == "norm") {
+    // The norm constraint estimates biases but not the gyro scale (its largest error), so it
+    // also starts from the in-session refined calibration when the holds allow one.
+    Calibration used = calibration;
+    std::string note;
+    if (options.refine) {
+      auto refined = calibration::RefineCalibrationFromRecording(recording, calibration);
+      if (refined.ok() && refined->refinement.summary.accepted) {
+        used = refined->refinement.calibration;
+        note = " (calibration refined in-session)";
+      }
+    }
+    ACCELPOS_ASSIGN_OR_RETURN(auto solved, SolveNormConstraint(recording, used));
+    out.result = std::move(solved.result);
+    out.message = solved.summary.BriefReport() + note;
+    return out;
+  }
+  ACCELPOS_ASSIGN_OR_RETURN(const EngineKind kind, ParseEngineKind(std::string(method)));
+  session::SessionOptions so;
+  so.engines = {kind};
+  ACCELPOS_ASSIGN_OR_RETURN(auto outcomes,
+                            session::RunSessionOnRecording(recording, calibration, so, nullptr));
+  if (outcomes.empty()) return Internal("the session pipeline returned no engine outcome");
+  session::EngineOutcome& o = outcomes.front();
+  if (!o.status.ok()) return o.status;
+  out.result = std::move(o.run.result);
+  out.message = o.run.summary.message;
+  return out;
+}
+
+std::string TrustedMethod(const Recording& recording) {
+  return recording.header.channels.accel[1] ? "batch-ls" : "norm";
+}
+
+}  // namespace accelpos::positioning

@@ -1,0 +1,43 @@
+#pragma once
+// One positioning engine, by name, on a whole recording: the dispatch `accelpos solve` and the
+// server's PositioningService.Upload share, so offline and uploaded results are identical.
+// batch-ls refines the calibration from the recording's holds first (positioning-math.md §10,
+// §11) unless told not to; norm starts from that refined calibration when it is accepted; the
+// streaming engines (rls, ekf-aug, ekf, analytic) run through the session pipeline exactly as
+// in a live server session.
+#include <optional>
+#include <string>
+#include <string_view>
+
+#include "core/calibration/session_refinement.h"
+#include "core/common/calibration.h"
+#include "core/common/positioning_result.h"
+#include "core/common/recording.h"
+#include "core/common/status.h"
+
+namespace accelpos::positioning {
+
+struct SolveMethodOptions {
+  bool refine = true;  // batch-ls and norm: refine the calibration from the recording's holds
+  Status Validate() const { return Status::Ok(); }
+};
+
+struct MethodOutcome {
+  PositioningResult result;
+  std::string message;  // one-line summary of the engine's run
+  // batch-ls with refine: a refinement was attempted. `refinement` holds its result (accepted
+  // or not); when none could be made, `refinement_status` says why.
+  bool refinement_attempted = false;
+  std::optional<calibration::RecordingRefinementResult> refinement;
+  Status refinement_status;
+};
+
+// "analytic", "ekf", "ekf-aug", "rls", "norm", "batch-ls". InvalidArgument for another name.
+Result<MethodOutcome> SolveWithMethod(const Recording& recording, const Calibration& calibration,
+                                      std::string_view method,
+                                      const SolveMethodOptions& options = {});
+
+// The engine the product trusts most for the data: batch-ls when A2 is present, else norm.
+std::string TrustedMethod(const Recording& recording);
+
+}  // namespace accelpos::positioning

@@ -1,0 +1,147 @@
+// PositioningService's unary calls: GetSession, ListSessions, CloseSession, GetResults.
+// Thin: validate, read the store (and the live registry for `attached`), map Status.
+#include <fmt/format.h>
+
+#include "core/io/result_json.h"
+#include "server/grpc_status.h"
+#include "server/live_session.h"
+#include "server/positioning_service.h"
+
+namespace accelpos::server {
+namespace {
+
+namespace v1 = accelpos::v1;
+
+grpc::ServerUnaryReactor* Done(grpc::CallbackServerContext* context, const grpc::Status& st) {
+  auto* reactor = context->DefaultReactor();
+  reactor->Finish(st);
+  return reactor;
+}
+
+void FillInfo(const storage::SessionRecord& r, v1::SessionInfo* out) {
+  out->set_session_id(r.id);
+  out->set_sensor_set(r.sensor_set);
+  out->set_state(storage::SessionStateName(r.state));
+  out->set_config_json(r.config.dump());
+  for (const auto& v : r.calibration_versions) {
+    v1::CalibrationVersionRef* ref = out->add_calibration_versions();
+    ref->set_component(v.component);
+    ref->set_version(v.version);
+  }
+  out->set_applied_seq(static_cast<std::uint64_t>(r.applied_seq));
+  out->set_durable_seq(static_cast<std::uint64_t>(r.durable_seq));
+  out->set_created_at(storage::FormatTimeUtc(r.created_at_us));
+  out->set_updated_at(storage::FormatTimeUtc(r.updated_at_us));
+}
+
+// An RFC 3339 bound; empty → `fallback`.
+Result<storage::TimeUs> ParseBound(const std::string& text, const char* field,
+                                   storage::TimeUs fallback) {
+  if (text.empty()) return fallback;
+  auto t = storage::ParseTimeUtc(text);
+  if (!t.ok()) return InvalidArgument(std::string(field) + ": " + t.status().message());
+  return *t;
+}
+
+}  // namespace
+
+grpc::ServerUnaryReactor* PositioningServiceImpl::GetSession(grpc::CallbackServerContext* context,
+                                                             const v1::GetSessionRequest* request,
+                                                             v1::SessionInfo* response) {
+  if (request->session_id().empty()) {
+    return Done(context, {grpc::StatusCode::INVALID_ARGUMENT, "session_id is required"});
+  }
+  auto record = store_->GetSession(request->session_id());
+  if (!record.ok()) return Done(context, ToGrpcStatus(record.status()));
+  FillInfo(*record, response);
+  if (auto live = FindSession(request->session_id())) {
+    response->set_attached(live->attached.load());
+    response->set_durable_seq(live->durable_seq.load());
+    std::lock_guard<std::mutex> lock(live->mu);
+    response->set_applied_seq(live->applied_seq);
+  }
+  return Done(context, grpc::Status::OK);
+}
+
+grpc::ServerUnaryReactor* PositioningServiceImpl::ListSessions(
+    grpc::CallbackServerContext* context, const v1::ListSessionsRequest* request,
+    v1::ListSessionsResponse* response) {
+  if (request->sensor_set().empty()) {
+    return Done(context, {grpc::StatusCode::INVALID_ARGUMENT, "sensor_set is required"});
+  }
+  std::optional<storage::SessionState> state;
+  if (request->state() == "open") {
+    state = storage::SessionState::kOpen;
+  } else if (request->state() == "closed") {
+    state = storage::SessionState::kClosed;
+  } else if (request->state() == "expired") {
+    state = storage::SessionState::kExpired;
+  } else if (!request->state().empty()) {
+    return Done(context, {grpc::StatusCode::INVALID_ARGUMENT,
+                          "state: must be open, closed, expired or empty"});
+  }
+  auto sessions = store_->ListSessions(request->sensor_set(), state);
+  if (!sessions.ok()) return Done(context, ToGrpcStatus(sessions.status()));
+  for (const auto& r : *sessions) {
+    v1::SessionInfo* info = response->add_sessions();
+    FillInfo(r, info);
+    if (auto live = FindSession(r.id)) info->set_attached(live->attached.load());
+  }
+  return Done(context, grpc::Status::OK);
+}
+
+grpc::ServerUnaryReactor* PositioningServiceImpl::CloseSession(
+    grpc::CallbackServerContext* context, const v1::CloseSessionRequest* request,
+    v1::SessionClosed* response) {
+  if (request->session_id().empty()) {
+    return Done(context, {grpc::StatusCode::INVALID_ARGUMENT, "session_id is required"});
+  }
+  std::shared_ptr<LiveSession> s = FindSession(request->session_id());
+  if (!s) {
+    // Not live here: an open session left by an earlier server process is rebuilt from its
+    // checkpoint first (RestoreSession registers it).
+    auto restored = RestoreSession(request->session_id());
+    if (!restored.ok()) return Done(context, ToGrpcStatus(restored.status()));
+    s = std::move(restored).value();
+  }
+  bool expected = false;
+  if (!s->attached.compare_exchange_strong(expected, true)) {
+    return Done(context, {grpc::StatusCode::FAILED_PRECONDITION,
+                          fmt::format("session '{}' has a gateway attached: it closes with "
+                                      "`close` on its stream",
+                                      s->id)});
+  }
+  {
+    std::lock_guard<std::mutex> lock(s->mu);
+    FinalizeSessionLocked(store_, s.get(), response);
+  }
+  Forget(s->id);
+  s->attached = false;
+  return Done(context, grpc::Status::OK);
+}
+
+grpc::ServerUnaryReactor* PositioningServiceImpl::GetResults(grpc::CallbackServerContext* context,
+                                                             const v1::GetResultsRequest* request,
+                                                             v1::GetResultsResponse* response) {
+  if (request->sensor_set().empty()) {
+    return Done(context, {grpc::StatusCode::INVALID_ARGUMENT, "sensor_set is required"});
+  }
+  auto since = ParseBound(request->since(), "since", 0);
+  if (!since.ok()) return Done(context, ToGrpcStatus(since.status()));
+  auto until = ParseBound(request->until(), "until", storage::kEndOfTime);
+  if (!until.ok()) return Done(context, ToGrpcStatus(until.status()));
+  auto results =
+      store_->ResultsForSensorSet(request->sensor_set(), *since, *until, request->final_only());
+  if (!results.ok()) return Done(context, ToGrpcStatus(results.status()));
+  for (const auto& r : *results) {
+    v1::StoredResult* out = response->add_results();
+    out->set_session_id(r.session_id);
+    out->set_time(storage::FormatTimeUtc(r.t_us));
+    out->set_data_t_s(r.data_t_s.value_or(0.0));
+    out->set_kind(storage::ResultKindName(r.kind));
+    out->set_result_json(PositioningResultToJsonLine(r.result));
+  }
+  return Done(context, grpc::Status::OK);
+}
+
+}  // namespace accelpos::server

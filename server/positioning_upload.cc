@@ -1,0 +1,336 @@
+// PositioningService.Upload: a whole recording for the batch engines. A read reactor takes
+// `start` (checked before any byte is accepted), appends the CSV chunks up to the byte limit,
+// and at the client's half-close runs the work on its own thread (never on a gRPC callback
+// thread): parse, SHA-256, calibration, engines through core's SolveWithMethod (the dispatch
+// `accelpos solve` uses, so both give identical results), then a closed session with the
+// final results in the store.
+#include "server/positioning_upload.h"
+
+#include <algorithm>
+#include <atomic>
+#include <memory>
+#include <mutex>
+#include <random>
+#include <thread>
+#include <utility>
+#include <vector>
+
+#include <fmt/format.h>
+#include <spdlog/spdlog.h>
+#include <nlohmann/json.hpp>
+
+#include "core/io/calibration_json.h"
+#include "core/io/recording_csv.h"
+#include "core/io/result_json.h"
+#include "core/io/sha256.h"
+#include "core/positioning/solve_methods.h"
+#include "server/grpc_status.h"
+#include "server/positioning_service.h"
+
+namespace accelpos::server {
+
+namespace v1 = accelpos::v1;
+
+namespace {
+
+std::atomic<std::size_t> g_max_upload_bytes{kDefaultMaxUploadBytes};
+std::atomic<int> g_uploads_running{0};
+
+constexpr const char* kMethods[] = {"batch-ls", "norm", "rls", "ekf-aug", "ekf", "analytic"};
+
+bool KnownMethod(const std::string& m) {
+  return std::find(std::begin(kMethods), std::end(kMethods), m) != std::end(kMethods);
+}
+
+std::string NewUploadSessionId() {
+  static std::mutex mu;
+  static std::mt19937_64 rng(std::random_device{}());
+  std::lock_guard<std::mutex> lock(mu);
+  return fmt::format("s-{:016x}", rng());
+}
+
+// The calibration of an upload: inline, else the sensor set's in force, else the SI identity
+// for SI data (as a live session's open does); `versions` lists the stored versions used.
+Result<Calibration> ResolveCalibration(storage::Store* store, const v1::UploadStart& start,
+                                       const storage::SensorSet& set, const Recording& recording,
+                                       std::vector<storage::ComponentVersion>* versions) {
+  if (!start.calibration_json().empty()) {
+    auto parsed = ParseCalibrationJson(start.calibration_json());
+    if (!parsed.ok()) {
+      return InvalidArgument("start.calibration_json: " + parsed.status().message());
+    }
+    return std::move(parsed).value();
+  }
+  auto current = store->CurrentCalibration(start.sensor_set());
+  if (current.ok()) {
+    auto in_force = store->VersionsInForce(start.sensor_set(), storage::kEndOfTime);
+    if (in_force.ok()) {
+      for (const auto& v : *in_force) versions->push_back({v.component, v.version});
+    }
+    return std::move(current).value();
+  }
+  if (current.status().code() != StatusCode::kNotFound) return current.status();
+  if (recording.header.units == RawUnits::kSi) {
+    return Calibration::IdentitySi(std::max(1, recording.header.channels.AccelSpan()),
+                                   set.gravity_mps2);
+  }
+  return FailedPrecondition(
+      fmt::format("sensor set '{}' has no calibration in force, which {} input needs: send "
+                  "start.calibration_json or store one",
+                  start.sensor_set(), RawUnitsName(recording.header.units)));
+}
+
+class UploadReactor final : public grpc::ServerReadReactor<v1::UploadChunk> {
+ public:
+  UploadReactor(PositioningServiceImpl* service, grpc::CallbackServerContext* context,
+                v1::UploadResult* response)
+      : service_(service), context_(context), response_(response) {
+    StartRead(&chunk_);
+  }
+
+  void OnReadDone(bool ok) override {
+    if (!ok) {  // the client half-closed (or the call ended)
+      if (!started_) {
+        Finish(ToGrpcStatus(InvalidArgument("Upload: the stream ended before a start message")));
+        return;
+      }
+      if (context_->IsCancelled()) {  // a broken or cancelled upload: its bytes are incomplete
+        Finish(grpc::Status(grpc::StatusCode::CANCELLED, "Upload: cancelled by the client"));
+        return;
+      }
+      Launch();
+      return;
+    }
+    ++messages_;
+    if (!started_) {
+      if (!chunk_.has_start()) {
+        Finish(ToGrpcStatus(InvalidArgument("message 1: must be start (sensor set, methods)")));
+        return;
+      }
+      Status st;
+      try {
+        st = ValidateUploadStart(service_->store(), chunk_.start());
+      } catch (const std::exception& e) {
+        st = Internal(std::string("Upload: ") + e.what());
+      }
+      if (!st.ok()) {
+        Finish(ToGrpcStatus(st));
+        return;
+      }
+      job_->start = std::move(*chunk_.mutable_start());
+      started_ = true;
+    } else {
+      if (chunk_.kind_case() != v1::UploadChunk::kCsv) {
+        Finish(ToGrpcStatus(
+            InvalidArgument(fmt::format("message {}: only csv may follow start", messages_))));
+        return;
+      }
+      const std::size_t limit = MaxUploadBytes();
+      if (job_->csv.size() + chunk_.csv().size() > limit) {
+        job_->csv = std::string();  // nothing is kept (nor stored)
+        Finish(ToGrpcStatus(ResourceExhausted(
+            fmt::format("recording: more than {} bytes (the server's upload limit)", limit))));
+        return;
+      }
+      job_->csv.append(chunk_.csv());
+    }
+    StartRead(&chunk_);
+  }
+
+  void OnDone() override { delete this; }
+
+ private:
+  // What the worker thread needs, shared so that it never reaches into the reactor after
+  // Finish (which may delete the reactor).
+  struct Job {
+    storage::Store* store = nullptr;
+    v1::UploadStart start;
+    std::string csv;
+  };
+
+  void Launch() {
+    if (g_uploads_running.fetch_add(1) >= kMaxConcurrentUploads) {
+      g_uploads_running.fetch_sub(1);
+      Finish(ToGrpcStatus(ResourceExhausted(fmt::format(
+          "Upload: {} uploads are being processed already; retry later", kMaxConcurrentUploads))));
+      return;
+    }
+    job_->store = service_->store();
+    std::thread([this, job = job_] {
+      Status status;
+      try {
+        auto out = ProcessUpload(job->store, job->start, job->csv,
+                                 [this] { return context_->IsCancelled(); });
+        if (out.ok()) {
+          *response_ = std::move(out).value();
+        } else {
+          status = out.status();
+        }
+      } catch (const std::exception& e) {
+        spdlog::error("PositioningService.Upload: unexpected exception: {}", e.what());
+        status = Internal(std::string("Upload: ") + e.what());
+      }
+      // The slot is free before the client hears back, so its next upload is never refused.
+      g_uploads_running.fetch_sub(1);
+      // The only Finish of a launched upload; `this` may be deleted from here on.
+      Finish(ToGrpcStatus(status));
+    }).detach();
+  }
+
+  PositioningServiceImpl* service_;
+  grpc::CallbackServerContext* context_;
+  v1::UploadResult* response_;
+  v1::UploadChunk chunk_;
+  std::shared_ptr<Job> job_ = std::make_shared<Job>();
+  bool started_ = false;
+  int messages_ = 0;
+};
+
+}  // namespace
+
+std::size_t MaxUploadBytes() { return g_max_upload_bytes.load(); }
+void SetMaxUploadBytes(std::size_t bytes) { g_max_upload_bytes.store(bytes); }
+
+Status ValidateUploadStart(storage::Store* store, const v1::UploadStart& start) {
+  if (start.sensor_set().empty()) return InvalidArgument("start.sensor_set is required");
+  for (int i = 0; i < start.methods_size(); ++i) {
+    if (!KnownMethod(start.methods(i))) {
+      return InvalidArgument(fmt::format(
+          "start.methods[{}]: unknown method '{}' (batch-ls, norm, rls, ekf-aug, ekf, analytic)", i,
+          start.methods(i)));
+    }
+  }
+  auto set = store->GetSensorSet(start.sensor_set());
+  if (!set.ok()) {
+    if (set.status().code() == StatusCode::kNotFound && start.create_sensor_set()) {
+      return Status::Ok();
+    }
+    return set.status();
+  }
+  return Status::Ok();
+}
+
+Result<v1::UploadResult> ProcessUpload(storage::Store* store, const v1::UploadStart& start,
+                                       const std::string& csv,
+                                       const std::function<bool()>& cancelled) {
+  ACCELPOS_RETURN_IF_ERROR(ValidateUploadStart(store, start));
+  if (csv.empty()) return InvalidArgument("recording: no CSV bytes were sent");
+  auto parsed = ParseRecordingCsv(csv);
+  if (!parsed.ok()) {
+    return Status(parsed.status().code(), "recording: " + parsed.status().message());
+  }
+  Recording recording = std::move(parsed).value();
+  if (recording.samples.empty()) return InvalidArgument("recording: no samples");
+
+  // The sensor set (created now when asked for: its units are the recording's).
+  auto set = store->GetSensorSet(start.sensor_set());
+  if (!set.ok()) {
+    if (set.status().code() != StatusCode::kNotFound || !start.create_sensor_set()) {
+      return set.status();
+    }
+    storage::SensorSet fresh;
+    fresh.id = start.sensor_set();
+    fresh.description = "created by an upload (create_sensor_set)";
+    fresh.raw_units = recording.header.units;
+    if (Status st = store->CreateSensorSet(fresh);
+        !st.ok() && st.code() != StatusCode::kAlreadyExists) {
+      return st;
+    }
+    set = store->GetSensorSet(start.sensor_set());
+    if (!set.ok()) return set.status();
+  }
+  bool units_in_file = false;
+  for (const auto& [key, value] : recording.header.metadata) units_in_file |= key == "units";
+  if (units_in_file && recording.header.units != set->raw_units) {
+    return InvalidArgument(fmt::format("recording: '# units: {}' but sensor set '{}' is {}",
+                                       RawUnitsName(recording.header.units), set->id,
+                                       RawUnitsName(set->raw_units)));
+  }
+  recording.header.units = set->raw_units;
+
+  std::vector<storage::ComponentVersion> versions;
+  ACCELPOS_ASSIGN_OR_RETURN(const Calibration calibration,
+                            ResolveCalibration(store, start, *set, recording, &versions));
+
+  std::vector<std::string> methods(start.methods().begin(), start.methods().end());
+  if (methods.empty()) methods.push_back(positioning::TrustedMethod(recording));
+
+  v1::UploadResult out;
+  out.set_samples(recording.samples.size());
+  out.set_recording_sha256(Sha256Hex(csv));
+  positioning::SolveMethodOptions options;
+  options.refine = !start.no_refine();
+  std::vector<positioning::MethodOutcome> outcomes(methods.size());
+  std::vector<Status> statuses(methods.size());
+  for (std::size_t i = 0; i < methods.size(); ++i) {
+    if (cancelled && cancelled()) return Status(StatusCode::kCancelled, "Upload: cancelled");
+    auto solved = positioning::SolveWithMethod(recording, calibration, methods[i], options);
+    if (!solved.ok()) {
+      statuses[i] = solved.status();
+      continue;
+    }
+    outcomes[i] = std::move(solved).value();
+    if (outcomes[i].refinement_attempted && out.refinement_json().empty()) {
+      if (outcomes[i].refinement) {
+        out.set_refinement_json(outcomes[i].refinement->refinement.ReportJson().dump());
+      } else {
+        const nlohmann::json j = {
+            {"refinement",
+             {{"accepted", false}, {"message", outcomes[i].refinement_status.message()}}}};
+        out.set_refinement_json(j.dump());
+      }
+    }
+  }
+  if (cancelled && cancelled()) return Status(StatusCode::kCancelled, "Upload: cancelled");
+
+  // A closed session holding the final results (its configuration says where they came from).
+  nlohmann::json method_names = methods;
+  const nlohmann::json config = {
+      {"upload", true},
+      {"file_name", start.file_name()},
+      {"recording_sha256", out.recording_sha256()},
+      {"samples", recording.samples.size()},
+      {"units", RawUnitsName(recording.header.units)},
+      {"engines", method_names},
+      {"refine", !start.no_refine()},
+      {"inline_calibration", !start.calibration_json().empty()},
+      {"calibration", nlohmann::json::parse(CalibrationToJson(calibration))}};
+  storage::SessionRecord record;
+  record.id = NewUploadSessionId();
+  record.sensor_set = set->id;
+  record.config = config;
+  record.calibration_versions = versions;
+  ACCELPOS_RETURN_IF_ERROR(store->CreateSession(record));
+  out.set_session_id(record.id);
+  const double data_t_s = recording.samples.back().t_s;
+  for (std::size_t i = 0; i < methods.size(); ++i) {
+    v1::EngineResult* r = out.add_results();
+    r->set_engine(methods[i]);
+    if (!statuses[i].ok()) {
+      r->set_error(statuses[i].message());
+      continue;
+    }
+    const PositioningResult& result = outcomes[i].result;
+    r->set_result_json(PositioningResultToJsonLine(result));
+    storage::StoredResult stored;
+    stored.session_id = record.id;
+    stored.data_t_s = data_t_s;
+    stored.kind = storage::ResultKind::kFinal;
+    stored.convergence = result.converged ? storage::ConvergenceState::kConverged
+                                          : storage::ConvergenceState::kNotConverged;
+    stored.result = result;
+    ACCELPOS_RETURN_IF_ERROR(store->AddResult(stored).status());
+  }
+  ACCELPOS_RETURN_IF_ERROR(store->SetSessionState(record.id, storage::SessionState::kClosed));
+  spdlog::info("upload {} ({} samples, {}) stored as session {} of sensor set {}",
+               start.file_name().empty() ? "-" : start.file_name(), recording.samples.size(),
+               out.recording_sha256().substr(0, 12), record.id, set->id);
+  return out;
+}
+
+grpc::ServerReadReactor<v1::UploadChunk>* PositioningServiceImpl::Upload(
+    grpc::CallbackServerContext* context, v1::UploadResult* result) {
+  return new UploadReactor(this, context, result);
+}
+
+}  // namespace accelpos::server

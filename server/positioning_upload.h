@@ -1,0 +1,35 @@
+#pragma once
+// PositioningService.Upload (positioning_upload.cc): the byte limit of one uploaded recording
+// and the work an upload does, callable without gRPC plumbing (tests, tools).
+#include <cstddef>
+#include <functional>
+#include <string>
+
+#include "accelpos/v1/positioning.pb.h"
+#include "core/common/status.h"
+#include "storage/store.h"
+
+namespace accelpos::server {
+
+// Recording bytes one Upload may send; beyond, RESOURCE_EXHAUSTED and nothing is stored.
+// Process-wide (PositioningLimits has no field for it yet); default 512 MiB.
+inline constexpr std::size_t kDefaultMaxUploadBytes = std::size_t{512} << 20;
+std::size_t MaxUploadBytes();
+void SetMaxUploadBytes(std::size_t bytes);
+
+// Uploads processed at once; one more is refused with RESOURCE_EXHAUSTED (retry later).
+inline constexpr int kMaxConcurrentUploads = 2;
+
+// The checks of the start message, before any byte is accepted: sensor set named (and
+// present unless create_sensor_set: NOT_FOUND), every method known (INVALID_ARGUMENT).
+Status ValidateUploadStart(storage::Store* store, const accelpos::v1::UploadStart& start);
+
+// Parses the CSV, resolves the calibration, runs the engines (core SolveWithMethod, as
+// `accelpos solve` does) and stores a closed session with one final result per engine that
+// succeeded. `cancelled`, when given, is polled between engines.
+Result<accelpos::v1::UploadResult> ProcessUpload(storage::Store* store,
+                                                 const accelpos::v1::UploadStart& start,
+                                                 const std::string& csv,
+                                                 const std::function<bool()>& cancelled = {});
+
+}  // namespace accelpos::server

@@ -1,0 +1,156 @@
+// `accelpos upload` as a subprocess against the real `accelpos-server` binary (a subprocess on
+// an ephemeral loopback port with a real SQLite file): its --json contract (the last line is
+// what `accelpos solve --json` prints for the same file and calibration) and its exit codes.
+#include <gtest/gtest.h>
+
+#include <array>
+#include <csignal>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <string>
+
+#include <sys/wait.h>
+#include <unistd.h>
+#include <nlohmann/json.hpp>
+
+#include "tests/client/cli_testing.h"
+
+namespace {
+
+namespace fs = std::filesystem;
+using accelpos::cli_testing::CliRun;
+using accelpos::cli_testing::LastLine;
+using accelpos::cli_testing::RunCli;
+
+std::string ServerPath() {
+  const char* dir = std::getenv("ACCELPOS_BINARY_DIR");
+  return std::string(dir ? dir : "build") + "/server/accelpos-server";
+}
+
+class CliUpload : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() /
+           ("accelpos_cli_upload_" + std::to_string(::getpid()) + "_" +
+            ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+    int out_pipe[2];
+    ASSERT_EQ(pipe(out_pipe), 0);
+    const std::string server = ServerPath();
+    const std::string db = (dir_ / "server.sqlite").string();
+    pid_ = fork();
+    ASSERT_GE(pid_, 0);
+    if (pid_ == 0) {
+      dup2(out_pipe[1], STDOUT_FILENO);
+      close(out_pipe[0]);
+      execl(server.c_str(), server.c_str(), "--listen", "127.0.0.1:0", "--db", db.c_str(), nullptr);
+      _exit(127);
+    }
+    close(out_pipe[1]);
+    out_ = fdopen(out_pipe[0], "r");
+    std::array<char, 256> line{};
+    ASSERT_NE(fgets(line.data(), line.size(), out_), nullptr);
+    const std::string first(line.data());
+    ASSERT_EQ(first.rfind("listening on ", 0), 0u) << first;
+    address_ = first.substr(13, first.find('\n') - 13);
+    sim_ = (dir_ / "sim").string();
+    ASSERT_EQ(RunCli("sim --scenario thesis --seed 5 --duration 30 --out " + sim_).exit_code, 0);
+  }
+  void TearDown() override {
+    if (pid_ > 0) {
+      kill(pid_, SIGTERM);
+      int status = 0;
+      waitpid(pid_, &status, 0);
+    }
+    if (out_) fclose(out_);
+    fs::remove_all(dir_);
+  }
+  fs::path dir_;
+  pid_t pid_ = -1;
+  FILE* out_ = nullptr;
+  std::string address_;
+  std::string sim_;
+};
+
+TEST_F(CliUpload, JsonLastLineEqualsSolveOnTheSameFile) {
+  const std::string files =
+      sim_ + "/recording.csv --calibration " + sim_ + "/calibration_perturbed.json --json";
+  const CliRun solve = RunCli("solve " + files);
+  ASSERT_EQ(solve.exit_code, 0) << solve.out;
+  const CliRun upload =
+      RunCli("upload " + files + " --sensor-set cli-up --create-sensor-set --server " + address_);
+  ASSERT_EQ(upload.exit_code, 0) << upload.out;
+  EXPECT_EQ(LastLine(upload.out), LastLine(solve.out));
+  EXPECT_EQ(nlohmann::json::parse(LastLine(upload.out)).at("method"), "batch-ls");
+  // The refinement report came first, as solve prints it.
+  EXPECT_NE(upload.out.find("\"accepted\""), std::string::npos) << upload.out;
+}
+
+TEST_F(CliUpload, FirstMethodIsPrintedLast) {
+  const CliRun upload = RunCli("upload " + sim_ + "/recording.csv --calibration " + sim_ +
+                               "/calibration.json --method rls --method norm --json "
+                               "--sensor-set cli-m --create-sensor-set --server " +
+                               address_);
+  ASSERT_EQ(upload.exit_code, 0) << upload.out;
+  EXPECT_EQ(nlohmann::json::parse(LastLine(upload.out)).at("method"), "rls");
+  EXPECT_NE(upload.out.find("\"method\":\"norm\""), std::string::npos) << upload.out;
+}
+
+TEST_F(CliUpload, UnknownSensorSetIsRefusedWithExitCodeFour) {
+  const CliRun run = RunCli("upload " + sim_ + "/recording.csv --sensor-set nobody --server " +
+                            address_ + " --calibration " + sim_ + "/calibration.json");
+  EXPECT_EQ(run.exit_code, 4) << run.out;
+  EXPECT_NE(run.out.find("nobody"), std::string::npos) << run.out;
+}
+
+TEST_F(CliUpload, MalformedCsvExitsWithOneAndSendsNothing) {
+  const std::string csv = accelpos::cli_testing::ReadFileBytes(sim_ + "/recording.csv");
+  // The first data row after the comments and the column header.
+  std::size_t at = 0;
+  int line = 1;
+  while (csv[at] == '#') {
+    at = csv.find('\n', at) + 1;
+    ++line;
+  }
+  at = csv.find('\n', at) + 1;
+  ++line;
+  const std::string bad = (dir_ / "bad.csv").string();
+  {
+    std::FILE* f = std::fopen(bad.c_str(), "w");
+    ASSERT_NE(f, nullptr);
+    const std::string text = csv.substr(0, at) + "zz" + csv.substr(csv.find(',', at));
+    std::fwrite(text.data(), 1, text.size(), f);
+    std::fclose(f);
+  }
+  const CliRun run = RunCli("upload " + bad + " --sensor-set fresh --create-sensor-set --server " +
+                            address_ + " --calibration " + sim_ + "/calibration.json");
+  EXPECT_EQ(run.exit_code, 1) << run.out;
+  EXPECT_NE(run.out.find("line " + std::to_string(line)), std::string::npos) << run.out;
+  // Nothing reached the server: the sensor set it would have created does not exist.
+  EXPECT_EQ(RunCli("sensor-set get fresh --server " + address_).exit_code, 4);
+}
+
+TEST_F(CliUpload, UnknownMethodIsAUsageError) {
+  const CliRun run = RunCli("upload " + sim_ + "/recording.csv --sensor-set x --method magic " +
+                            "--server " + address_);
+  EXPECT_EQ(run.exit_code, 2) << run.out;
+}
+
+TEST(CliUploadNoServer, UnreachableServerExitsWithThree) {
+  const auto dir =
+      fs::temp_directory_path() / ("accelpos_cli_upload_none_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  const std::string file = (dir / "r.csv").string();
+  std::FILE* f = std::fopen(file.c_str(), "w");
+  ASSERT_NE(f, nullptr);
+  std::fputs("t,a1x,a1y,a2x,a2y,gyro\n0,0,0,0,0,0\n", f);
+  std::fclose(f);
+  // Port 1 on loopback: nothing listens there.
+  const CliRun run = RunCli("upload " + file + " --sensor-set x --server 127.0.0.1:1 --timeout 2");
+  EXPECT_EQ(run.exit_code, 3) << run.out;
+  fs::remove_all(dir);
+}
+
+}  // namespace

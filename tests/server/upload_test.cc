@@ -1,0 +1,257 @@
+// PositioningService.Upload against the real server on an ephemeral loopback port with a real
+// SQLite file: a simulated thesis recording gives the same batch-ls result as core does
+// in-process (bit-identical JSON), the result is stored under a closed session, and every
+// refusal (no start, bad CSV line, unknown sensor set, unknown method, oversized) is mapped.
+#include "server/positioning_upload.h"
+
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <filesystem>
+#include <set>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <unistd.h>
+
+#include <grpcpp/grpcpp.h>
+
+#include "accelpos/v1/positioning.grpc.pb.h"
+#include "core/io/calibration_json.h"
+#include "core/io/recording_csv.h"
+#include "core/io/result_json.h"
+#include "core/io/sha256.h"
+#include "core/positioning/refined_solve.h"
+#include "core/sim/simulator.h"
+#include "server/server.h"
+
+namespace accelpos::server {
+namespace {
+
+namespace v1 = accelpos::v1;
+
+// The CLI's chunk size: several messages for the 30 s recording (about 1.5 MB).
+constexpr std::size_t kChunkBytes = std::size_t{1} << 20;
+
+std::string TempDbPath(const std::string& name) {
+  const auto dir = std::filesystem::temp_directory_path() /
+                   ("accelpos_upload_test_" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  const auto path = dir / (name + ".sqlite");
+  std::filesystem::remove(path);
+  return path.string();
+}
+
+const sim::SimulationOutput& Thesis() {
+  static const sim::SimulationOutput* sim = [] {
+    sim::ScenarioOptions options;
+    options.name = "thesis";
+    options.seed = 3;
+    options.duration_s = 30.0;
+    auto out = sim::Simulate(options);
+    EXPECT_TRUE(out.ok()) << out.status().ToString();
+    return new sim::SimulationOutput(std::move(out).value());
+  }();
+  return *sim;
+}
+
+const std::string& ThesisCsv() {
+  static const std::string* csv = new std::string(RecordingToCsv(Thesis().recording));
+  return *csv;
+}
+
+v1::UploadChunk StartChunk(const std::string& sensor_set, std::vector<std::string> methods = {}) {
+  v1::UploadChunk c;
+  v1::UploadStart* s = c.mutable_start();
+  s->set_sensor_set(sensor_set);
+  s->set_create_sensor_set(true);
+  s->set_calibration_json(CalibrationToJson(Thesis().perturbed_calibration));
+  s->set_file_name("thesis.csv");
+  for (auto& m : methods) s->add_methods(m);
+  return c;
+}
+
+std::vector<v1::UploadChunk> CsvChunks(const std::string& csv) {
+  std::vector<v1::UploadChunk> out;
+  for (std::size_t at = 0; at < csv.size(); at += kChunkBytes) {
+    v1::UploadChunk c;
+    c.set_csv(csv.substr(at, kChunkBytes));
+    out.push_back(std::move(c));
+  }
+  return out;
+}
+
+class UploadTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    ServerConfig config;
+    config.listen_address = "127.0.0.1:0";
+    config.database_path =
+        TempDbPath(::testing::UnitTest::GetInstance()->current_test_info()->name());
+    auto server = AccelposServer::Start(config);
+    ASSERT_TRUE(server.ok()) << server.status().ToString();
+    server_ = std::move(server).value();
+    channel_ = grpc::CreateChannel(server_->listen_address(), grpc::InsecureChannelCredentials());
+    stub_ = v1::PositioningService::NewStub(channel_);
+  }
+  void TearDown() override {
+    SetMaxUploadBytes(kDefaultMaxUploadBytes);
+    if (server_) server_->Shutdown(std::chrono::milliseconds(2000));
+  }
+
+  struct Outcome {
+    grpc::Status status;
+    v1::UploadResult result;
+  };
+  Outcome Upload(const std::vector<v1::UploadChunk>& chunks) {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(120));
+    Outcome out;
+    auto writer = stub_->Upload(&context, &out.result);
+    for (const auto& c : chunks) {
+      if (!writer->Write(c)) break;  // the server finished the call early
+    }
+    writer->WritesDone();
+    out.status = writer->Finish();
+    return out;
+  }
+  Outcome UploadCsv(v1::UploadChunk start, const std::string& csv) {
+    std::vector<v1::UploadChunk> chunks = {std::move(start)};
+    for (auto& c : CsvChunks(csv)) chunks.push_back(std::move(c));
+    return Upload(chunks);
+  }
+
+  std::unique_ptr<AccelposServer> server_;
+  std::shared_ptr<grpc::Channel> channel_;
+  std::unique_ptr<v1::PositioningService::Stub> stub_;
+};
+
+TEST_F(UploadTest, BatchLsResultIsBitIdenticalToInProcessAndStored) {
+  const Outcome out = UploadCsv(StartChunk("up-1"), ThesisCsv());
+  ASSERT_TRUE(out.status.ok()) << out.status.error_message();
+
+  // In process, on the recording as the server parses it, with the same calibration.
+  auto recording = ParseRecordingCsv(ThesisCsv());
+  ASSERT_TRUE(recording.ok()) << recording.status().ToString();
+  auto expected = positioning::SolveBatchLsRefined(*recording, Thesis().perturbed_calibration);
+  ASSERT_TRUE(expected.ok()) << expected.status().ToString();
+
+  EXPECT_EQ(out.result.samples(), Thesis().recording.samples.size());
+  EXPECT_EQ(out.result.recording_sha256(), Sha256Hex(ThesisCsv()));
+  ASSERT_EQ(out.result.results_size(), 1);
+  EXPECT_EQ(out.result.results(0).engine(), "batch-ls");
+  EXPECT_EQ(out.result.results(0).error(), "");
+  EXPECT_EQ(out.result.results(0).result_json(),
+            PositioningResultToJsonLine(expected->solve.result));
+  ASSERT_TRUE(expected->refinement.has_value());
+  EXPECT_EQ(out.result.refinement_json(), expected->refinement->refinement.ReportJson().dump());
+
+  storage::Store& store = server_->store();
+  auto session = store.GetSession(out.result.session_id());
+  ASSERT_TRUE(session.ok()) << session.status().ToString();
+  EXPECT_EQ(session->state, storage::SessionState::kClosed);
+  EXPECT_EQ(session->sensor_set, "up-1");
+  auto stored = store.ResultsForSession(out.result.session_id());
+  ASSERT_TRUE(stored.ok()) << stored.status().ToString();
+  ASSERT_EQ(stored->size(), 1u);
+  EXPECT_EQ((*stored)[0].kind, storage::ResultKind::kFinal);
+  EXPECT_EQ(PositioningResultToJsonLine((*stored)[0].result), out.result.results(0).result_json());
+}
+
+TEST_F(UploadTest, EveryRequestedMethodAnswersInOrder) {
+  const Outcome out = UploadCsv(StartChunk("up-2", {"norm", "rls"}), ThesisCsv());
+  ASSERT_TRUE(out.status.ok()) << out.status.error_message();
+  ASSERT_EQ(out.result.results_size(), 2);
+  EXPECT_EQ(out.result.results(0).engine(), "norm");
+  EXPECT_EQ(out.result.results(1).engine(), "rls");
+  for (const auto& r : out.result.results()) EXPECT_EQ(r.error(), "") << r.engine();
+  // norm alone does not attempt the batch-ls refinement report.
+  EXPECT_EQ(out.result.refinement_json(), "");
+  auto stored = server_->store().ResultsForSession(out.result.session_id());
+  ASSERT_TRUE(stored.ok());
+  EXPECT_EQ(stored->size(), 2u);
+}
+
+TEST_F(UploadTest, ConcurrentUploadsWithinTheLimitGiveTheSameResult) {
+  std::vector<Outcome> outs(kMaxConcurrentUploads);
+  std::vector<std::thread> threads;
+  for (int i = 0; i < kMaxConcurrentUploads; ++i) {
+    threads.emplace_back(
+        [&, i] { outs[i] = UploadCsv(StartChunk("up-c" + std::to_string(i)), ThesisCsv()); });
+  }
+  for (auto& t : threads) t.join();
+  std::set<std::string> sessions;
+  for (const auto& out : outs) {
+    ASSERT_TRUE(out.status.ok()) << out.status.error_message();
+    ASSERT_EQ(out.result.results_size(), 1);
+    EXPECT_EQ(out.result.results(0).result_json(), outs[0].result.results(0).result_json());
+    sessions.insert(out.result.session_id());
+  }
+  EXPECT_EQ(sessions.size(), static_cast<std::size_t>(kMaxConcurrentUploads));
+}
+
+TEST_F(UploadTest, CsvBeforeStartIsInvalidArgument) {
+  const Outcome out = Upload(CsvChunks(ThesisCsv()));
+  EXPECT_EQ(out.status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(out.status.error_message().find("start"), std::string::npos)
+      << out.status.error_message();
+}
+
+TEST_F(UploadTest, EmptyStreamIsInvalidArgument) {
+  const Outcome out = Upload({});
+  EXPECT_EQ(out.status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+}
+
+TEST_F(UploadTest, BadCsvLineIsInvalidArgumentNamingTheLine) {
+  std::string csv = ThesisCsv();
+  // Corrupt the first data row: line number = comment/header lines before it + 1.
+  std::size_t line = 1;
+  std::size_t at = 0;
+  while (csv[at] == '#') {
+    at = csv.find('\n', at) + 1;
+    ++line;
+  }
+  at = csv.find('\n', at) + 1;  // past the column header
+  ++line;
+  csv.replace(at, csv.find(',', at) - at, "not-a-number");
+  const Outcome out = UploadCsv(StartChunk("up-3"), csv);
+  EXPECT_EQ(out.status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(out.status.error_message().find("line " + std::to_string(line)), std::string::npos)
+      << out.status.error_message();
+  // Nothing stored: the sensor set was not even created.
+  EXPECT_FALSE(server_->store().GetSensorSet("up-3").ok());
+}
+
+TEST_F(UploadTest, UnknownSensorSetIsNotFound) {
+  v1::UploadChunk start = StartChunk("nobody");
+  start.mutable_start()->set_create_sensor_set(false);
+  const Outcome out = UploadCsv(start, ThesisCsv());
+  EXPECT_EQ(out.status.error_code(), grpc::StatusCode::NOT_FOUND);
+  EXPECT_NE(out.status.error_message().find("nobody"), std::string::npos);
+}
+
+TEST_F(UploadTest, UnknownMethodIsInvalidArgument) {
+  const Outcome out = UploadCsv(StartChunk("up-4", {"batch-ls", "magic"}), ThesisCsv());
+  EXPECT_EQ(out.status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(out.status.error_message().find("magic"), std::string::npos);
+}
+
+TEST_F(UploadTest, VoltsWithoutAnyCalibrationIsFailedPrecondition) {
+  v1::UploadChunk start = StartChunk("up-5");
+  start.mutable_start()->clear_calibration_json();
+  const Outcome out = UploadCsv(start, ThesisCsv());
+  EXPECT_EQ(out.status.error_code(), grpc::StatusCode::FAILED_PRECONDITION);
+  EXPECT_NE(out.status.error_message().find("up-5"), std::string::npos);
+}
+
+TEST_F(UploadTest, OversizedRecordingIsResourceExhaustedAndNothingStored) {
+  // A limit below the recording's size stands in for 512 MiB of CSV.
+  SetMaxUploadBytes(ThesisCsv().size() / 2);
+  const Outcome out = UploadCsv(StartChunk("up-6"), ThesisCsv());
+  EXPECT_EQ(out.status.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  EXPECT_FALSE(server_->store().GetSensorSet("up-6").ok());
+}
+
+}  // namespace
+}  // namespace accelpos::server
