@@ -28,11 +28,6 @@ using accelpos::cli_testing::LastLine;
 using accelpos::cli_testing::RunCli;
 using nlohmann::json;
 
-std::string ServerPath() {
-  const char* dir = std::getenv("ACCELPOS_BINARY_DIR");
-  return std::string(dir ? dir : "build") + "/server/accelpos-server";
-}
-
 // Every non-empty line of a --json run parses as a JSON object.
 bool EveryLineIsAJsonObject(const std::string& out, std::string* bad) {
   std::istringstream in(out);
@@ -56,33 +51,13 @@ class CliCalibNet : public ::testing::Test {
             ::testing::UnitTest::GetInstance()->current_test_info()->name());
     fs::remove_all(dir_);
     fs::create_directories(dir_);
-    int out_pipe[2];
-    ASSERT_EQ(pipe(out_pipe), 0);
-    const std::string server = ServerPath();
-    const std::string db = (dir_ / "server.sqlite").string();
-    pid_ = fork();
-    ASSERT_GE(pid_, 0);
-    if (pid_ == 0) {
-      dup2(out_pipe[1], STDOUT_FILENO);
-      close(out_pipe[0]);
-      execl(server.c_str(), server.c_str(), "--listen", "127.0.0.1:0", "--db", db.c_str(), nullptr);
-      _exit(127);
-    }
-    close(out_pipe[1]);
-    out_ = fdopen(out_pipe[0], "r");
-    std::array<char, 256> line{};
-    ASSERT_NE(fgets(line.data(), line.size(), out_), nullptr);
-    const std::string first(line.data());
-    ASSERT_EQ(first.rfind("listening on ", 0), 0u) << first;
-    address_ = first.substr(13, first.find('\n') - 13);
+    std::string error;
+    ASSERT_TRUE(server_.Start("127.0.0.1:0", (dir_ / "server.sqlite").string(), {}, &error))
+        << error;
+    address_ = server_.address();
   }
   void TearDown() override {
-    if (pid_ > 0) {
-      kill(pid_, SIGTERM);
-      int status = 0;
-      waitpid(pid_, &status, 0);
-    }
-    if (out_) fclose(out_);
+    server_.Stop();
     fs::remove_all(dir_);
   }
   // `accelpos ARGS --server ADDRESS`.
@@ -96,8 +71,7 @@ class CliCalibNet : public ::testing::Test {
   }
 
   fs::path dir_;
-  pid_t pid_ = -1;
-  FILE* out_ = nullptr;
+  accelpos::cli_testing::ServerProcess server_;
   std::string address_;
 };
 

@@ -26,11 +26,6 @@ using accelpos::cli_testing::CliRun;
 using accelpos::cli_testing::LastLine;
 using accelpos::cli_testing::RunCli;
 
-std::string ServerPath() {
-  const char* dir = std::getenv("ACCELPOS_BINARY_DIR");
-  return std::string(dir ? dir : "build") + "/server/accelpos-server";
-}
-
 class CliStream : public ::testing::Test {
  protected:
   void SetUp() override {
@@ -42,44 +37,19 @@ class CliStream : public ::testing::Test {
     StartServer("127.0.0.1:0");
   }
   void StartServer(const std::string& listen) {
-    int out_pipe[2];
-    ASSERT_EQ(pipe(out_pipe), 0);
-    const std::string server = ServerPath();
-    const std::string db = (dir_ / "server.sqlite").string();
-    pid_ = fork();
-    ASSERT_GE(pid_, 0);
-    if (pid_ == 0) {
-      dup2(out_pipe[1], STDOUT_FILENO);
-      close(out_pipe[0]);
-      execl(server.c_str(), server.c_str(), "--listen", listen.c_str(), "--db", db.c_str(),
-            "--checkpoint-every", "1", nullptr);
-      _exit(127);
-    }
-    close(out_pipe[1]);
-    out_ = fdopen(out_pipe[0], "r");
-    std::array<char, 256> line{};
-    ASSERT_NE(fgets(line.data(), line.size(), out_), nullptr);
-    const std::string first(line.data());
-    ASSERT_EQ(first.rfind("listening on ", 0), 0u) << first;
-    address_ = first.substr(13, first.find('\n') - 13);
+    std::string error;
+    ASSERT_TRUE(server_.Start(listen, (dir_ / "server.sqlite").string(),
+                              {"--checkpoint-every", "1"}, &error))
+        << error;
+    address_ = server_.address();
   }
-  void StopServer() {
-    if (pid_ > 0) {
-      kill(pid_, SIGTERM);
-      int status = 0;
-      waitpid(pid_, &status, 0);
-      pid_ = -1;
-    }
-    if (out_) fclose(out_);
-    out_ = nullptr;
-  }
+  void StopServer() { server_.Stop(); }
   void TearDown() override {
     StopServer();
     fs::remove_all(dir_);
   }
   fs::path dir_;
-  pid_t pid_ = -1;
-  FILE* out_ = nullptr;
+  accelpos::cli_testing::ServerProcess server_;
   std::string address_;
 };
 

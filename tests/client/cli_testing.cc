@@ -6,7 +6,10 @@
 #include <fstream>
 #include <sstream>
 
+#include <csignal>
+
 #include <sys/wait.h>
+#include <unistd.h>
 
 namespace accelpos::cli_testing {
 
@@ -41,6 +44,63 @@ std::string ReadFileBytes(const std::string& path) {
   std::stringstream ss;
   ss << in.rdbuf();
   return ss.str();
+}
+
+std::string ServerPath() {
+  const char* dir = std::getenv("ACCELPOS_BINARY_DIR");
+  return std::string(dir ? dir : "build") + "/server/accelpos-server";
+}
+
+bool ServerProcess::Start(const std::string& listen, const std::string& db,
+                          const std::vector<std::string>& extra_args, std::string* error) {
+  Stop();
+  int out_pipe[2];
+  if (pipe(out_pipe) != 0) {
+    *error = "pipe() failed";
+    return false;
+  }
+  const std::string server = ServerPath();
+  std::vector<std::string> args = {server, "--listen", listen, "--db", db};
+  args.insert(args.end(), extra_args.begin(), extra_args.end());
+  std::vector<char*> argv;
+  for (auto& a : args) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  pid_ = fork();
+  if (pid_ < 0) {
+    *error = "fork() failed";
+    return false;
+  }
+  if (pid_ == 0) {
+    dup2(out_pipe[1], STDOUT_FILENO);
+    close(out_pipe[0]);
+    execv(server.c_str(), argv.data());
+    _exit(127);
+  }
+  close(out_pipe[1]);
+  out_ = fdopen(out_pipe[0], "r");
+  std::array<char, 256> line{};
+  if (!out_ || fgets(line.data(), line.size(), out_) == nullptr) {
+    *error = "the server printed nothing (" + server + ")";
+    return false;
+  }
+  const std::string first(line.data());
+  if (first.rfind("listening on ", 0) != 0) {
+    *error = "unexpected first line: " + first;
+    return false;
+  }
+  address_ = first.substr(13, first.find('\n') - 13);
+  return true;
+}
+
+void ServerProcess::Stop() {
+  if (pid_ > 0) {
+    kill(pid_, SIGTERM);
+    int status = 0;
+    waitpid(pid_, &status, 0);
+    pid_ = -1;
+  }
+  if (out_) std::fclose(out_);
+  out_ = nullptr;
 }
 
 }  // namespace accelpos::cli_testing

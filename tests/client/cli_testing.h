@@ -1,6 +1,8 @@
 #pragma once
 // Running the real `accelpos` binary as a subprocess in the client integration tests.
+#include <cstdio>
 #include <string>
+#include <vector>
 
 namespace accelpos::cli_testing {
 
@@ -19,5 +21,29 @@ CliRun RunCli(const std::string& args);
 std::string LastLine(const std::string& s);
 
 std::string ReadFileBytes(const std::string& path);
+
+// $ACCELPOS_BINARY_DIR/server/accelpos-server.
+std::string ServerPath();
+
+// The real `accelpos-server` as a subprocess: started on LISTEN (e.g. 127.0.0.1:0) with the
+// SQLite file DB, its bound address read from its first stdout line ("listening on
+// HOST:PORT"); stopped with SIGTERM (its graceful shutdown) by Stop() or the destructor.
+class ServerProcess {
+ public:
+  ServerProcess() = default;
+  ServerProcess(const ServerProcess&) = delete;
+  ServerProcess& operator=(const ServerProcess&) = delete;
+  ~ServerProcess() { Stop(); }
+  // False with *error set when it did not come up.
+  bool Start(const std::string& listen, const std::string& db,
+             const std::vector<std::string>& extra_args, std::string* error);
+  void Stop();
+  const std::string& address() const { return address_; }
+
+ private:
+  int pid_ = -1;
+  std::FILE* out_ = nullptr;
+  std::string address_;
+};
 
 }  // namespace accelpos::cli_testing
