@@ -14,7 +14,7 @@
 #include "core/common/calibration.h"
 #include "core/io/recording_csv.h"
 #include "core/io/result_json.h"
-#include "core/positioning/solve_methods.h"
+#include "core/session/solve_methods.h"
 
 namespace accelpos::cli {
 namespace {
@@ -41,9 +41,9 @@ int RunSolve(const SolveOptions& options) {
   }
   // One engine -> its result and a one-line summary (the dispatch the server's Upload shares).
   auto run = [&](const std::string& method, PositioningResult* r, std::string* message) {
-    positioning::SolveMethodOptions so;
+    session::SolveMethodOptions so;
     so.refine = !options.no_refine;
-    auto solved = positioning::SolveWithMethod(*recording, calibration, method, so);
+    auto solved = session::SolveWithMethod(*recording, calibration, method, so);
     if (!solved.ok()) return solved.status();
     if (solved->refinement_attempted) {
       // positioning-math.md §10, §11: the report goes out before the result.
@@ -71,7 +71,7 @@ int RunSolve(const SolveOptions& options) {
   // with in-session refinement (the most accurate on the simulator's scenarios, see the
   // README's accuracy table) when a2 is present, else the norm constraint (the only engine
   // for a single accelerometer). --method all prints every engine first, one JSON line each.
-  const std::string trusted = positioning::TrustedMethod(*recording);
+  const std::string trusted = session::TrustedMethod(*recording);
   const std::string chosen =
       options.method.empty() || options.method == "all" ? trusted : options.method;
   if (options.method == "all") {

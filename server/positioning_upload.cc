@@ -23,7 +23,7 @@
 #include "core/io/recording_csv.h"
 #include "core/io/result_json.h"
 #include "core/io/sha256.h"
-#include "core/positioning/solve_methods.h"
+#include "core/session/solve_methods.h"
 #include "server/grpc_status.h"
 #include "server/positioning_service.h"
 
@@ -253,18 +253,18 @@ Result<v1::UploadResult> ProcessUpload(storage::Store* store, const v1::UploadSt
                             ResolveCalibration(store, start, *set, recording, &versions));
 
   std::vector<std::string> methods(start.methods().begin(), start.methods().end());
-  if (methods.empty()) methods.push_back(positioning::TrustedMethod(recording));
+  if (methods.empty()) methods.push_back(session::TrustedMethod(recording));
 
   v1::UploadResult out;
   out.set_samples(recording.samples.size());
   out.set_recording_sha256(Sha256Hex(csv));
-  positioning::SolveMethodOptions options;
+  session::SolveMethodOptions options;
   options.refine = !start.no_refine();
-  std::vector<positioning::MethodOutcome> outcomes(methods.size());
+  std::vector<session::MethodOutcome> outcomes(methods.size());
   std::vector<Status> statuses(methods.size());
   for (std::size_t i = 0; i < methods.size(); ++i) {
     if (cancelled && cancelled()) return Status(StatusCode::kCancelled, "Upload: cancelled");
-    auto solved = positioning::SolveWithMethod(recording, calibration, methods[i], options);
+    auto solved = session::SolveWithMethod(recording, calibration, methods[i], options);
     if (!solved.ok()) {
       statuses[i] = solved.status();
       continue;

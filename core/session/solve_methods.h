@@ -15,7 +15,7 @@
 #include "core/common/recording.h"
 #include "core/common/status.h"
 
-namespace accelpos::positioning {
+namespace accelpos::session {
 
 struct SolveMethodOptions {
   bool refine = true;  // batch-ls and norm: refine the calibration from the recording's holds
@@ -40,4 +40,4 @@ Result<MethodOutcome> SolveWithMethod(const Recording& recording, const Calibrat
 // The engine the product trusts most for the data: batch-ls when A2 is present, else norm.
 std::string TrustedMethod(const Recording& recording);
 
-}  // namespace accelpos::positioning
+}  // namespace accelpos::session

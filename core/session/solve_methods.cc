@@ -1,4 +1,4 @@
-#include "core/positioning/solve_methods.h"
+#include "core/session/solve_methods.h"
 
 #include <utility>
 
@@ -7,7 +7,14 @@
 #include "core/positioning/refined_solve.h"
 #include "core/session/session_pipeline.h"
 
-namespace accelpos::positioning {
+namespace accelpos::session {
+
+using positioning::EngineKind;
+using positioning::ParseEngineKind;
+using positioning::RefinedSolveOptions;
+using positioning::RefinedSolveResult;
+using positioning::SolveBatchLsRefined;
+using positioning::SolveNormConstraint;
 
 Result<MethodOutcome> SolveWithMethod(const Recording& recording, const Calibration& calibration,
                                       std::string_view method, const SolveMethodOptions& options) {
@@ -44,12 +51,12 @@ Result<MethodOutcome> SolveWithMethod(const Recording& recording, const Calibrat
     return out;
   }
   ACCELPOS_ASSIGN_OR_RETURN(const EngineKind kind, ParseEngineKind(std::string(method)));
-  session::SessionOptions so;
+  SessionOptions so;
   so.engines = {kind};
   ACCELPOS_ASSIGN_OR_RETURN(auto outcomes,
-                            session::RunSessionOnRecording(recording, calibration, so, nullptr));
+                            RunSessionOnRecording(recording, calibration, so, nullptr));
   if (outcomes.empty()) return Internal("the session pipeline returned no engine outcome");
-  session::EngineOutcome& o = outcomes.front();
+  EngineOutcome& o = outcomes.front();
   if (!o.status.ok()) return o.status;
   out.result = std::move(o.run.result);
   out.message = o.run.summary.message;
@@ -60,4 +67,4 @@ std::string TrustedMethod(const Recording& recording) {
   return recording.header.channels.accel[1] ? "batch-ls" : "norm";
 }
 
-}  // namespace accelpos::positioning
+}  // namespace accelpos::session
