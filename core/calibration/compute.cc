@@ -3,6 +3,8 @@
 #include <chrono>
 #include <cmath>
 #include <ctime>
+#include <span>
+#include <vector>
 
 #include <fmt/format.h>
 #include <fmt/ranges.h>
@@ -15,6 +17,11 @@
 #include "core/calibration/holds.h"
 #include "core/calibration/integral_correction.h"
 #include "core/calibration/joint_multiposition.h"
+#include "core/noise/allan.h"
+#include "core/noise/allan_coefficients.h"
+#include "core/noise/arma_fit.h"
+#include "core/noise/noise_json.h"
+#include "core/signal/psd.h"
 
 namespace accelpos::calibration {
 
@@ -137,6 +144,85 @@ Status RunGyroOffset(Context* c, Calibration* out) {
   g.offset_sigma = f->spread / std::sqrt(static_cast<double>(holds.size()));
   g.offset_provenance = MakeProvenance(*c, "fresh-offsets", n, f->spread, d);
   c->report["gyro_offset"] = d;
+  return Status::Ok();
+}
+
+// gyro.noise_model from a static recording (positioning-math.md §8, the seed's Chapter 5): the
+// longest static period in rad/s (through the starting sensitivity, centred on the period's own
+// mean), the overlapping Allan deviation and its IEEE coefficients (joint NNLS fit), the
+// strongest periodic component of the Welch PSD as the notch frequency (the seed's ≈ 2.5 Hz
+// error), and the ARMA order that the seed's candidates select by AIC, fitted on at most
+// kMaxArmaSamples (the exact likelihood costs O(N) per evaluation; 360 000 samples ≈ 0.3 s).
+Status RunNoiseModel(Context* c, Calibration* out) {
+  constexpr double kMinStatic_s = 60.0;  // ≥ 51 clusters at τ ≈ 1 s for a 10 % ADEV error (§8)
+  constexpr std::size_t kMaxArmaSamples = 360000;
+  ACCELPOS_ASSIGN_OR_RETURN(auto holds,
+                            FindHolds(c->rec.samples, c->rec.header.channels, MakeHoldOptions(*c)));
+  if (holds.empty()) return FailedPrecondition("noise-model: the recording has no static period");
+  const Hold* best = &holds.front();
+  for (const Hold& h : holds) {
+    if (h.samples > best->samples) best = &h;
+  }
+  const double duration_s = best->t_end_s - best->t_begin_s;
+  if (duration_s < kMinStatic_s) {
+    return FailedPrecondition(fmt::format(
+        "noise-model: the longest static period lasts {:.1f} s; the Allan deviation and the "
+        "ARMA fit need at least {:.0f} s",
+        duration_s, kMinStatic_s));
+  }
+  const double sensitivity = c->start.gyro->sensitivity_per_rad_s;
+  std::vector<double> w;
+  w.reserve(static_cast<std::size_t>(best->samples));
+  for (std::int64_t i = best->begin_index; i <= best->end_index; ++i) {
+    w.push_back((c->rec.samples[static_cast<std::size_t>(i)].gyro - best->mean_gyro) / sensitivity);
+  }
+  GyroNoiseModel model;
+  nlohmann::json details = {{"t_begin_s", best->t_begin_s},
+                            {"t_end_s", best->t_end_s},
+                            {"samples", w.size()},
+                            {"rate_hz", c->rate_hz}};
+  // Welch with ~8 s segments (≤ 0.125 Hz resolution), as `accelpos analyze` does.
+  signal::WelchOptions wo;
+  wo.sample_rate_hz = c->rate_hz;
+  int nperseg = 256;
+  while (nperseg * 2 <= static_cast<int>(w.size()) / 8 && nperseg < (1 << 14)) nperseg *= 2;
+  wo.nperseg = nperseg;
+  const Eigen::Map<const Eigen::VectorXd> wv(w.data(), static_cast<Eigen::Index>(w.size()));
+  ACCELPOS_ASSIGN_OR_RETURN(const signal::WelchResult psd, signal::Welch(wv, wo));
+  ACCELPOS_ASSIGN_OR_RETURN(const signal::PeakFinderResult peaks,
+                            signal::FindPeriodicComponents(psd, signal::PeakFinderOptions{}));
+  nlohmann::json periodic = nlohmann::json::array();
+  for (const auto& p : peaks.components) {
+    periodic.push_back({{"hz", p.frequency_hz}, {"amplitude_rad_s", p.amplitude}});
+  }
+  if (!peaks.components.empty()) model.notch_hz = peaks.components.front().frequency_hz;
+  details["periodic"] = periodic;
+  noise::AllanOptions ao;
+  ao.tau0_s = 1.0 / c->rate_hz;
+  ACCELPOS_ASSIGN_OR_RETURN(const noise::AllanResult allan, noise::ComputeAllan(w, ao));
+  ACCELPOS_ASSIGN_OR_RETURN(const noise::IeeeFit ieee,
+                            noise::FitIeeeNnls(allan, noise::IeeeNnlsOptions{}));
+  model.allan = noise::IeeeCoefficientsToJson(ieee);
+  const std::size_t n_arma = std::min(w.size(), kMaxArmaSamples);
+  ACCELPOS_ASSIGN_OR_RETURN(
+      const noise::ArmaSelection sel,
+      noise::SelectArmaOrder(std::span<const double>(w.data(), n_arma),
+                             noise::SeedCandidateOrders(), noise::InformationCriterion::kAic,
+                             noise::ArmaFitOptions{}));
+  if (sel.fits.empty()) return FailedPrecondition("noise-model: no ARMA candidate could be fitted");
+  model.arma = sel.fits[sel.best].model;
+  details["arma"] = noise::ArmaFitToJson(sel.fits[sel.best]);
+  details["arma_samples"] = n_arma;
+  model.provenance = MakeProvenance(*c, "allan-nnls+welch+arma-aic",
+                                    static_cast<std::int64_t>(w.size()), std::nullopt, details);
+  out->gyro->noise_model = model;
+  c->report["noise_model"] = details;
+  c->report["noise_model"]["coefficients"] = model.allan;
+  c->report["allan"] = noise::AllanToJson(allan);  // the curve, for plotting (Compute returns it)
+  if (c->nominal) {
+    c->report["warnings"].push_back(
+        "noise-model: the gyro sensitivity is a datasheet value; rad/s figures share its error");
+  }
   return Status::Ok();
 }
 
@@ -423,7 +509,8 @@ Result<ComputeOutcome> ComputeCalibrationComponent(CalibrationKind kind, const R
       ACCELPOS_RETURN_IF_ERROR(RunAlignment(&c, &out));
       break;
     case CalibrationKind::kNoiseModel:
-      return Unavailable("noise-model: not implemented yet (planned: ARMA + Welch notch)");
+      ACCELPOS_RETURN_IF_ERROR(RunNoiseModel(&c, &out));
+      break;
   }
   c.report["kind"] = CalibrationKindNames()[static_cast<std::size_t>(kind)];
   c.report["starting_calibration_nominal"] = c.nominal;
