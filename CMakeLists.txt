@@ -41,6 +41,12 @@ if(ACCELPOS_BUILD_SERVICE)
   find_package(spdlog REQUIRED)
   find_package(Protobuf REQUIRED)
   find_package(gRPC CONFIG REQUIRED)
+  # cpp-httplib (Debian's libcpp-httplib-dev) for the Prometheus /metrics endpoint. Debian
+  # builds it as a library with OpenSSL/zlib/brotli support, and those macros change its
+  # classes, so the compile definitions come from its pkg-config file with the library.
+  find_path(HTTPLIB_INCLUDE_DIR httplib.h REQUIRED)
+  find_package(PkgConfig REQUIRED)
+  pkg_check_modules(CPP_HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
   add_subdirectory(proto)
   add_subdirectory(storage)
   add_subdirectory(server)

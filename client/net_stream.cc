@@ -20,6 +20,7 @@
 
 #include "accelpos/v1/positioning.grpc.pb.h"
 #include "client/command_registry.h"
+#include "client/net_print.h"
 #include "core/io/recording_csv.h"
 
 namespace accelpos::cli {
@@ -51,79 +52,6 @@ v1::Units ToProtoUnits(RawUnits u) {
       return v1::UNITS_SI;
   }
   return v1::UNITS_UNSPECIFIED;
-}
-
-// What the reader thread saw; guarded by mu.
-struct StreamState {
-  std::mutex mu;
-  std::string session_id;
-  v1::SessionClosed closed;
-  bool have_closed = false;
-  int rejected = 0;
-  int opened = 0;  // SessionOpened messages seen (one per successful connection)
-};
-
-void PrintMessage(const v1::ServerMessage& m, bool json, StreamState* state) {
-  if (m.has_opened()) {
-    std::lock_guard<std::mutex> lock(state->mu);
-    state->session_id = m.opened().session_id();
-    ++state->opened;
-    if (json) {
-      std::printf("%s\n",
-                  nlohmann::json{{"event", "opened"}, {"session_id", m.opened().session_id()}}
-                      .dump()
-                      .c_str());
-    } else {
-      std::printf("session %s opened\n", m.opened().session_id().c_str());
-    }
-  } else if (m.has_estimate()) {
-    const v1::Estimate& e = m.estimate();
-    if (json) {
-      nlohmann::ordered_json j = {{"event", "estimate"},
-                                  {"engine", e.engine()},
-                                  {"t_s", e.t_s()},
-                                  {"state", e.state()},
-                                  {"distance_a1_a2_m", e.distance_a1_a2_m()},
-                                  {"distance_joint_a1_m", e.distance_joint_a1_m()},
-                                  {"distance_joint_a2_m", e.distance_joint_a2_m()},
-                                  {"sigma",
-                                   {{"distance_a1_a2_m", e.sigma_distance_a1_a2_m()},
-                                    {"distance_joint_a1_m", e.sigma_distance_joint_a1_m()},
-                                    {"distance_joint_a2_m", e.sigma_distance_joint_a2_m()}}}};
-      std::printf("%s\n", j.dump().c_str());
-    } else {
-      std::printf("t=%7.2f s %-8s %-24s |A1A2| %.4f±%.4f  |OA1| %.4f±%.4f  |OA2| %.4f±%.4f m\n",
-                  e.t_s(), e.engine().c_str(), e.state().c_str(), e.distance_a1_a2_m(),
-                  e.sigma_distance_a1_a2_m(), e.distance_joint_a1_m(),
-                  e.sigma_distance_joint_a1_m(), e.distance_joint_a2_m(),
-                  e.sigma_distance_joint_a2_m());
-    }
-  } else if (m.has_convergence()) {
-    const v1::ConvergenceChange& c = m.convergence();
-    if (json) {
-      std::printf("%s\n", nlohmann::json{{"event", "convergence"},
-                                         {"engine", c.engine()},
-                                         {"t_s", c.t_s()},
-                                         {"from", c.from_state()},
-                                         {"to", c.to_state()}}
-                              .dump()
-                              .c_str());
-    } else {
-      std::printf("t=%7.2f s %-8s %s -> %s\n", c.t_s(), c.engine().c_str(), c.from_state().c_str(),
-                  c.to_state().c_str());
-    }
-  } else if (m.has_rejected()) {
-    std::lock_guard<std::mutex> lock(state->mu);
-    ++state->rejected;
-    std::fprintf(stderr, "accelpos stream: batch %llu rejected (%s): %s\n",
-                 static_cast<unsigned long long>(m.rejected().seq()), m.rejected().code().c_str(),
-                 m.rejected().message().c_str());
-  } else if (m.has_closed()) {
-    std::lock_guard<std::mutex> lock(state->mu);
-    state->closed = m.closed();
-    state->have_closed = true;
-  }
-  std::fflush(stdout);
 }
 
 int ExitForStatus(const grpc::Status& st, const std::string& server) {
@@ -367,26 +295,13 @@ int RunStream(const StreamOptions& options) {
     close_sent = false;  // a close the server never answered is sent again after the resume
   }
   std::lock_guard<std::mutex> lock(state.mu);
-  // Final results, the product's preferred engine (the first one listed) last.
-  std::string chosen;
-  for (const auto& r : state.closed.results()) {
-    if (!r.error().empty()) {
-      std::fprintf(stderr, "accelpos stream: %s: %s\n", r.engine().c_str(), r.error().c_str());
-      continue;
-    }
-    if (chosen.empty()) {
-      chosen = r.result_json();
-      continue;
-    }
-    std::printf("%s\n", r.result_json().c_str());
-  }
-  if (!chosen.empty()) std::printf("%s\n", chosen.c_str());
+  const bool have_result = PrintFinalResults(state.closed, "stream");
   if (!options.json) {
     std::printf("session %s closed after %llu batches, %d rejected\n",
                 state.closed.session_id().c_str(),
                 static_cast<unsigned long long>(state.closed.applied_seq()), state.rejected);
   }
-  if (chosen.empty() || state.rejected > 0) return kExitFailed;
+  if (!have_result || state.rejected > 0) return kExitFailed;
   return exit_code;
 }
 

@@ -6,6 +6,9 @@ add_library(accelpos_server STATIC ${ACCELPOS_SERVER_SOURCES})
 target_link_libraries(accelpos_server
   PUBLIC accelpos_core accelpos_proto gRPC::grpc++ spdlog::spdlog
   PRIVATE gRPC::grpc++_reflection accelpos_warnings)
+# PUBLIC: the tests scrape /metrics with httplib's client.
+target_include_directories(accelpos_server SYSTEM PUBLIC "${HTTPLIB_INCLUDE_DIR}")
+target_link_libraries(accelpos_server PUBLIC PkgConfig::CPP_HTTPLIB)
 if(TARGET accelpos_storage)
   target_link_libraries(accelpos_server PUBLIC accelpos_storage)
 endif()

@@ -12,9 +12,94 @@
 
 #include "accelpos/v1/positioning.pb.h"
 #include "core/session/session_pipeline.h"
+#include "server/metrics.h"
 #include "storage/store.h"
 
 namespace accelpos::server {
+
+// A read-only watcher of a live session (PositioningService.Watch). Deliver is called with the
+// session's `mu` held (estimates and convergence changes from the pipeline, `closed` from
+// FinalizeSessionLocked) and must only queue: never block, never write to the network inline.
+class SessionObserver {
+ public:
+  virtual ~SessionObserver() = default;
+  // `coalescable`: an estimate the observer may replace by a newer one of the same engine.
+  virtual void Deliver(const accelpos::v1::ServerMessage& m, bool coalescable) = 0;
+  // The server is shutting down: end the watch now (UNAVAILABLE) rather than hold the drain.
+  virtual void ServerShuttingDown() = 0;
+};
+
+// The observer list of one session, guarded by its own mutex (not the pipeline's) so that
+// watchers attach and detach without waiting for a batch. Observers are held weakly: a
+// watcher that went away is skipped and pruned.
+class SessionObservers {
+ public:
+  // Cheap check for the gateway's hot path (no lock, no copy without observers).
+  bool empty() const { return count_.load(std::memory_order_acquire) == 0; }
+
+  // False when the session has already closed; `*closed` then holds its closed message.
+  bool Add(const std::shared_ptr<SessionObserver>& o, accelpos::v1::ServerMessage* closed) {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (closed_) {
+      *closed = closed_message_;
+      return false;
+    }
+    list_.push_back(o);
+    count_.store(list_.size(), std::memory_order_release);
+    return true;
+  }
+
+  void Remove(const SessionObserver* o) {
+    std::lock_guard<std::mutex> lock(mu_);
+    for (auto it = list_.begin(); it != list_.end();) {
+      auto live = it->lock();
+      it = (!live || live.get() == o) ? list_.erase(it) : it + 1;
+    }
+    count_.store(list_.size(), std::memory_order_release);
+  }
+
+  void Notify(const accelpos::v1::ServerMessage& m, bool coalescable) {
+    if (empty()) return;
+    std::lock_guard<std::mutex> lock(mu_);
+    NotifyLocked(m, coalescable);
+  }
+
+  // Ends every watch (server shutdown); later Add()s still succeed and end at the drain.
+  void ShutDown() {
+    std::vector<std::weak_ptr<SessionObserver>> list;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      list.swap(list_);
+      count_.store(0, std::memory_order_release);
+    }
+    for (const auto& weak : list) {
+      if (auto o = weak.lock()) o->ServerShuttingDown();
+    }
+  }
+
+  // The last message: every observer gets `closed`, later Add()s get it at once.
+  void NotifyClosed(const accelpos::v1::ServerMessage& closed) {
+    std::lock_guard<std::mutex> lock(mu_);
+    closed_ = true;
+    closed_message_ = closed;
+    NotifyLocked(closed, false);
+    list_.clear();
+    count_.store(0, std::memory_order_release);
+  }
+
+ private:
+  void NotifyLocked(const accelpos::v1::ServerMessage& m, bool coalescable) {
+    for (const auto& weak : list_) {
+      if (auto o = weak.lock()) o->Deliver(m, coalescable);
+    }
+  }
+
+  mutable std::mutex mu_;
+  std::atomic<size_t> count_{0};
+  std::vector<std::weak_ptr<SessionObserver>> list_;
+  bool closed_ = false;
+  accelpos::v1::ServerMessage closed_message_;
+};
 
 // Owned by the registry, used by at most one stream at a time. `mu` guards the pipeline,
 // applied_seq and closed (a stream's batches, and checkpoints or closes from other threads);
@@ -32,6 +117,8 @@ struct LiveSession {
   std::vector<accelpos::v1::CalibrationVersionRef> versions;
   std::atomic<bool> attached{false};
   bool closed = false;
+  SessionObservers observers;  // PositioningService.Watch
+  Metrics* metrics = nullptr;  // the server's (set by PositioningServiceImpl::Register)
 };
 
 // The final results of every engine into `out`, stored as final results; the session's state

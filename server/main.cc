@@ -37,11 +37,15 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--max-batch-samples", config.max_batch_samples, "samples per batch at most")
       ->capture_default_str();
+  auto* metrics =
+      app.add_option("--metrics", config.metrics_address,
+                     "HOST:PORT serving Prometheus /metrics (port 0: any free port; default: "
+                     "none; production: 127.0.0.1:9461; env ACCELPOS_METRICS)");
   std::string backup_path;
   app.add_option("--backup", backup_path,
                  "copy the database online to FILE (sqlite3_backup) and exit");
   CLI11_PARSE(app, argc, argv);
-  config.ApplyEnvironment(listen->count() > 0, db->count() > 0);
+  config.ApplyEnvironment(listen->count() > 0, db->count() > 0, metrics->count() > 0);
 
   if (!backup_path.empty()) {
     auto store = accelpos::server::OpenStore(config.database_path);
@@ -61,6 +65,9 @@ int main(int argc, char** argv) {
     return 1;
   }
   std::printf("listening on %s\n", (*server)->listen_address().c_str());
+  if (!(*server)->metrics_address().empty()) {
+    std::printf("metrics on http://%s/metrics\n", (*server)->metrics_address().c_str());
+  }
   std::fflush(stdout);
   std::signal(SIGTERM, OnSignal);
   std::signal(SIGINT, OnSignal);

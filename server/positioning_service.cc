@@ -129,18 +129,28 @@ void CheckpointLocked(storage::Store* store, const std::shared_ptr<LiveSession>&
   s->last_checkpoint_t_s = s->pipeline->last_t_s();
   const std::uint64_t seq = s->applied_seq;
   std::weak_ptr<LiveSession> weak = s;
-  store->WriteCheckpointAsync(std::move(c), [weak, seq, done](const Status& st) {
-    if (st.ok()) {
-      if (auto live = weak.lock()) {
-        std::uint64_t cur = live->durable_seq.load();
-        while (cur < seq && !live->durable_seq.compare_exchange_weak(cur, seq)) {
+  Metrics* metrics = s->metrics;
+  const auto handed_off = std::chrono::steady_clock::now();
+  store->WriteCheckpointAsync(
+      std::move(c), [weak, seq, done, metrics, handed_off](const Status& st) {
+        if (metrics) {
+          if (st.ok()) {
+            metrics->CheckpointCommitted(std::chrono::steady_clock::now() - handed_off);
+          } else {
+            metrics->DatabaseError();
+          }
         }
-      }
-    } else {
-      spdlog::error("checkpoint at seq {} failed: {}", seq, st.message());
-    }
-    if (done) done(st);
-  });
+        if (st.ok()) {
+          if (auto live = weak.lock()) {
+            std::uint64_t cur = live->durable_seq.load();
+            while (cur < seq && !live->durable_seq.compare_exchange_weak(cur, seq)) {
+            }
+          }
+        } else {
+          spdlog::error("checkpoint at seq {} failed: {}", seq, st.message());
+        }
+        if (done) done(st);
+      });
 }
 
 }  // namespace
@@ -164,14 +174,19 @@ void FinalizeSessionLocked(storage::Store* store, LiveSession* s, v1::SessionClo
                                                       : storage::ConvergenceState::kNotConverged;
     stored.result = outcome.run.result;
     if (auto added = store->AddResult(stored); !added.ok()) {
+      if (s->metrics) s->metrics->DatabaseError();
       spdlog::error("session {}: storing the {} result failed: {}", s->id, r->engine(),
                     added.status().message());
     }
   }
   if (Status st = store->SetSessionState(s->id, storage::SessionState::kClosed); !st.ok()) {
+    if (s->metrics) s->metrics->DatabaseError();
     spdlog::error("session {}: closing in the store failed: {}", s->id, st.message());
   }
   s->closed = true;
+  v1::ServerMessage closed;
+  *closed.mutable_closed() = *out;
+  s->observers.NotifyClosed(closed);
   spdlog::info("session {} closed after seq {}", s->id, s->applied_seq);
 }
 
@@ -251,6 +266,7 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::GatewayMessage, v
     out->set_sigma_distance_joint_a1_m(e.distances.sigma_joint_a1);
     out->set_sigma_distance_joint_a2_m(e.distances.sigma_joint_a2);
     out->set_state(ConvergenceStateName(e.state));
+    session_->observers.Notify(m, /*coalescable=*/true);
     Enqueue(std::move(m), /*coalescable=*/true);
   }
   void OnConvergence(const session::ConvergenceEvent& e) override {
@@ -260,6 +276,7 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::GatewayMessage, v
     c->set_t_s(e.t_s);
     c->set_from_state(ConvergenceStateName(e.from));
     c->set_to_state(ConvergenceStateName(e.to));
+    session_->observers.Notify(m, false);
     Enqueue(std::move(m), false);
   }
 
@@ -386,6 +403,7 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::GatewayMessage, v
       record.calibration_versions.push_back({v.component(), v.version()});
     if (Status st = service_->Register(s); !st.ok()) return ToGrpcStatus(st);
     if (Status st = store->CreateSession(record); !st.ok()) {
+      service_->metrics().DatabaseError();
       service_->Forget(s->id);
       return ToGrpcStatus(st);
     }
@@ -435,6 +453,7 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::GatewayMessage, v
     r->set_seq(seq);
     r->set_code(StatusCodeName(st.code()));
     r->set_message(st.message());
+    service_->metrics().BatchRejected(st.code());
     Enqueue(std::move(m), false);
   }
 
@@ -466,6 +485,7 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::GatewayMessage, v
       return;
     }
     session_->applied_seq = b.seq();
+    service_->metrics().AddSamples(samples_.size());
     if (session_->pipeline->last_t_s() - session_->last_checkpoint_t_s >=
         service_->limits().checkpoint_every_s) {
       CheckpointLocked(service_->store(), session_);
@@ -580,8 +600,20 @@ Status PositioningServiceImpl::Register(const std::shared_ptr<LiveSession>& s) {
     }
   }
   s->attached = true;
+  s->metrics = metrics_;
   sessions_[s->id] = s;
+  metrics_->SetSessionsOpen(static_cast<std::int64_t>(sessions_.size()));
   return Status::Ok();
+}
+
+void PositioningServiceImpl::BeginShutdown() {
+  shutting_down_ = true;
+  std::vector<std::shared_ptr<LiveSession>> all;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    for (const auto& [id, s] : sessions_) all.push_back(s);
+  }
+  for (const auto& s : all) s->observers.ShutDown();
 }
 
 void PositioningServiceImpl::CheckpointAll() {
@@ -641,9 +673,19 @@ Result<std::shared_ptr<LiveSession>> PositioningServiceImpl::RestoreSession(cons
   return s;
 }
 
+std::shared_ptr<LiveSession> PositioningServiceImpl::FindLiveSessionOfSensorSet(
+    const std::string& sensor_set) {
+  std::lock_guard<std::mutex> lock(mu_);
+  for (const auto& [id, s] : sessions_) {
+    if (s->sensor_set == sensor_set && !s->closed) return s;
+  }
+  return nullptr;
+}
+
 void PositioningServiceImpl::Forget(const std::string& id) {
   std::lock_guard<std::mutex> lock(mu_);
   sessions_.erase(id);
+  metrics_->SetSessionsOpen(static_cast<std::int64_t>(sessions_.size()));
 }
 
 }  // namespace accelpos::server

@@ -14,6 +14,7 @@
 #include <string>
 
 #include "accelpos/v1/positioning.grpc.pb.h"
+#include "server/metrics.h"
 #include "storage/store.h"
 
 namespace accelpos::server {
@@ -28,8 +29,10 @@ struct PositioningLimits {
 
 class PositioningServiceImpl final : public accelpos::v1::PositioningService::CallbackService {
  public:
-  PositioningServiceImpl(storage::Store* store, PositioningLimits limits)
-      : store_(store), limits_(limits) {}
+  // `metrics`: the server's registry (outlives the service); null: counted privately.
+  PositioningServiceImpl(storage::Store* store, PositioningLimits limits,
+                         Metrics* metrics = nullptr)
+      : store_(store), limits_(limits), metrics_(metrics ? metrics : &own_metrics_) {}
   ~PositioningServiceImpl() override;
 
   grpc::ServerBidiReactor<accelpos::v1::GatewayMessage, accelpos::v1::ServerMessage>* Stream(
@@ -50,9 +53,14 @@ class PositioningServiceImpl final : public accelpos::v1::PositioningService::Ca
   grpc::ServerUnaryReactor* GetResults(grpc::CallbackServerContext* context,
                                        const accelpos::v1::GetResultsRequest* request,
                                        accelpos::v1::GetResultsResponse* response) override;
+  // watch.cc
+  grpc::ServerWriteReactor<accelpos::v1::ServerMessage>* Watch(
+      grpc::CallbackServerContext* context, const accelpos::v1::WatchRequest* request) override;
 
   // Registry operations used by the reactors (thread-safe).
   std::shared_ptr<LiveSession> FindSession(const std::string& id);
+  // The live (not closed) session of a sensor set, or null.
+  std::shared_ptr<LiveSession> FindLiveSessionOfSensorSet(const std::string& sensor_set);
   Status Register(const std::shared_ptr<LiveSession>& s);
   void Forget(const std::string& id);
   storage::Store* store() { return store_; }
@@ -60,16 +68,20 @@ class PositioningServiceImpl final : public accelpos::v1::PositioningService::Ca
   void CheckpointAll();
   // From now on every stream ends at its next message with UNAVAILABLE ("resume"), after a
   // checkpoint of its session, so gateways move on at once instead of holding the drain.
-  void BeginShutdown() { shutting_down_ = true; }
+  // Watchers end at once with UNAVAILABLE.
+  void BeginShutdown();
   bool shutting_down() const { return shutting_down_; }
   // A session of the store (state open) rebuilt from its configuration and last checkpoint,
   // after a server restart. NotFound when the store has no such open session.
   Result<std::shared_ptr<LiveSession>> RestoreSession(const std::string& id);
   const PositioningLimits& limits() const { return limits_; }
+  Metrics& metrics() { return *metrics_; }
 
  private:
   storage::Store* store_;
   PositioningLimits limits_;
+  Metrics own_metrics_;
+  Metrics* metrics_;
   std::atomic<bool> shutting_down_{false};
   std::mutex mu_;
   std::map<std::string, std::shared_ptr<LiveSession>> sessions_;  // by session id

@@ -72,12 +72,14 @@ Result<std::unique_ptr<AccelposServer>> AccelposServer::Start(const ServerConfig
   // The database first: a corrupt, future-versioned or unwritable file refuses start-up
   // with storage's message, and the health service never reports SERVING without it.
   ACCELPOS_ASSIGN_OR_RETURN(self->store_, OpenStore(config.database_path));
+  self->metrics_ = std::make_unique<Metrics>();
   self->services_ = std::make_unique<Services>();
   self->services_->admin = std::make_unique<AdminServiceImpl>(config, &self->bound_address_);
   self->services_->positioning = std::make_unique<PositioningServiceImpl>(
       self->store_.get(),
       PositioningLimits{static_cast<size_t>(config.max_batch_samples),
-                        static_cast<size_t>(config.max_sessions), config.checkpoint_every_s});
+                        static_cast<size_t>(config.max_sessions), config.checkpoint_every_s},
+      self->metrics_.get());
   self->services_->calibration =
       std::make_unique<CalibrationServiceImpl>(self->store_.get(), CalibrationLimits{});
   self->services_->sensor_sets = std::make_unique<SensorSetServiceImpl>(self->store_.get());
@@ -99,6 +101,12 @@ Result<std::unique_ptr<AccelposServer>> AccelposServer::Start(const ServerConfig
   }
   const auto colon = config.listen_address.rfind(':');
   self->bound_address_ = config.listen_address.substr(0, colon + 1) + std::to_string(self->port_);
+  if (!config.metrics_address.empty()) {
+    auto http = MetricsHttpServer::Start(config.metrics_address, self->metrics_.get());
+    if (!http.ok()) return http.status();  // ~AccelposServer stops the gRPC server
+    self->metrics_http_ = std::move(http).value();
+    self->metrics_address_ = self->metrics_http_->address();
+  }
   // Serving only once everything behind the services is ready (service.md).
   self->server_->GetHealthCheckService()->SetServingStatus(true);
   return self;
@@ -118,6 +126,7 @@ void AccelposServer::Shutdown(std::chrono::milliseconds drain_deadline) {
   // written (service.md: checkpoints at shutdown) and the gateways resume from it.
   services_->positioning->CheckpointAll();
   server_.reset();
+  if (metrics_http_) metrics_http_->Stop();
 }
 
 void AccelposServer::Wait() {

@@ -8,6 +8,8 @@
 #include <grpcpp/server.h>
 
 #include "core/common/status.h"
+#include "server/metrics.h"
+#include "server/metrics_http.h"
 #include "server/server_config.h"
 #include "storage/store.h"
 
@@ -29,11 +31,19 @@ class AccelposServer {
   void Shutdown(std::chrono::milliseconds drain_deadline);
   void Wait();
   storage::Store& store() { return *store_; }
+  Metrics& metrics() { return *metrics_; }
+  // HOST:PORT the `/metrics` listener bound (real port for port 0); empty when off.
+  const std::string& metrics_address() const { return metrics_address_; }
 
  private:
   AccelposServer() = default;
   struct Services;
+  // Before store_: the store's writer thread times checkpoint commits into it until the
+  // store is destroyed.
+  std::unique_ptr<Metrics> metrics_;
   std::unique_ptr<storage::Store> store_;  // opened, checked and migrated before serving
+  std::unique_ptr<MetricsHttpServer> metrics_http_;
+  std::string metrics_address_;
   std::unique_ptr<Services> services_;
   std::unique_ptr<grpc::Server> server_;
   std::string bound_address_;

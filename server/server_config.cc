@@ -4,11 +4,15 @@
 
 namespace accelpos::server {
 
-void ServerConfig::ApplyEnvironment(bool listen_from_flag, bool db_from_flag) {
+void ServerConfig::ApplyEnvironment(bool listen_from_flag, bool db_from_flag,
+                                    bool metrics_from_flag) {
   if (const char* v = std::getenv("ACCELPOS_LISTEN"); v && *v && !listen_from_flag) {
     listen_address = v;
   }
   if (const char* v = std::getenv("ACCELPOS_DB"); v && *v && !db_from_flag) database_path = v;
+  if (const char* v = std::getenv("ACCELPOS_METRICS"); v && *v && !metrics_from_flag) {
+    metrics_address = v;
+  }
 }
 
 bool IsLoopbackHost(const std::string& host_port) {
@@ -36,6 +40,16 @@ Status ServerConfig::Validate() const {
   if (!(checkpoint_every_s > 0.0)) return InvalidArgument("--checkpoint-every must be positive");
   if (max_sessions < 1) return InvalidArgument("--max-sessions must be >= 1");
   if (max_batch_samples < 1) return InvalidArgument("--max-batch-samples must be >= 1");
+  if (!metrics_address.empty()) {
+    const auto c = metrics_address.rfind(':');
+    if (c == std::string::npos || c == 0 || c + 1 == metrics_address.size()) {
+      return InvalidArgument("--metrics must be HOST:PORT (got '" + metrics_address + "')");
+    }
+    if (!IsLoopbackHost(metrics_address) && !insecure) {
+      return FailedPrecondition("refusing to serve metrics on non-loopback address " +
+                                metrics_address + "; pass --insecure to do it anyway");
+    }
+  }
   return Status::Ok();
 }
 

@@ -16,9 +16,14 @@ struct ServerConfig {
   double checkpoint_every_s = 5.0;
   int max_sessions = 1000;
   int max_batch_samples = 10000;
+  // HOST:PORT of the Prometheus `/metrics` listener (port 0: any free port); empty: none.
+  // Off unless asked for (--metrics or ACCELPOS_METRICS; production uses service.md's
+  // 127.0.0.1:9461), so that tests starting many servers never contend for one port.
+  std::string metrics_address;
 
-  // Fills unset values from ACCELPOS_LISTEN / ACCELPOS_DB (flags win over the environment).
-  void ApplyEnvironment(bool listen_from_flag, bool db_from_flag);
+  // Fills unset values from ACCELPOS_LISTEN / ACCELPOS_DB / ACCELPOS_METRICS (flags win over
+  // the environment).
+  void ApplyEnvironment(bool listen_from_flag, bool db_from_flag, bool metrics_from_flag = false);
   Status Validate() const;
 };
 

@@ -1,0 +1,110 @@
+#pragma once
+// The live view of a session's ServerMessages shared by `accelpos stream` and `accelpos
+// watch`: one line per update (estimates, convergence changes; with --json one JSON object per
+// line), rejections on stderr, and the final results of the closed message.
+#include <cstdio>
+#include <mutex>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "accelpos/v1/positioning.pb.h"
+
+namespace accelpos::cli {
+
+// What the reader thread saw; guarded by mu.
+struct StreamState {
+  std::mutex mu;
+  std::string session_id;
+  accelpos::v1::SessionClosed closed;
+  bool have_closed = false;
+  int rejected = 0;
+  int opened = 0;  // SessionOpened messages seen (one per successful connection)
+};
+
+// `command` names the subcommand in the stderr lines ("stream", "watch").
+inline void PrintMessage(const accelpos::v1::ServerMessage& m, bool json, StreamState* state,
+                         const char* command = "stream") {
+  if (m.has_opened()) {
+    std::lock_guard<std::mutex> lock(state->mu);
+    state->session_id = m.opened().session_id();
+    ++state->opened;
+    if (json) {
+      std::printf("%s\n",
+                  nlohmann::json{{"event", "opened"}, {"session_id", m.opened().session_id()}}
+                      .dump()
+                      .c_str());
+    } else {
+      std::printf("session %s opened\n", m.opened().session_id().c_str());
+    }
+  } else if (m.has_estimate()) {
+    const accelpos::v1::Estimate& e = m.estimate();
+    if (json) {
+      nlohmann::ordered_json j = {{"event", "estimate"},
+                                  {"engine", e.engine()},
+                                  {"t_s", e.t_s()},
+                                  {"state", e.state()},
+                                  {"distance_a1_a2_m", e.distance_a1_a2_m()},
+                                  {"distance_joint_a1_m", e.distance_joint_a1_m()},
+                                  {"distance_joint_a2_m", e.distance_joint_a2_m()},
+                                  {"sigma",
+                                   {{"distance_a1_a2_m", e.sigma_distance_a1_a2_m()},
+                                    {"distance_joint_a1_m", e.sigma_distance_joint_a1_m()},
+                                    {"distance_joint_a2_m", e.sigma_distance_joint_a2_m()}}}};
+      std::printf("%s\n", j.dump().c_str());
+    } else {
+      std::printf("t=%7.2f s %-8s %-24s |A1A2| %.4f±%.4f  |OA1| %.4f±%.4f  |OA2| %.4f±%.4f m\n",
+                  e.t_s(), e.engine().c_str(), e.state().c_str(), e.distance_a1_a2_m(),
+                  e.sigma_distance_a1_a2_m(), e.distance_joint_a1_m(),
+                  e.sigma_distance_joint_a1_m(), e.distance_joint_a2_m(),
+                  e.sigma_distance_joint_a2_m());
+    }
+  } else if (m.has_convergence()) {
+    const accelpos::v1::ConvergenceChange& c = m.convergence();
+    if (json) {
+      std::printf("%s\n", nlohmann::json{{"event", "convergence"},
+                                         {"engine", c.engine()},
+                                         {"t_s", c.t_s()},
+                                         {"from", c.from_state()},
+                                         {"to", c.to_state()}}
+                              .dump()
+                              .c_str());
+    } else {
+      std::printf("t=%7.2f s %-8s %s -> %s\n", c.t_s(), c.engine().c_str(), c.from_state().c_str(),
+                  c.to_state().c_str());
+    }
+  } else if (m.has_rejected()) {
+    std::lock_guard<std::mutex> lock(state->mu);
+    ++state->rejected;
+    std::fprintf(stderr, "accelpos %s: batch %llu rejected (%s): %s\n", command,
+                 static_cast<unsigned long long>(m.rejected().seq()), m.rejected().code().c_str(),
+                 m.rejected().message().c_str());
+  } else if (m.has_closed()) {
+    std::lock_guard<std::mutex> lock(state->mu);
+    state->closed = m.closed();
+    state->have_closed = true;
+  }
+  std::fflush(stdout);
+}
+
+// Each engine's final result (formats.md JSON, one per line), the product's preferred engine
+// (the first one listed) last; engine errors on stderr. False when no engine has a result.
+inline bool PrintFinalResults(const accelpos::v1::SessionClosed& closed, const char* command) {
+  std::string chosen;
+  for (const auto& r : closed.results()) {
+    if (!r.error().empty()) {
+      std::fprintf(stderr, "accelpos %s: %s: %s\n", command, r.engine().c_str(), r.error().c_str());
+      continue;
+    }
+    if (chosen.empty()) {
+      chosen = r.result_json();
+      continue;
+    }
+    std::printf("%s\n", r.result_json().c_str());
+  }
+  if (!chosen.empty()) std::printf("%s\n", chosen.c_str());
+  std::fflush(stdout);
+  return !chosen.empty();
+}
+
+}  // namespace accelpos::cli

@@ -1,0 +1,99 @@
+// `accelpos watch` as a subprocess against the real `accelpos-server` binary (a subprocess on an
+// ephemeral loopback port with a real SQLite file) while `accelpos stream` feeds the session:
+// it follows the session to its close and ends with the same result line; its exit codes.
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <filesystem>
+#include <string>
+#include <thread>
+
+#include <sys/wait.h>
+#include <unistd.h>
+#include <nlohmann/json.hpp>
+
+#include "tests/client/cli_testing.h"
+
+namespace {
+
+namespace fs = std::filesystem;
+using accelpos::cli_testing::CliRun;
+using accelpos::cli_testing::LastLine;
+using accelpos::cli_testing::RunCli;
+
+class CliWatch : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() /
+           ("accelpos_cli_watch_" + std::to_string(::getpid()) + "_" +
+            ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+    std::string error;
+    ASSERT_TRUE(server_.Start("127.0.0.1:0", (dir_ / "server.sqlite").string(), {}, &error))
+        << error;
+    address_ = server_.address();
+  }
+  void TearDown() override {
+    server_.Stop();
+    fs::remove_all(dir_);
+  }
+  fs::path dir_;
+  accelpos::cli_testing::ServerProcess server_;
+  std::string address_;
+};
+
+TEST_F(CliWatch, FollowsAStreamedSessionToItsResult) {
+  const std::string sim = (dir_ / "sim").string();
+  ASSERT_EQ(RunCli("sim --scenario thesis --seed 4 --duration 30 --out " + sim).exit_code, 0);
+  // 30 s of data at 5x: about 6 s of streaming, time enough for the watcher to attach.
+  const std::string log = (dir_ / "stream.txt").string();
+  const std::string cmd = accelpos::cli_testing::CliPath() + " stream " + sim +
+                          "/recording.csv --sensor-set watched --speed 5 --create-sensor-set "
+                          "--json --calibration " +
+                          sim + "/calibration.json --server " + address_ + " > " + log + " 2>&1";
+  const pid_t gateway = fork();
+  ASSERT_GE(gateway, 0);
+  if (gateway == 0) {
+    execl("/bin/sh", "sh", "-c", cmd.c_str(), nullptr);
+    _exit(127);
+  }
+  // Until the gateway has opened its session, watching its sensor set is NOT_FOUND (4); a
+  // bounded number of attempts, 100 ms apart (the open takes a fraction of a second).
+  constexpr int kAttempts = 40;
+  CliRun watch;
+  for (int i = 0; i < kAttempts; ++i) {
+    watch = RunCli("watch --sensor-set watched --json --server " + address_);
+    if (watch.exit_code != 4) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  int status = 0;
+  waitpid(gateway, &status, 0);
+  const std::string streamed = accelpos::cli_testing::ReadFileBytes(log);
+  ASSERT_TRUE(WIFEXITED(status)) << streamed;
+  ASSERT_EQ(WEXITSTATUS(status), 0) << streamed;
+  ASSERT_EQ(watch.exit_code, 0) << watch.out;
+  // The session it followed, estimates on the way, and the gateway's final result last.
+  const auto opened = nlohmann::json::parse(watch.out.substr(0, watch.out.find('\n')));
+  EXPECT_EQ(opened.at("event"), "opened");
+  EXPECT_NE(streamed.find(opened.at("session_id").get<std::string>()), std::string::npos);
+  EXPECT_NE(watch.out.find("\"event\":\"estimate\""), std::string::npos) << watch.out;
+  EXPECT_EQ(LastLine(watch.out), LastLine(streamed));
+  EXPECT_EQ(nlohmann::json::parse(LastLine(watch.out)).at("method"), "rls");
+}
+
+TEST_F(CliWatch, UnknownSessionExitsWithFourAndNoTargetIsAUsageError) {
+  const CliRun unknown = RunCli("watch s-0000000000000000 --server " + address_);
+  EXPECT_EQ(unknown.exit_code, 4) << unknown.out;
+  EXPECT_NE(unknown.out.find("s-0000000000000000"), std::string::npos) << unknown.out;
+  EXPECT_EQ(RunCli("watch --server " + address_).exit_code, 2);
+  EXPECT_EQ(RunCli("watch s-1 --sensor-set x --server " + address_).exit_code, 2);
+}
+
+TEST(CliWatchNoServer, UnreachableServerExitsWithThree) {
+  // Port 1 on loopback: nothing listens there.
+  const CliRun run = RunCli("watch --sensor-set x --server 127.0.0.1:1 --timeout 2");
+  EXPECT_EQ(run.exit_code, 3) << run.out;
+}
+
+}  // namespace
