@@ -20,33 +20,16 @@
 #include "core/io/result_json.h"
 #include "core/sim/simulator.h"
 #include "server/server.h"
+#include "tests/server/server_testing.h"
 
 namespace accelpos::server {
 namespace {
 
+using server_testing::TempDbPath;
+
 namespace v1 = accelpos::v1;
 
-std::string TempDbPath(const std::string& name) {
-  const auto dir = std::filesystem::temp_directory_path() /
-                   ("accelpos_positioning_test_" + std::to_string(::getpid()));
-  std::filesystem::create_directories(dir);
-  const auto path = dir / (name + ".sqlite");
-  std::filesystem::remove(path);
-  return path.string();
-}
-
-const sim::SimulationOutput& Thesis() {
-  static const sim::SimulationOutput* sim = [] {
-    sim::ScenarioOptions options;
-    options.name = "thesis";
-    options.seed = 2;
-    options.duration_s = 40.0;
-    auto out = sim::Simulate(options);
-    EXPECT_TRUE(out.ok()) << out.status().ToString();
-    return new sim::SimulationOutput(std::move(out).value());
-  }();
-  return *sim;
-}
+const sim::SimulationOutput& Thesis() { return server_testing::CachedThesis(2, 40.0); }
 
 v1::GatewayMessage OpenMessage(const std::string& sensor_set, bool inline_calibration = true) {
   v1::GatewayMessage m;

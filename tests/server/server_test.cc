@@ -18,19 +18,12 @@
 
 #include "accelpos/v1/admin.grpc.pb.h"
 #include "grpc/health/v1/health.grpc.pb.h"
+#include "tests/server/server_testing.h"
 
 namespace accelpos::server {
 namespace {
 
-// A fresh database path under the system temp folder, unique per test.
-std::string TempDbPath(const std::string& name) {
-  const auto dir = std::filesystem::temp_directory_path() /
-                   ("accelpos_server_test_" + std::to_string(::getpid()));
-  std::filesystem::create_directories(dir);
-  const auto path = dir / (name + ".sqlite");
-  std::filesystem::remove(path);
-  return path.string();
-}
+using server_testing::TempDbPath;
 
 std::string BinaryDir() {
   const char* dir = std::getenv("ACCELPOS_BINARY_DIR");

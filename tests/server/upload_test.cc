@@ -25,36 +25,19 @@
 #include "core/positioning/refined_solve.h"
 #include "core/sim/simulator.h"
 #include "server/server.h"
+#include "tests/server/server_testing.h"
 
 namespace accelpos::server {
 namespace {
+
+using server_testing::TempDbPath;
 
 namespace v1 = accelpos::v1;
 
 // The CLI's chunk size: several messages for the 30 s recording (about 1.5 MB).
 constexpr std::size_t kChunkBytes = std::size_t{1} << 20;
 
-std::string TempDbPath(const std::string& name) {
-  const auto dir = std::filesystem::temp_directory_path() /
-                   ("accelpos_upload_test_" + std::to_string(::getpid()));
-  std::filesystem::create_directories(dir);
-  const auto path = dir / (name + ".sqlite");
-  std::filesystem::remove(path);
-  return path.string();
-}
-
-const sim::SimulationOutput& Thesis() {
-  static const sim::SimulationOutput* sim = [] {
-    sim::ScenarioOptions options;
-    options.name = "thesis";
-    options.seed = 3;
-    options.duration_s = 30.0;
-    auto out = sim::Simulate(options);
-    EXPECT_TRUE(out.ok()) << out.status().ToString();
-    return new sim::SimulationOutput(std::move(out).value());
-  }();
-  return *sim;
-}
+const sim::SimulationOutput& Thesis() { return server_testing::CachedThesis(3, 30.0); }
 
 const std::string& ThesisCsv() {
   static const std::string* csv = new std::string(RecordingToCsv(Thesis().recording));
