@@ -59,10 +59,31 @@ json FromMat2(const Mat2& m) {
   return json::array({json::array({m(0, 0), m(0, 1)}), json::array({m(1, 0), m(1, 1)})});
 }
 
-Result<std::optional<double>> SigmaNumber(const json& sigma, const std::string& component) {
-  if (sigma.is_null()) return std::optional<double>();
-  if (!sigma.is_number()) return FieldError(component, "sigma", "must be a number");
-  return std::optional<double>(sigma.get<double>());
+// A component's sigma has the shape of its value (formats.md: "same shape as the value"):
+// an object keyed by the value's field names, e.g. {"offset": 4e-4} for gyro.offset, as the
+// calibration file nests it under "sigma". Rows stored by earlier builds hold the bare field
+// (a number, [x, y] or a 2x2 array); they are read as that field's sigma.
+// Returns the JSON of `field`'s sigma, or null when absent.
+json SigmaField(const json& sigma, const char* field) {
+  if (sigma.is_null()) return json();
+  if (!sigma.is_object()) return sigma;  // the bare form of earlier builds
+  const auto it = sigma.find(field);
+  if (it == sigma.end()) return json();
+  return *it;
+}
+
+Result<std::optional<double>> SigmaNumber(const json& sigma, const std::string& component,
+                                          const char* field) {
+  const json s = SigmaField(sigma, field);
+  if (s.is_null()) return std::optional<double>();
+  if (!s.is_number())
+    return FieldError(component, std::string("sigma.") + field, "must be a number");
+  return std::optional<double>(s.get<double>());
+}
+
+json SigmaObject(const char* field, json value) {
+  if (value.is_null()) return json();
+  return json{{field, std::move(value)}};
 }
 
 json OptionalToJson(const std::optional<double>& v) { return v ? json(*v) : json(); }
@@ -161,14 +182,15 @@ Status ApplyGyro(Calibration& cal, const ComponentValue& cv) {
     ACCELPOS_ASSIGN_OR_RETURN(const std::optional<double> drift,
                               GetOptionalNumber(v, "offset_drift_per_s", c));
     g.offset_drift_per_s = drift.value_or(0.0);
-    ACCELPOS_ASSIGN_OR_RETURN(g.offset_sigma, SigmaNumber(cv.sigma, c));
+    ACCELPOS_ASSIGN_OR_RETURN(g.offset_sigma, SigmaNumber(cv.sigma, c, "offset"));
     g.offset_provenance = cv.provenance;
   } else if (c == "gyro.sensitivity") {
     ACCELPOS_ASSIGN_OR_RETURN(g.sensitivity_per_rad_s, GetNumber(v, "sensitivity_per_rad_s", c));
     if (g.sensitivity_per_rad_s == 0.0) {
       return FieldError(c, "sensitivity_per_rad_s", "must not be 0");
     }
-    ACCELPOS_ASSIGN_OR_RETURN(g.sensitivity_sigma, SigmaNumber(cv.sigma, c));
+    ACCELPOS_ASSIGN_OR_RETURN(g.sensitivity_sigma,
+                              SigmaNumber(cv.sigma, c, "sensitivity_per_rad_s"));
     g.sensitivity_provenance = cv.provenance;
   } else if (c == "gyro.noise_model") {
     ACCELPOS_ASSIGN_OR_RETURN(GyroNoiseModel m, NoiseModelFromJson(v, c));
@@ -193,8 +215,9 @@ Status ApplyAccel(Calibration& cal, int k, const std::string& part, const Compon
     if (!v.contains("bias")) return FieldError(c, "bias", "is missing");
     ACCELPOS_ASSIGN_OR_RETURN(a.bias, ToVec2(v["bias"], c, "bias"));
     a.bias_sigma.reset();
-    if (!cv.sigma.is_null()) {
-      ACCELPOS_ASSIGN_OR_RETURN(a.bias_sigma, ToVec2(cv.sigma, c, "sigma"));
+    const json sigma = SigmaField(cv.sigma, "bias");
+    if (!sigma.is_null()) {
+      ACCELPOS_ASSIGN_OR_RETURN(a.bias_sigma, ToVec2(sigma, c, "sigma.bias"));
     }
     a.bias_provenance = cv.provenance;
   } else if (part == "sensitivity") {
@@ -205,8 +228,9 @@ Status ApplyAccel(Calibration& cal, int k, const std::string& part, const Compon
       return FieldError(c, "sensitivity_per_g", "must not be singular");
     }
     a.sensitivity_sigma.reset();
-    if (!cv.sigma.is_null()) {
-      ACCELPOS_ASSIGN_OR_RETURN(a.sensitivity_sigma, ToMat2(cv.sigma, c, "sigma"));
+    const json sigma = SigmaField(cv.sigma, "sensitivity_per_g");
+    if (!sigma.is_null()) {
+      ACCELPOS_ASSIGN_OR_RETURN(a.sensitivity_sigma, ToMat2(sigma, c, "sigma.sensitivity_per_g"));
     }
     a.sensitivity_provenance = cv.provenance;
   } else if (part == "alignment") {
@@ -214,7 +238,7 @@ Status ApplyAccel(Calibration& cal, int k, const std::string& part, const Compon
     const auto it = v.find("mirrored");
     if (it != v.end() && !it->is_boolean()) return FieldError(c, "mirrored", "must be a boolean");
     a.mirrored = it != v.end() && it->get<bool>();
-    ACCELPOS_ASSIGN_OR_RETURN(a.delta_sigma_rad, SigmaNumber(cv.sigma, c));
+    ACCELPOS_ASSIGN_OR_RETURN(a.delta_sigma_rad, SigmaNumber(cv.sigma, c, "delta_rad"));
     a.alignment_provenance = cv.provenance;
   } else {
     return InvalidArgument("unknown calibration component '" + c + "'");
@@ -252,11 +276,11 @@ std::vector<ComponentValue> SplitIntoComponents(const Calibration& cal) {
     const GyroCalibration& g = *cal.gyro;
     out.push_back({"gyro.offset",
                    {{"offset", g.offset}, {"offset_drift_per_s", g.offset_drift_per_s}},
-                   OptionalToJson(g.offset_sigma),
+                   SigmaObject("offset", OptionalToJson(g.offset_sigma)),
                    g.offset_provenance});
     out.push_back({"gyro.sensitivity",
                    {{"sensitivity_per_rad_s", g.sensitivity_per_rad_s}},
-                   OptionalToJson(g.sensitivity_sigma),
+                   SigmaObject("sensitivity_per_rad_s", OptionalToJson(g.sensitivity_sigma)),
                    g.sensitivity_provenance});
     if (g.noise_model) {
       out.push_back({"gyro.noise_model", NoiseModelToJson(*g.noise_model), json(),
@@ -272,18 +296,19 @@ std::vector<ComponentValue> SplitIntoComponents(const Calibration& cal) {
     const std::string prefix = "accel." + AccelName(k) + ".";
     out.push_back({prefix + "bias",
                    {{"bias", FromVec2(a.bias)}},
-                   a.bias_sigma ? FromVec2(*a.bias_sigma) : json(),
+                   SigmaObject("bias", a.bias_sigma ? FromVec2(*a.bias_sigma) : json()),
                    a.bias_provenance});
     out.push_back({prefix + "sensitivity",
                    {{"sensitivity_per_g", FromMat2(a.sensitivity_per_g)}},
-                   a.sensitivity_sigma ? FromMat2(*a.sensitivity_sigma) : json(),
+                   SigmaObject("sensitivity_per_g",
+                               a.sensitivity_sigma ? FromMat2(*a.sensitivity_sigma) : json()),
                    a.sensitivity_provenance});
     const bool identity_alignment =
         a.delta_rad == 0.0 && !a.mirrored && !a.delta_sigma_rad && !a.alignment_provenance;
     if (k > 0 || !identity_alignment) {
       out.push_back({prefix + "alignment",
                      {{"delta_rad", a.delta_rad}, {"mirrored", a.mirrored}},
-                     OptionalToJson(a.delta_sigma_rad),
+                     SigmaObject("delta_rad", OptionalToJson(a.delta_sigma_rad)),
                      a.alignment_provenance});
     }
   }
@@ -296,6 +321,22 @@ Result<Calibration> MergeComponents(Calibration base,
     ACCELPOS_RETURN_IF_ERROR(ApplyComponent(base, cv));
   }
   return base;
+}
+
+nlohmann::json CanonicalSigma(const std::string& component, const json& sigma) {
+  if (sigma.is_null() || sigma.is_object()) return sigma;
+  const char* field = nullptr;
+  std::string part;
+  if (component == "gyro.offset") {
+    field = "offset";
+  } else if (component == "gyro.sensitivity") {
+    field = "sensitivity_per_rad_s";
+  } else if (AccelIndex(component, &part) >= 0) {
+    if (part == "bias") field = "bias";
+    if (part == "sensitivity") field = "sensitivity_per_g";
+    if (part == "alignment") field = "delta_rad";
+  }
+  return field != nullptr ? SigmaObject(field, sigma) : sigma;
 }
 
 Status ValidateComponent(const ComponentValue& component) {

@@ -1,14 +1,18 @@
 #pragma once
 // A Calibration split into the components that storage versions on its own (formats.md,
 // "Optional fields, each one a component") and merged back. Each component's value is a JSON
-// object with the formats.md field names:
-//   gyro.offset            {"offset", "offset_drift_per_s"}        sigma: number (offset)
-//   gyro.sensitivity       {"sensitivity_per_rad_s"}               sigma: number
+// object with the formats.md field names, and its sigma (standard uncertainty) an object of
+// the same shape holding the fields that have one, as the calibration file nests them under
+// "sigma" (formats.md: "same shape as the value"):
+//   gyro.offset            {"offset", "offset_drift_per_s"}        sigma {"offset"}
+//   gyro.sensitivity       {"sensitivity_per_rad_s"}               sigma {"sensitivity_per_rad_s"}
 //   gyro.noise_model       {"arma": {"p","q","ar","ma","sigma2"}, "notch_hz", "allan"}
 //   gyro.filter            {"sg_order","sg_window","notch_hz","notch_bandwidth_hz","hf_q"}
-//   accel.<k>.bias         {"bias": [x, y]}                        sigma: [x, y]
-//   accel.<k>.sensitivity  {"sensitivity_per_g": [[xx,xy],[yx,yy]]} sigma: 2x2
-//   accel.<k>.alignment    {"delta_rad", "mirrored"}               sigma: number (delta_rad)
+//   accel.<k>.bias         {"bias": [x, y]}                        sigma {"bias": [x, y]}
+//   accel.<k>.sensitivity  {"sensitivity_per_g": [[xx,xy],[yx,yy]]} sigma {"sensitivity_per_g"}
+//   accel.<k>.alignment    {"delta_rad", "mirrored"}               sigma {"delta_rad"}
+// Readers also accept the bare field (a number, [x, y], 2x2) that rows stored by earlier
+// builds hold, so no migration rewrites stored rows.
 // Provenance as formats.md "provenance" plus "details".
 
 #include <optional>
@@ -47,6 +51,11 @@ Result<Calibration> MergeComponents(Calibration base,
 
 // Checks that one component's value and sigma parse (what MergeComponents would accept).
 Status ValidateComponent(const ComponentValue& component);
+
+// `sigma` in the unified shape above: a bare field of an earlier build (or of a caller that
+// sent one) becomes {"<field>": sigma}; an object or null is returned as it is. Components
+// without a sigma field (noise model, filter) are returned unchanged.
+nlohmann::json CanonicalSigma(const std::string& component, const nlohmann::json& sigma);
 
 nlohmann::json ProvenanceToJson(const Provenance& provenance);
 Result<Provenance> ProvenanceFromJson(const nlohmann::json& json);

@@ -37,6 +37,7 @@ Result<CalibrationVersion> VersionFromRow(const Statement& s) {
   ACCELPOS_ASSIGN_OR_RETURN(v.value, ParseStoredJson(s.Text(5), "calibration value"));
   if (!s.IsNull(6)) {
     ACCELPOS_ASSIGN_OR_RETURN(v.sigma, ParseStoredJson(s.Text(6), "calibration sigma"));
+    v.sigma = CanonicalSigma(v.component, v.sigma);
   }
   if (s.Int(7) != 0) {
     Provenance p;
@@ -103,6 +104,7 @@ Status InsertVersion(Connection& c, CalibrationVersion& v, bool accept, TimeUs n
   v.accepted_at_us = accept ? std::optional<TimeUs>(now) : std::nullopt;
   v.accepted_by = accept ? v.created_by : std::string();
   const std::string value_text = v.value.dump();
+  v.sigma = CanonicalSigma(v.component, v.sigma);
   const std::string sigma_text = v.sigma.is_null() ? std::string() : v.sigma.dump();
   const Provenance p = v.provenance.value_or(Provenance{});
   const std::string details_text = p.details.is_null() ? std::string() : p.details.dump();

@@ -262,7 +262,9 @@ TEST_F(CalibrationServiceTest, PutGetHistoryAndAsOfRoundTrip) {
   ASSERT_EQ(history.versions_size(), 2);
   EXPECT_EQ(history.versions(0).version(), 1);
   EXPECT_EQ(history.versions(1).version(), 2);
-  EXPECT_EQ(history.versions(1).sigma_json(), "0.0002");
+  // Put sent the bare number (the form of earlier builds); it is stored in the value's shape.
+  EXPECT_EQ(nlohmann::json::parse(history.versions(1).sigma_json()),
+            nlohmann::json({{"offset", 0.0002}}));
 }
 
 TEST_F(CalibrationServiceTest, PutWholeCalibrationFileStoresEveryComponent) {
@@ -325,7 +327,7 @@ TEST_F(CalibrationServiceTest, ComputeProposesThenAcceptAndPinDecideWhatIsInForc
   EXPECT_TRUE(computed.allan().empty());  // gyro-offset computes no Allan curve
   EXPECT_TRUE(nlohmann::json::parse(computed.report_json()).is_object());
   const double offset = nlohmann::json::parse(proposed.value_json()).at("offset").get<double>();
-  const double sigma = nlohmann::json::parse(proposed.sigma_json()).get<double>();
+  const double sigma = nlohmann::json::parse(proposed.sigma_json()).at("offset").get<double>();
   ASSERT_GT(sigma, 0.0);
   EXPECT_NEAR(offset, run.sim.true_calibration.gyro->offset, kSigmaMultiple * sigma);
 

@@ -38,7 +38,10 @@ TEST(CalibrationComponents, SplitNamesEveryComponentOfFormatsMd) {
 TEST(CalibrationComponents, SplitUsesFormatsMdFieldNames) {
   const auto parts = SplitIntoComponents(testing::ExampleCalibration("rig"));
   EXPECT_EQ(parts[0].value.at("offset").get<double>(), 2.40733);
-  EXPECT_EQ(parts[0].sigma.get<double>(), 0.0004);
+  // sigma has the value's shape (formats.md), as the calibration file nests it.
+  EXPECT_EQ(parts[0].sigma.at("offset").get<double>(), 0.0004);
+  EXPECT_EQ(parts[4].sigma.at("bias")[1].get<double>(), 0.0004);
+  EXPECT_EQ(parts[8].sigma.at("delta_rad").get<double>(), 0.0007);
   EXPECT_EQ(parts[1].value.at("sensitivity_per_rad_s").get<double>(), 1.4324);
   EXPECT_EQ(parts[2].value.at("arma").at("ar").size(), 2u);
   EXPECT_EQ(parts[3].value.at("sg_window").get<int>(), 201);
@@ -82,13 +85,27 @@ TEST(CalibrationComponents, BadValuesNameComponentAndField) {
 
   const auto bad_sigma = ValidateComponent(
       {"accel.a2.bias", {{"bias", {1.0, 2.0}}}, nlohmann::json("x"), std::nullopt});
-  EXPECT_THAT(bad_sigma.message(), HasSubstr("'sigma' must be an array of 2 numbers"));
+  EXPECT_THAT(bad_sigma.message(), HasSubstr("'sigma.bias' must be an array of 2 numbers"));
+  const auto bad_scalar_sigma =
+      ValidateComponent({"gyro.offset", {{"offset", 2.4}}, {{"offset", "x"}}, std::nullopt});
+  EXPECT_THAT(bad_scalar_sigma.message(),
+              HasSubstr("gyro.offset: field 'sigma.offset' must be a number"));
 
   const auto unknown = ValidateComponent({"accel.a9.bias", {{"bias", {1, 2}}}, nullptr, {}});
   EXPECT_THAT(unknown.message(), HasSubstr("unknown calibration component 'accel.a9.bias'"));
   EXPECT_FALSE(IsKnownComponent("gyro.offsets"));
   EXPECT_FALSE(IsKnownComponent("accel.a0.bias"));
   EXPECT_TRUE(IsKnownComponent("accel.a8.alignment"));
+}
+
+TEST(CalibrationComponents, SigmaOfEarlierBuildsIsReadAsTheFieldsSigma) {
+  // Rows stored before the sigma shape was unified hold the bare field.
+  const auto merged = MergeComponents(
+      Calibration{}, {{"gyro.offset", {{"offset", 2.4}}, nlohmann::json(3e-4), std::nullopt},
+                      {"accel.a1.bias", {{"bias", {1.3, 1.4}}}, {1e-4, 2e-4}, std::nullopt}});
+  ASSERT_TRUE(merged.ok()) << merged.status().ToString();
+  EXPECT_EQ(merged->gyro->offset_sigma, 3e-4);
+  EXPECT_EQ(merged->accelerometers[0]->bias_sigma, Vec2(1e-4, 2e-4));
 }
 
 TEST(CalibrationComponents, ProvenanceRoundTrips) {

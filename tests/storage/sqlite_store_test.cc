@@ -82,7 +82,7 @@ TEST_F(SqliteStoreTest, SensorSetRoundTrips) {
 
 TEST_F(SqliteStoreTest, CalibrationVersionRoundTripsWithProvenance) {
   CalibrationVersion v = OffsetVersion(2.40733);
-  v.sigma = 0.0004;
+  v.sigma = {{"offset", 0.0004}};
   v.provenance = ExampleProvenance("integral-correction");
   v.recording_file = "rest-2026-01-01.csv";
   v.session_id = "";
