@@ -323,6 +323,18 @@ Status ScenarioOptions::Validate() const {
     }
     if (!(gyro_arma->sigma2 >= 0.0)) return InvalidArgument("gyro_arma.sigma2: must be >= 0");
   }
+  if (slip) {
+    if (slip->accel_index < 0 || slip->accel_index >= count) {
+      return InvalidArgument(
+          fmt::format("slip.accel_index: must be 0..{} (got {})", count - 1, slip->accel_index));
+    }
+    if (!std::isfinite(slip->at_s) || slip->at_s <= 0.0) {
+      return InvalidArgument("slip.at_s: must be a positive recording time (s)");
+    }
+    if (!slip->p_from_joint_in_a1.allFinite()) {
+      return InvalidArgument("slip.p_from_joint_in_a1: position not finite");
+    }
+  }
   if (placements) {
     for (std::size_t k = 0; k < placements->size(); ++k) {
       if (!(*placements)[k].p_from_joint_in_a1.allFinite()) {

@@ -40,6 +40,18 @@ enum class ScenarioKind {
   kDualPosition
 };
 
+// A sensor that slips on the link during the recording (issue 5: "a sensor that slipped is
+// detected and the estimate re-converges"): from `at_s` on, accelerometer `accel_index`
+// (0 = a1) sits at `p_from_joint_in_a1` (a1 axes at psi = 0, m). Its axes keep their
+// orientation: a strap sliding along the link moves the sensor, it does not turn it. The move
+// is instantaneous (the slip itself lasts milliseconds; the sensor's low-pass smooths it).
+// When a1 slips, the frame of "a1 axes" is still the one a1 had before the slip.
+struct SensorSlip {
+  int accel_index = 1;
+  double at_s = 0.0;
+  Vec2 p_from_joint_in_a1 = Vec2::Zero();
+};
+
 // kLink: the sensors ride the link (positioning-math.md §1). kTable: they lie flat on a
 // slightly tilted table and are turned about its normal and flipped (accel_8orient).
 enum class Kinematics { kLink, kTable };
@@ -62,6 +74,8 @@ struct ScenarioOptions {
   std::optional<ArmaModel> gyro_arma;
   // Overrides the drawn geometry (then accel_count is its size).
   std::optional<std::vector<AccelPlacement>> placements;
+  // Link kinematics only: one sensor moves during the recording (truth.json "slip").
+  std::optional<SensorSlip> slip;
   // Overrides the imperfection switches (takes precedence over `ideal`).
   std::optional<Imperfections> imperfections;
   std::string sensor_set = "sim";

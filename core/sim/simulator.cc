@@ -30,6 +30,9 @@ Result<Simulator> Simulator::FromSpec(ScenarioSpec spec) {
       static_cast<int>(spec.placements.size()) > kMaxAccelerometers) {
     return InvalidArgument("spec: placements and accelerometer parameters must match (1..8)");
   }
+  if (spec.options.slip && spec.kinematics != Kinematics::kLink) {
+    return InvalidArgument("slip: only the link scenarios move a sensor on the link");
+  }
   if (!(spec.rate_hz > 0.0) || !(spec.duration_s > 0.0)) {
     return InvalidArgument("spec: rate_hz and duration_s must be positive");
   }
@@ -116,6 +119,12 @@ void Simulator::Prepare() {
     g_inv_s_[k] = gravity_mps2_ * a.sensitivity_per_g.inverse();
     accel_[k].Configure(s.accel[k], s.imperfections, dt, gravity_mps2_);
   }
+  if (o.slip) {
+    slip_index_ = o.slip->accel_index;
+    slip_at_s_ = o.slip->at_s;
+    slip_p_ = o.slip->p_from_joint_in_a1;
+    slip_p_before_ = p_[slip_index_];
+  }
   gyro_.Configure(s.gyro, s.temperature, s.imperfections, dt);
   adc_ = AdcQuantiser(s.adc);
 
@@ -170,12 +179,31 @@ void Simulator::Prepare() {
                   {"holds", s.table.holds},
                   {"flip_segments", s.flip.SegmentsJson()}};
   }
+  if (slip_index_ >= 0) {
+    // The geometry after the slip; the top-level fields above describe the one before it.
+    std::array<Vec2, kMaxAccelerometers> after = p_;
+    after[slip_index_] = slip_p_;
+    nlohmann::json slip = {{"accel", AccelName(slip_index_)},
+                           {"at_s", slip_at_s_},
+                           {"p_from_joint_in_a1_before", Vec2Json(slip_p_before_)},
+                           {"p_from_joint_in_a1", Vec2Json(slip_p_)},
+                           {"distance_joint_a1_m", after[0].norm()}};
+    if (accel_count_ >= 2) {
+      const Vec2 l = after[1] - after[0], r = 0.5 * (after[1] + after[0]);
+      slip["l"] = Vec2Json(l);
+      slip["r"] = Vec2Json(r);
+      slip["distance_a1_a2_m"] = l.norm();
+      slip["distance_joint_a2_m"] = after[1].norm();
+    }
+    t["slip"] = std::move(slip);
+  }
   t["details"] = s.details;
   truth_ = std::move(t);
 }
 
 void Simulator::Restart() {
   next_index_ = 0;
+  if (slip_index_ >= 0) p_[slip_index_] = slip_p_before_;
   cursor_ = flip_cursor_ = 0;
   noise_rng_ = SimRng::ForStream(spec_.options.seed, RngStream::kNoise);
   MotionState link;
@@ -235,6 +263,7 @@ void Simulator::ComputeKinematics(double t_s, MotionState* link, Vec2* f_sensor,
 bool Simulator::Next(Sample* out) {
   if (next_index_ >= sample_count_) return false;
   const double t = static_cast<double>(next_index_) / spec_.rate_hz;
+  if (slip_index_ >= 0 && t >= slip_at_s_) p_[slip_index_] = slip_p_;
   MotionState link;
   std::array<Vec2, kMaxAccelerometers> f;
   std::array<double, kMaxAccelerometers> fz;

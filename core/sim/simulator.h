@@ -60,7 +60,8 @@ class Simulator {
   // The noise-free kinematics at t (kLink: psi, omega, alpha of the link; kTable: the
   // orientation phi about the table normal and its derivatives).
   MotionState TrueMotion(double t_s) const { return spec_.motion.Evaluate(t_s); }
-  // The true specific force (m/s², a1 axes) at accelerometer k, kLink only.
+  // The true specific force (m/s², a1 axes) at accelerometer k, kLink only, at the position k
+  // has after the samples produced so far (a slip moves it).
   Vec2 TrueSpecificForceInA1(int k, const MotionState& m) const;
 
  private:
@@ -81,8 +82,13 @@ class Simulator {
   std::size_t cursor_ = 0, flip_cursor_ = 0;
   double gravity_mps2_ = kStandardGravityMps2;
   bool si_ = false;
-  double encoder_step_rad_ = 0.0;  // 0: exact encoder
-  std::array<Vec2, kMaxAccelerometers> p_{};
+  double encoder_step_rad_ = 0.0;             // 0: exact encoder
+  std::array<Vec2, kMaxAccelerometers> p_{};  // positions now (a slip changes one of them)
+  // ScenarioOptions::slip: index -1 when none; p_ before the slip, restored by Restart().
+  int slip_index_ = -1;
+  double slip_at_s_ = 0.0;
+  Vec2 slip_p_ = Vec2::Zero();
+  Vec2 slip_p_before_ = Vec2::Zero();
   std::array<Mat2, kMaxAccelerometers> a1_to_sensor_{};
   std::array<double, kMaxAccelerometers> z_sign_{};
   std::array<AccelChannel, kMaxAccelerometers> accel_{};

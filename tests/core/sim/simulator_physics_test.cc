@@ -126,6 +126,60 @@ TEST(SimulatorPhysics, DifferenceSignalFollowsEquation2_2) {
   }
 }
 
+TEST(SimulatorPhysics, SlippedSensorFollowsEquation2_2WithItsNewLeverArm) {
+  // Before at_s the difference signal uses the drawn l, from at_s on the slipped one.
+  ScenarioOptions o;
+  o.name = "thesis";
+  o.seed = 4;
+  o.ideal = true;
+  o.duration_s = 30.0;
+  const Simulator drawn = Simulator::Create(o).value();
+  const Vec2 p1 = drawn.spec().placements[0].p_from_joint_in_a1;
+  const Vec2 p2_before = drawn.spec().placements[1].p_from_joint_in_a1;
+  const Vec2 p2_after = p2_before + Vec2(0.03, -0.05);
+  o.slip = SensorSlip{1, 17.5, p2_after};
+  auto sim = Simulator::Create(o).value();
+  const SensorConverter conv = ConverterFor(sim);
+  Sample s;
+  int before = 0, after = 0;
+  while (sim.Next(&s)) {
+    const MotionState m = sim.TrueMotion(s.t_s);
+    const Vec2 l = (s.t_s < 17.5 ? p2_before : p2_after) - p1;
+    const Vec2 d = conv.SpecificForceInA1(1, s.accel[1]) - conv.SpecificForceInA1(0, s.accel[0]);
+    const Vec2 expected = m.alpha_rad_s2 * J90() * l - m.omega_rad_s * m.omega_rad_s * l;
+    ASSERT_LT((d - expected).norm(), kIdealDynamicTolerance) << "t " << s.t_s;
+    (s.t_s < 17.5 ? before : after) += 1;
+  }
+  EXPECT_EQ(before, 17500);
+  EXPECT_EQ(after, 12500);
+  const nlohmann::json& slip = sim.truth().at("slip");
+  EXPECT_EQ(slip.at("accel"), "a2");
+  EXPECT_EQ(slip.at("distance_a1_a2_m").get<double>(), (p2_after - p1).norm());
+  EXPECT_EQ(slip.at("distance_joint_a2_m").get<double>(), p2_after.norm());
+  EXPECT_EQ(sim.truth().at("distance_joint_a2_m").get<double>(), p2_before.norm());
+
+  // Restart() puts the sensor back where it was at t = 0.
+  sim.Restart();
+  ASSERT_TRUE(sim.Next(&s));
+  const Vec2 d0 = conv.SpecificForceInA1(1, s.accel[1]) - conv.SpecificForceInA1(0, s.accel[0]);
+  const MotionState m0 = sim.TrueMotion(0.0);
+  const Vec2 l0 = p2_before - p1;
+  EXPECT_LT((d0 - (m0.alpha_rad_s2 * J90() * l0 - m0.omega_rad_s * m0.omega_rad_s * l0)).norm(),
+            kIdealDynamicTolerance);
+}
+
+TEST(SimulatorPhysics, SlipIsRefusedWhereItMeansNothing) {
+  ScenarioOptions o;
+  o.name = "thesis";
+  o.slip = SensorSlip{2, 10.0, Vec2(0.1, 0.3)};
+  EXPECT_EQ(Simulator::Create(o).status().code(), StatusCode::kInvalidArgument);
+  o.slip = SensorSlip{1, -1.0, Vec2(0.1, 0.3)};
+  EXPECT_EQ(Simulator::Create(o).status().code(), StatusCode::kInvalidArgument);
+  o.name = "accel_8orient";
+  o.slip = SensorSlip{1, 10.0, Vec2(0.1, 0.3)};
+  EXPECT_EQ(Simulator::Create(o).status().code(), StatusCode::kInvalidArgument);
+}
+
 TEST(SimulatorPhysics, SiUnitsReadSpecificForceDirectly) {
   ScenarioOptions o;
   o.name = "thesis";
