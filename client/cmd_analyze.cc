@@ -20,12 +20,8 @@
 #include "client/command_registry.h"
 #include "core/common/sensor_model.h"
 #include "core/io/recording_csv.h"
-#include "core/noise/allan.h"
 #include "core/noise/allan_coefficients.h"
-#include "core/noise/arma_fit.h"
-#include "core/noise/normality.h"
-#include "core/noise/runs.h"
-#include "core/signal/psd.h"
+#include "core/noise/noise_analysis.h"
 #include "core/signal/static_detector.h"
 
 namespace accelpos::cli {
@@ -139,11 +135,12 @@ int RunAnalyze(const AnalyzeCliOptions& cli) {
     std::fprintf(stderr, "accelpos analyze: only %zu static samples (need 1000)\n", x.size());
     return kExitFailed;
   }
-  double mean = 0.0;
-  for (double v : x) mean += v;
-  mean /= static_cast<double>(x.size());
-  std::vector<double> centred(x.size());
-  for (std::size_t i = 0; i < x.size(); ++i) centred[i] = x[i] - mean;
+  noise::NoiseAnalysisOptions nao;
+  nao.sample_rate_hz = rate_hz;
+  nao.max_arma_samples = static_cast<std::size_t>(cli.max_arma_samples);
+  auto na = noise::AnalyzeNoise(x, nao);
+  if (!na.ok()) return Fail("noise analysis", na.status());
+  const double mean = na->mean;
   const std::string unit = gyro ? "rad/s" : "m/s^2";
 
   nlohmann::json out;
@@ -159,27 +156,15 @@ int RunAnalyze(const AnalyzeCliOptions& cli) {
                 cli.channel.c_str(), x.size(), rate_hz, static_note.c_str(), mean, unit.c_str());
   }
 
-  // PSD peaks: Welch with ~8 s segments (resolution ≤ 0.125 Hz resolves the 2.5 Hz error).
-  signal::WelchOptions wo;
-  wo.sample_rate_hz = rate_hz;
-  int nperseg = 256;
-  while (nperseg * 2 <= static_cast<int>(x.size()) / 8 && nperseg < (1 << 14)) nperseg *= 2;
-  wo.nperseg = nperseg;
-  const Eigen::Map<const Eigen::VectorXd> xv(centred.data(), static_cast<Eigen::Index>(x.size()));
+  // PSD peaks (Welch, segments of NoiseAnalysisWelchSegment).
   nlohmann::json periodic = nlohmann::json::array();
-  auto psd = signal::Welch(xv, wo);
-  if (psd.ok()) {
-    auto peaks = signal::FindPeriodicComponents(*psd, signal::PeakFinderOptions{});
-    if (peaks.ok()) {
-      for (const auto& c : peaks->components) {
-        periodic.push_back(
-            {{"hz", c.frequency_hz}, {"amplitude", c.amplitude}, {"prominence", c.prominence}});
-      }
-    }
+  for (const auto& c : na->periodic.components) {
+    periodic.push_back(
+        {{"hz", c.frequency_hz}, {"amplitude", c.amplitude}, {"prominence", c.prominence}});
   }
   out["periodic"] = periodic;
   if (!cli.json) {
-    std::printf("\nPSD peaks (Welch, nperseg %d):\n", nperseg);
+    std::printf("\nPSD peaks (Welch, nperseg %d):\n", na->welch_nperseg);
     for (const auto& p : periodic) {
       std::printf("  %8.4f Hz  amplitude %.4g %s\n", p["hz"].get<double>(),
                   p["amplitude"].get<double>(), unit.c_str());
@@ -188,16 +173,13 @@ int RunAnalyze(const AnalyzeCliOptions& cli) {
   }
 
   // Allan deviation (overlapping, octave τ grid) and the IEEE coefficients.
-  noise::AllanOptions ao;
-  ao.tau0_s = 1.0 / rate_hz;
-  auto allan = noise::ComputeAllan(x, ao);
-  if (!allan.ok()) return Fail("allan", allan.status());
   nlohmann::json aj = nlohmann::json::array();
   if (!cli.json) {
-    std::printf("\nAllan deviation (overlapping, %.1f %% intervals):\n", 100 * ao.confidence);
+    std::printf("\nAllan deviation (overlapping, %.1f %% intervals):\n",
+                100 * nao.allan.confidence);
     std::printf("  %12s %14s %14s %14s %14s\n", "tau_s", "adev", "error", "lo", "hi");
   }
-  for (const auto& p : allan->points) {
+  for (const auto& p : na->allan.points) {
     const double err = 0.5 * (p.adev_hi - p.adev_lo);
     aj.push_back({{"tau_s", p.tau_s},
                   {"adev", p.adev},
@@ -210,13 +192,20 @@ int RunAnalyze(const AnalyzeCliOptions& cli) {
     }
   }
   out["allan"] = aj;
-  auto ieee = noise::FitIeeeNnls(*allan, noise::IeeeNnlsOptions{});
-  if (ieee.ok()) {
-    out["coefficients"] = CoefficientsJson(ieee->Coefficients(), gyro);
+  if (na->ieee_status.ok()) {
+    out["coefficients"] = CoefficientsJson(na->ieee.Coefficients(), gyro);
     if (!cli.json) {
       std::printf("\nIEEE coefficients (NNLS):\n");
       for (const auto& [k, v] : out["coefficients"].items()) {
         std::printf("  %-44s %.6g\n", k.c_str(), v.get<double>());
+      }
+      if (na->ieee.white_noise_corner_hz > 0.0) {
+        std::printf("  %-44s %.6g\n", "white-noise band limit (one pole), Hz",
+                    na->ieee.white_noise_corner_hz);
+      }
+      for (const auto& st : na->ieee.sinusoids) {
+        std::printf("  sinusoid %-35.4f amplitude %.6g %s\n", st.frequency_hz, st.amplitude_rad_s,
+                    unit.c_str());
       }
     }
   } else {
@@ -224,9 +213,8 @@ int RunAnalyze(const AnalyzeCliOptions& cli) {
   }
 
   // Stationarity (runs test on group RMS) and normality.
-  auto runs = noise::StationarityRunsTest(centred, noise::StationarityOptions{});
-  if (runs.ok()) {
-    const auto& r = runs->runs;
+  if (na->runs_status.ok()) {
+    const auto& r = na->runs.runs;
     out["runs_test"] = {{"groups", r.n},
                         {"runs", r.runs},
                         {"mu_r", r.mu_r},
@@ -237,16 +225,16 @@ int RunAnalyze(const AnalyzeCliOptions& cli) {
                         {"upper_bound", r.upper_bound},
                         {"stationary", r.accepted}};
   } else {
-    out["runs_test"] = {{"error", runs.status().message()}};
+    out["runs_test"] = {{"error", na->runs_status.message()}};
   }
-  auto jb = noise::JarqueBera(centred);
-  if (jb.ok()) {
-    out["normality"] = {{"jarque_bera", jb->statistic},
-                        {"p_value", jb->p_value},
-                        {"skewness", jb->skewness},
-                        {"kurtosis", jb->kurtosis}};
+  if (na->normality_status.ok()) {
+    const auto& jb = na->normality;
+    out["normality"] = {{"jarque_bera", jb.statistic},
+                        {"p_value", jb.p_value},
+                        {"skewness", jb.skewness},
+                        {"kurtosis", jb.kurtosis}};
   } else {
-    out["normality"] = {{"error", jb.status().message()}};
+    out["normality"] = {{"error", na->normality_status.message()}};
   }
   if (!cli.json) {
     std::printf("\nRuns test: %s\nJarque-Bera: %s\n", out["runs_test"].dump().c_str(),
@@ -254,23 +242,22 @@ int RunAnalyze(const AnalyzeCliOptions& cli) {
   }
 
   // ARMA identification over the seed's candidates (on at most max_arma_samples).
-  const std::size_t n_arma = std::min<std::size_t>(centred.size(), cli.max_arma_samples);
-  auto sel = noise::SelectArmaOrder(std::span<const double>(centred.data(), n_arma),
-                                    noise::SeedCandidateOrders(), noise::InformationCriterion::kAic,
-                                    noise::ArmaFitOptions{});
-  if (sel.ok() && !sel->fits.empty()) {
+  if (na->arma_status.ok()) {
+    const auto& sel = na->arma;
     nlohmann::json cands = nlohmann::json::array();
-    if (!cli.json) std::printf("\nARMA candidates (%zu samples, AIC = -2 ln L + 2k):\n", n_arma);
-    for (std::size_t i = 0; i < sel->fits.size(); ++i) {
-      const auto& f = sel->fits[i];
+    if (!cli.json) {
+      std::printf("\nARMA candidates (%zu samples, AIC = -2 ln L + 2k):\n", na->arma_samples);
+    }
+    for (std::size_t i = 0; i < sel.fits.size(); ++i) {
+      const auto& f = sel.fits[i];
       cands.push_back(
           {{"p", f.model.p}, {"q", f.model.q}, {"aic", f.aic}, {"sigma2", f.model.sigma2}});
       if (!cli.json) {
         std::printf("  ARMA(%d,%d)  AIC %.3f  sigma2 %.4g%s\n", f.model.p, f.model.q, f.aic,
-                    f.model.sigma2, i == sel->best ? "  <- selected" : "");
+                    f.model.sigma2, i == sel.best ? "  <- selected" : "");
       }
     }
-    const auto& b = sel->fits[sel->best];
+    const auto& b = sel.fits[sel.best];
     out["arma"] = {{"p", b.model.p},   {"q", b.model.q},           {"ar", b.model.ar},
                    {"ma", b.model.ma}, {"sigma2", b.model.sigma2}, {"aic", b.aic}};
     out["arma_candidates"] = cands;

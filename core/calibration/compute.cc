@@ -17,11 +17,8 @@
 #include "core/calibration/holds.h"
 #include "core/calibration/integral_correction.h"
 #include "core/calibration/joint_multiposition.h"
-#include "core/noise/allan.h"
-#include "core/noise/allan_coefficients.h"
-#include "core/noise/arma_fit.h"
+#include "core/noise/noise_analysis.h"
 #include "core/noise/noise_json.h"
-#include "core/signal/psd.h"
 
 namespace accelpos::calibration {
 
@@ -149,10 +146,12 @@ Status RunGyroOffset(Context* c, Calibration* out) {
 
 // gyro.noise_model from a static recording (positioning-math.md §8, the seed's Chapter 5): the
 // longest static period in rad/s (through the starting sensitivity, centred on the period's own
-// mean), the overlapping Allan deviation and its IEEE coefficients (joint NNLS fit), the
-// strongest periodic component of the Welch PSD as the notch frequency (the seed's ≈ 2.5 Hz
-// error), and the ARMA order that the seed's candidates select by AIC, fitted on at most
-// kMaxArmaSamples (the exact likelihood costs O(N) per evaluation; 360 000 samples ≈ 0.3 s).
+// mean) through noise::AnalyzeNoise, the sequence `accelpos analyze` runs too: the overlapping
+// Allan deviation and its IEEE coefficients (joint NNLS fit with the band limit and the
+// periodic components), the strongest periodic component of the Welch PSD as the notch
+// frequency (the seed's ≈ 2.5 Hz error), and the ARMA order that the seed's candidates select
+// by AIC, fitted on at most kMaxArmaSamples (the exact likelihood costs O(N) per evaluation;
+// 360 000 samples ≈ 0.3 s).
 Status RunNoiseModel(Context* c, Calibration* out) {
   constexpr double kMinStatic_s = 60.0;  // ≥ 51 clusters at τ ≈ 1 s for a 10 % ADEV error (§8)
   constexpr std::size_t kMaxArmaSamples = 360000;
@@ -181,38 +180,27 @@ Status RunNoiseModel(Context* c, Calibration* out) {
                             {"t_end_s", best->t_end_s},
                             {"samples", w.size()},
                             {"rate_hz", c->rate_hz}};
-  // Welch with ~8 s segments (≤ 0.125 Hz resolution), as `accelpos analyze` does.
-  signal::WelchOptions wo;
-  wo.sample_rate_hz = c->rate_hz;
-  int nperseg = 256;
-  while (nperseg * 2 <= static_cast<int>(w.size()) / 8 && nperseg < (1 << 14)) nperseg *= 2;
-  wo.nperseg = nperseg;
-  const Eigen::Map<const Eigen::VectorXd> wv(w.data(), static_cast<Eigen::Index>(w.size()));
-  ACCELPOS_ASSIGN_OR_RETURN(const signal::WelchResult psd, signal::Welch(wv, wo));
-  ACCELPOS_ASSIGN_OR_RETURN(const signal::PeakFinderResult peaks,
-                            signal::FindPeriodicComponents(psd, signal::PeakFinderOptions{}));
+  noise::NoiseAnalysisOptions nao;
+  nao.sample_rate_hz = c->rate_hz;
+  nao.stationarity_tests = false;
+  nao.max_arma_samples = kMaxArmaSamples;
+  ACCELPOS_ASSIGN_OR_RETURN(const noise::NoiseAnalysisResult na, noise::AnalyzeNoise(w, nao));
+  ACCELPOS_RETURN_IF_ERROR(na.periodic_status);
+  ACCELPOS_RETURN_IF_ERROR(na.ieee_status);
+  if (!na.arma_status.ok()) {
+    return FailedPrecondition(fmt::format("noise-model: ARMA: {}", na.arma_status.message()));
+  }
   nlohmann::json periodic = nlohmann::json::array();
-  for (const auto& p : peaks.components) {
+  for (const auto& p : na.periodic.components) {
     periodic.push_back({{"hz", p.frequency_hz}, {"amplitude_rad_s", p.amplitude}});
   }
-  if (!peaks.components.empty()) model.notch_hz = peaks.components.front().frequency_hz;
+  if (!na.periodic.components.empty()) model.notch_hz = na.periodic.components.front().frequency_hz;
   details["periodic"] = periodic;
-  noise::AllanOptions ao;
-  ao.tau0_s = 1.0 / c->rate_hz;
-  ACCELPOS_ASSIGN_OR_RETURN(const noise::AllanResult allan, noise::ComputeAllan(w, ao));
-  ACCELPOS_ASSIGN_OR_RETURN(const noise::IeeeFit ieee,
-                            noise::FitIeeeNnls(allan, noise::IeeeNnlsOptions{}));
-  model.allan = noise::IeeeCoefficientsToJson(ieee);
-  const std::size_t n_arma = std::min(w.size(), kMaxArmaSamples);
-  ACCELPOS_ASSIGN_OR_RETURN(
-      const noise::ArmaSelection sel,
-      noise::SelectArmaOrder(std::span<const double>(w.data(), n_arma),
-                             noise::SeedCandidateOrders(), noise::InformationCriterion::kAic,
-                             noise::ArmaFitOptions{}));
-  if (sel.fits.empty()) return FailedPrecondition("noise-model: no ARMA candidate could be fitted");
-  model.arma = sel.fits[sel.best].model;
-  details["arma"] = noise::ArmaFitToJson(sel.fits[sel.best]);
-  details["arma_samples"] = n_arma;
+  const noise::AllanResult& allan = na.allan;
+  model.allan = noise::IeeeCoefficientsToJson(na.ieee);
+  model.arma = na.arma.fits[na.arma.best].model;
+  details["arma"] = noise::ArmaFitToJson(na.arma.fits[na.arma.best]);
+  details["arma_samples"] = na.arma_samples;
   model.provenance = MakeProvenance(*c, "allan-nnls+welch+arma-aic",
                                     static_cast<std::int64_t>(w.size()), std::nullopt, details);
   out->gyro->noise_model = model;

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
+#include <vector>
 
 #include <fmt/core.h>
 
@@ -70,15 +72,13 @@ Result<CumulativeRate> BuildCumulativeRate(std::span<const double> rate) {
   return c;
 }
 
-double OverlappingAvar(const CumulativeRate& c, int64_t m) {
-  const int64_t n = c.n();
-  const int64_t count = n - 2 * m + 1;
-  if (m < 1 || count < 1) return std::numeric_limits<double>::quiet_NaN();
-  const double* t = c.theta.data();
+namespace {
+
+// Σ_{k<count} (t[k+2m] − 2t[k+m] + t[k])², four independent accumulators (ILP; a sum of
+// positive terms is well conditioned: relative error ~ sqrt(count)·eps).
+double SumSquaredSecondDifferences(const double* t, int64_t m, int64_t count) {
   const double* t1 = t + m;
   const double* t2 = t + 2 * m;
-  // Four independent accumulators: a sum of positive terms is well conditioned (relative
-  // error ~ sqrt(count)·eps), and independence lets the compiler pipeline/vectorise.
   double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
   int64_t k = 0;
   for (; k + 4 <= count; k += 4) {
@@ -95,8 +95,55 @@ double OverlappingAvar(const CumulativeRate& c, int64_t m) {
     const double d = t2[k] - 2.0 * t1[k] + t[k];
     s0 += d * d;
   }
+  return (s0 + s1) + (s2 + s3);
+}
+
+// Block of k per pass and the largest m sharing it: a block touches theta[k0, k0 + B + 2m),
+// ≤ 8192 + 2·16384 doubles = 320 KB, which stays in L2 while every small m sweeps it.
+constexpr int64_t kBlock = 8192;
+constexpr int64_t kCacheBlockedMaxM = 16384;
+
+}  // namespace
+
+double OverlappingAvar(const CumulativeRate& c, int64_t m) {
+  const int64_t n = c.n();
+  const int64_t count = n - 2 * m + 1;
+  if (m < 1 || count < 1) return std::numeric_limits<double>::quiet_NaN();
   const double md = static_cast<double>(m);
-  return ((s0 + s1) + (s2 + s3)) / (2.0 * md * md * static_cast<double>(count));
+  return SumSquaredSecondDifferences(c.theta.data(), m, count) /
+         (2.0 * md * md * static_cast<double>(count));
+}
+
+void OverlappingAvarMany(const CumulativeRate& c, std::span<const int64_t> ms,
+                         std::span<double> avar) {
+  const int64_t n = c.n();
+  const double* t = c.theta.data();
+  std::vector<size_t> small;  // indices into ms blocked together
+  for (size_t i = 0; i < ms.size(); ++i) {
+    const int64_t m = ms[i];
+    if (m < 1 || n - 2 * m + 1 < 1) {
+      avar[i] = std::numeric_limits<double>::quiet_NaN();
+    } else if (m <= kCacheBlockedMaxM) {
+      small.push_back(i);
+    } else {
+      avar[i] = OverlappingAvar(c, m);
+    }
+  }
+  if (small.empty()) return;
+  std::vector<double> sums(small.size(), 0.0);
+  for (int64_t k0 = 0; k0 < n; k0 += kBlock) {
+    for (size_t j = 0; j < small.size(); ++j) {
+      const int64_t m = ms[small[j]];
+      const int64_t count = n - 2 * m + 1;
+      if (k0 >= count) continue;
+      sums[j] += SumSquaredSecondDifferences(t + k0, m, std::min(kBlock, count - k0));
+    }
+  }
+  for (size_t j = 0; j < small.size(); ++j) {
+    const int64_t m = ms[small[j]];
+    const double md = static_cast<double>(m);
+    avar[small[j]] = sums[j] / (2.0 * md * md * static_cast<double>(n - 2 * m + 1));
+  }
 }
 
 double NonOverlappingAvar(const CumulativeRate& c, int64_t m) {
@@ -143,7 +190,8 @@ double OverlappingAvarEdf(int64_t n_phase, int64_t m_int, PowerLawNoise noise) {
       return (3.0 * (n - 1.0) / (2.0 * m) - 2.0 * (n - 2.0) / n) * (4.0 * m * m) /
              (4.0 * m * m + 5.0);
     case PowerLawNoise::kFlickerFm:
-      return m_int == 1 ? 2.0 * (n - 2.0) / (2.3 * n - 4.9)
+      // m = 1: 2(N−2)²/(2.3N−4.9) (SP 1065 Table 5; without the square it is < 1).
+      return m_int == 1 ? 2.0 * (n - 2.0) * (n - 2.0) / (2.3 * n - 4.9)
                         : 5.0 * n * n / (4.0 * m * (n + 3.0 * m));
     case PowerLawNoise::kRandomWalkFm:
       return (n - 2.0) / m * ((n - 1.0) * (n - 1.0) - 3.0 * m * (n - 1.0) + 4.0 * m * m) /
@@ -200,12 +248,16 @@ Result<AllanResult> ComputeAllan(std::span<const double> rate, const AllanOption
   AllanResult result;
   result.summary.n_samples = n;
   result.summary.mean = c.mean;
+  result.summary.estimator = options.estimator;
   const bool overlapping = options.estimator == AllanEstimator::kOverlapping;
-  for (int64_t m : ms) {
+  std::vector<double> avar(ms.size());
+  if (overlapping) OverlappingAvarMany(c, ms, avar);
+  for (size_t i = 0; i < ms.size(); ++i) {
+    const int64_t m = ms[i];
     AllanPoint pt;
     pt.m = m;
     pt.tau_s = static_cast<double>(m) * options.tau0_s;
-    pt.avar = overlapping ? OverlappingAvar(c, m) : NonOverlappingAvar(c, m);
+    pt.avar = overlapping ? avar[i] : NonOverlappingAvar(c, m);
     pt.adev = std::sqrt(pt.avar);
     const int64_t k_clusters = n / m;
     pt.n_terms = overlapping ? n - 2 * m + 1 : k_clusters - 1;

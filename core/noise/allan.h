@@ -61,6 +61,7 @@ struct AllanPoint {
 
 struct AllanSummary {
   int64_t n_samples = 0;
+  AllanEstimator estimator = AllanEstimator::kOverlapping;
   double mean = 0.0;  // removed before the cumulative sum (rate unit)
   std::string message;
 };
@@ -85,6 +86,13 @@ Result<CumulativeRate> BuildCumulativeRate(std::span<const double> rate);
 // Overlapping needs 1 ≤ m ≤ N/2; non-overlapping 1 ≤ m ≤ N/2 as well (K ≥ 2).
 double OverlappingAvar(const CumulativeRate& c, int64_t m);
 double NonOverlappingAvar(const CumulativeRate& c, int64_t m);
+// OverlappingAvar at every m of ms (any order; NaN where m is out of range), into avar.
+// Memory-bound per τ when done one m at a time (each pass streams all of theta: 46 MB for
+// 5.76 M samples); here the cluster sizes with 2m ≤ kCacheBlockedMaxM share one pass over
+// theta in cache-sized blocks, each block read from memory once for all of them. The sums
+// are per block, then added: the same terms as OverlappingAvar in a different order.
+void OverlappingAvarMany(const CumulativeRate& c, std::span<const int64_t> ms,
+                         std::span<double> avar);
 
 // m = 1, 2, 4, ... ≤ max_m.
 std::vector<int64_t> OctaveClusterSizes(int64_t max_m);

@@ -31,6 +31,18 @@ nlohmann::json IeeeCoefficientsToJson(const IeeeFit& fit) {
     out[k + "_lo"] = est->lo;
     out[k + "_hi"] = est->hi;
   }
+  if (fit.white_noise_corner_hz > 0.0) {
+    out["white_noise_corner_hz"] = fit.white_noise_corner_hz;
+    out["white_noise_corner_hz_lo"] = fit.white_noise_corner_lo_hz;
+    out["white_noise_corner_hz_hi"] = fit.white_noise_corner_hi_hz;
+  }
+  if (!fit.sinusoids.empty()) {
+    nlohmann::json sins = nlohmann::json::array();
+    for (const SinusoidTerm& st : fit.sinusoids) {
+      sins.push_back({{"hz", st.frequency_hz}, {"amplitude_rad_s", st.amplitude_rad_s}});
+    }
+    out["sinusoids"] = sins;
+  }
   out["method"] = fit.summary.method;
   return out;
 }

@@ -18,7 +18,8 @@ namespace accelpos::noise {
 nlohmann::json AllanToJson(const AllanResult& allan);
 // {"quantization_q_rad", "angle_random_walk_n_rad_per_sqrt_s", "bias_instability_b_rad_s",
 //  "rate_random_walk_k_rad_per_s_sqrt_s", "rate_ramp_r_rad_s2"} for the terms present, each
-// also with "<key>_lo"/"<key>_hi", and "method".
+// also with "<key>_lo"/"<key>_hi", and "method"; NNLS fits add "white_noise_corner_hz"
+// (with _lo/_hi) when a band limit was fitted and "sinusoids": [{"hz", "amplitude_rad_s"}].
 nlohmann::json IeeeCoefficientsToJson(const IeeeFit& fit);
 // {"p", "q", "ar", "ma", "sigma2", "aic", "bic", "hqic", "loglik", "mean", "seed_aic"}.
 nlohmann::json ArmaFitToJson(const ArmaFit& fit);

@@ -75,5 +75,32 @@ void BM_LogSpacedOverlappingAdev_5p76M(benchmark::State& state) {
 }
 BENCHMARK(BM_LogSpacedOverlappingAdev_5p76M)->Unit(benchmark::kMillisecond);
 
+// The same cluster sizes one τ at a time (OverlappingAvar per m, one full pass over theta
+// each: the implementation before OverlappingAvarMany), for a before/after in one run.
+void BM_LogSpacedOverlappingAdev_5p76M_OnePassPerTau(benchmark::State& state) {
+  const auto x = GyroRate(5'760'000);
+  size_t points = 0;
+  for (auto _ : state) {
+    auto c = BuildCumulativeRate(x);
+    const auto ms = LogSpacedClusterSizes(c->n() / 2, 16);
+    std::vector<double> avar(ms.size());
+    for (size_t i = 0; i < ms.size(); ++i) avar[i] = OverlappingAvar(*c, ms[i]);
+    points = avar.size();
+    benchmark::DoNotOptimize(avar.data());
+  }
+  state.counters["tau_points"] = static_cast<double>(points);
+}
+BENCHMARK(BM_LogSpacedOverlappingAdev_5p76M_OnePassPerTau)->Unit(benchmark::kMillisecond);
+
+// The cumulative sum alone (the part both variants share).
+void BM_CumulativeRate_5p76M(benchmark::State& state) {
+  const auto x = GyroRate(5'760'000);
+  for (auto _ : state) {
+    auto c = BuildCumulativeRate(x);
+    benchmark::DoNotOptimize(c);
+  }
+}
+BENCHMARK(BM_CumulativeRate_5p76M)->Unit(benchmark::kMillisecond);
+
 }  // namespace
 }  // namespace accelpos::noise

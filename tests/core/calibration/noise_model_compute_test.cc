@@ -32,14 +32,25 @@ TEST(NoiseModelCompute, FindsTheNotchTheWhiteNoiseAndAnArmaModel) {
   constexpr double kNotchTolerance_hz = 0.05;
   ASSERT_TRUE(m.notch_hz.has_value());
   EXPECT_NEAR(*m.notch_hz, 2.5, kNotchTolerance_hz);
-  // Angle random walk: the simulated density 0.04 °/s/√Hz (one-sided) gives N = D/√2 in the
-  // IEEE model. The joint NNLS fit is known to read it ≈ 16 % low on this recording (the
-  // 2.5 Hz term leaks into the short-τ points; gyro signal issue note), so 25 % here.
-  constexpr double kArwRelativeTolerance = 0.25;
-  const double truth_n = 0.04 * M_PI / 180.0 / std::sqrt(2.0);
+  // Angle random walk of the recorded (point-sampled one-pole, AR(1)) white noise:
+  // N² = σ²τ0(1+φ)/(1−φ), σ² = D²π f_c/2, φ = exp(−2π f_c τ0) (8 % above the analogue D²/2,
+  // see tests/core/noise/allan_band_limit_test.cc). The NNLS fit models the band limit and the
+  // 2.5 Hz term; over 10 development seeds N/N_true − 1 had sd 0.42 % (|max| 0.65 %): 2 % is
+  // ≈ 4.5 sd. (The plain five-term fit read 20–35 % low here; this test allowed 25 %.)
+  constexpr double kArwRelativeTolerance = 0.02;
+  const nlohmann::json& g = sim.truth.at("gyro");
+  const double d = g.at("noise_density_rad_s_per_rt_hz").get<double>();
+  const double fc = g.at("cutoff_hz").get<double>();
+  const double tau0 = 1.0 / 500.0;
+  const double phi = std::exp(-2.0 * M_PI * fc * tau0);
+  const double truth_n = std::sqrt(d * d * M_PI * fc / 2.0 * tau0 * (1.0 + phi) / (1.0 - phi));
   ASSERT_TRUE(m.allan.contains("angle_random_walk_n_rad_per_sqrt_s")) << m.allan.dump();
   EXPECT_NEAR(m.allan.at("angle_random_walk_n_rad_per_sqrt_s").get<double>(), truth_n,
               kArwRelativeTolerance * truth_n);
+  // The fitted band limit is the simulator's one-pole (1σ ≈ 1 Hz; 5 Hz > 4σ).
+  constexpr double kCornerTolerance_hz = 5.0;
+  ASSERT_TRUE(m.allan.contains("white_noise_corner_hz")) << m.allan.dump();
+  EXPECT_NEAR(m.allan.at("white_noise_corner_hz").get<double>(), fc, kCornerTolerance_hz);
   ASSERT_TRUE(m.arma.has_value());
   EXPECT_GE(m.arma->p, 1);
   EXPECT_GT(m.arma->sigma2, 0.0);

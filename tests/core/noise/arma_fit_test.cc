@@ -1,8 +1,11 @@
 #include "core/noise/arma_fit.h"
 
+#include <algorithm>
 #include <cmath>
+#include <vector>
 
 #include <gtest/gtest.h>
+#include <Eigen/Cholesky>
 
 #include "core/noise/arma_likelihood.h"
 #include "tests/core/noise/noise_testing.h"
@@ -54,9 +57,71 @@ double PowerWeightedSpectrumDiff(const ArmaModel& a, const ArmaModel& b) {
   }
   return num / den;
 }
-// Two standard errors of a 6-parameter spectrum on 3000 samples, 2·sqrt(12/3000). (A
-// first, 1σ choice of 6 % was exceeded: 6.6 % observed, see the noise report.)
-constexpr double kWeakSpectrumPowerTol = 0.126;
+
+// Standard errors of ln S(f) at a fitted model by the delta method: g(f) = ∂ ln S(f)/∂θ and
+// the observed information F = −∂² ln L/∂θ² (central differences), se² = gᵀ F⁻¹ g, over
+// θ = (ar, ma, ln σ²). Empty when F is not positive definite.
+std::vector<double> LogSpectrumStandardErrors(const std::vector<double>& x, const ArmaModel& m,
+                                              const std::vector<double>& freqs) {
+  const int k = m.p + m.q + 1;
+  auto unpack = [&](const Eigen::VectorXd& th) {
+    ArmaModel r = m;
+    for (int i = 0; i < m.p; ++i) r.ar[static_cast<size_t>(i)] = th(i);
+    for (int j = 0; j < m.q; ++j) r.ma[static_cast<size_t>(j)] = th(m.p + j);
+    r.sigma2 = std::exp(th(k - 1));
+    return r;
+  };
+  Eigen::VectorXd th(k);
+  for (int i = 0; i < m.p; ++i) th(i) = m.ar[static_cast<size_t>(i)];
+  for (int j = 0; j < m.q; ++j) th(m.p + j) = m.ma[static_cast<size_t>(j)];
+  th(k - 1) = std::log(m.sigma2);
+  auto loglik = [&](const Eigen::VectorXd& t) {
+    auto l = ArmaExactLogLikelihood(x, unpack(t));
+    return l.ok() ? l->loglik : std::nan("");
+  };
+  // ln L ~ 4e3 is exact to ~1e-12 relative: h = 1e-3 gives second differences good to
+  // ~1e-9·4e3/1e-6 ≈ 1e-2 of entries ~ N = 3000.
+  constexpr double kH = 1e-3;
+  Eigen::MatrixXd info(k, k);
+  const double l0 = loglik(th);
+  for (int a = 0; a < k; ++a) {
+    for (int b = a; b < k; ++b) {
+      Eigen::VectorXd e_a = Eigen::VectorXd::Zero(k), e_b = Eigen::VectorXd::Zero(k);
+      e_a(a) = kH;
+      e_b(b) = kH;
+      const double d = a == b ? (loglik(th + e_a) - 2 * l0 + loglik(th - e_a)) / (kH * kH)
+                              : (loglik(th + e_a + e_b) - loglik(th + e_a - e_b) -
+                                 loglik(th - e_a + e_b) + loglik(th - e_a - e_b)) /
+                                    (4 * kH * kH);
+      info(a, b) = info(b, a) = -d;
+    }
+  }
+  Eigen::LLT<Eigen::MatrixXd> llt(info);
+  if (llt.info() != Eigen::Success) return {};
+  std::vector<double> se;
+  for (double f : freqs) {
+    Eigen::VectorXd g(k);
+    for (int a = 0; a < k; ++a) {
+      Eigen::VectorXd e = Eigen::VectorXd::Zero(k);
+      e(a) = 1e-6;
+      g(a) = (std::log(ArmaSpectralDensity(unpack(th + e), f)) -
+              std::log(ArmaSpectralDensity(unpack(th - e), f))) /
+             2e-6;
+    }
+    se.push_back(std::sqrt(g.dot(llt.solve(g))));
+  }
+  return se;
+}
+
+// Two near-optimal fits of a weakly identified model on the same data. With ln L quadratic
+// about our optimum θ̂ (zero gradient), Δθ = θ_ref − θ̂ has ΔθᵀFΔθ = 2 Δ ln L, and by
+// Cauchy–Schwarz |Δ ln S(f)| ≈ |g(f)ᵀΔθ| ≤ sqrt(2 Δ ln L) · se(f): the spectra may differ
+// only as far as the likelihood gap and the spectrum's own standard errors allow. The factor
+// 2 covers the quadratic approximation over the gap (the two optima have different root
+// structures) and the finite-difference information; Δ ln L is floored at 0.5 (a 1σ step),
+// the resolution of a "same fit" statement.
+constexpr double kSpectrumSeFactor = 2.0;
+constexpr double kMinLoglikGap = 0.5;
 
 TEST(ArmaFit, LikelihoodAtStatsmodelsParamsMatchesItsLlf) {
   const auto x = testing::JsonVector(testing::NoiseReference().at("arma_series").at("x"));
@@ -101,7 +166,21 @@ TEST(ArmaFit, OptimumIsAtLeastStatsmodelsAndCoefficientsAgreeWhenIdentified) {
       // Weakly identified: our optimum (higher ln L) may be another local optimum with a
       // different root structure; its spectrum must still carry the same power, within the
       // sampling error of a 6-parameter spectrum on 3000 samples.
-      EXPECT_LT(PowerWeightedSpectrumDiff(fit->model, ref), kWeakSpectrumPowerTol) << name;
+      std::vector<double> freqs;
+      for (int i = 0; i <= 50; ++i) freqs.push_back(0.5 * i / 50.0);
+      const std::vector<double> se = LogSpectrumStandardErrors(x, fit->model, freqs);
+      ASSERT_EQ(se.size(), freqs.size()) << name << ": observed information not positive definite";
+      const double gap = std::max(dll, kMinLoglikGap);
+      for (size_t i = 0; i < freqs.size(); ++i) {
+        const double d = std::abs(std::log(ArmaSpectralDensity(fit->model, freqs[i])) -
+                                  std::log(ArmaSpectralDensity(ref, freqs[i])));
+        EXPECT_LE(d, kSpectrumSeFactor * std::sqrt(2.0 * gap) * se[i])
+            << name << " f " << freqs[i] << " se " << se[i] << " dlnL " << dll;
+      }
+      // And the power: the earlier integrated criterion, now with the same bound.
+      EXPECT_LT(PowerWeightedSpectrumDiff(fit->model, ref),
+                kSpectrumSeFactor * std::sqrt(2.0 * gap) * *std::max_element(se.begin(), se.end()))
+          << name;
       // Started at statsmodels' estimate, we stay at their optimum: same spectrum.
       ArmaFitOptions warm = o;
       warm.start = ref;
