@@ -300,30 +300,11 @@ void RefinementResiduals(const SessionRefinementInput& input, const Calibration&
   Residuals(input, prior, options, layout, w, t_ref_s, x, r, j);
 }
 
-Result<SessionRefinementResult> RefineSession(const SessionRefinementInput& in,
-                                              const Calibration& prior,
-                                              const SessionRefinementOptions& opt) {
-  ACCELPOS_RETURN_IF_ERROR(opt.Validate());
+Result<RefinementProblem> MakeRefinementProblem(const SessionRefinementInput& in,
+                                                const Calibration& prior,
+                                                const SessionRefinementOptions& opt) {
   const int n = static_cast<int>(in.holds.size());
-  if (n < 2) {
-    return FailedPrecondition(fmt::format(
-        "session refinement: {} static hold(s) found; at least 2 are needed (and {} spread "
-        "over more than {:.0f} degrees to refine the accelerometers)",
-        n, opt.min_holds, opt.min_spread_rad * 180.0 / std::numbers::pi));
-  }
-  if (!in.steps.empty() && static_cast<int>(in.steps.size()) != n - 1) {
-    return InvalidArgument(fmt::format("session refinement: {} gyro steps for {} holds (need {})",
-                                       in.steps.size(), n, n - 1));
-  }
-  for (int j = 0; j < n; ++j) {
-    const Hold& h = in.holds[static_cast<std::size_t>(j)];
-    if (!(h.t_end_s >= h.t_begin_s) || (j > 0 && h.t_begin_s < in.holds[j - 1].t_end_s)) {
-      return InvalidArgument(fmt::format("session refinement: hold {} is not in time order", j));
-    }
-  }
-  if (prior.gyro && !(std::abs(prior.gyro->sensitivity_per_rad_s) > 0.0)) {
-    return InvalidArgument("session refinement: gyro sensitivity_per_rad_s is 0");
-  }
+  if (n < 1) return FailedPrecondition("session refinement: no hold");
   ACCELPOS_ASSIGN_OR_RETURN(const RefinementLayout lay, MakeLayout(in, prior, opt));
   for (int k : lay.accels) {
     if (!(std::abs(prior.accelerometers[k]->sensitivity_per_g.determinant()) > 0.0)) {
@@ -336,7 +317,6 @@ Result<SessionRefinementResult> RefineSession(const SessionRefinementInput& in,
 
   // Starting point = prior; scales = prior widths.
   Eigen::VectorXd x0(lay.size), d(lay.size);
-  std::vector<bool> has_prior(static_cast<std::size_t>(lay.size), true);
   for (std::size_t i = 0; i < lay.accels.size(); ++i) {
     const AccelCalibration& a = *prior.accelerometers[lay.accels[i]];
     const int b = lay.AccelBlock(static_cast<int>(i));
@@ -385,108 +365,31 @@ Result<SessionRefinementResult> RefineSession(const SessionRefinementInput& in,
       }
       x0(lay.psi0 + j) = psi;
       d(lay.psi0 + j) = kPsiScaleRad;
-      has_prior[static_cast<std::size_t>(lay.psi0 + j)] = false;
       prev = psi;
     }
   }
-  const Weights w = MakeWeights(in, prior, opt, lay);
-  const int prior_rows = lay.psi0;  // every non-nuisance parameter has a prior
-  auto evaluate = [&](const Eigen::VectorXd& x, Eigen::VectorXd* r, Eigen::MatrixXd* jz,
-                      int* data_rows) {
-    Eigen::VectorXd rd;
-    Eigen::MatrixXd jd;
-    Residuals(in, prior, opt, lay, w, t_ref, x, &rd, &jd);
-    const int m = static_cast<int>(rd.size());
-    *data_rows = m;
-    r->setZero(m + prior_rows);
-    jz->setZero(m + prior_rows, lay.size);
-    r->head(m) = rd;
-    jz->topRows(m) = jd * d.asDiagonal();
-    for (int p = 0; p < prior_rows; ++p) {
-      (*r)(m + p) = (x(p) - x0(p)) / d(p);
-      (*jz)(m + p, p) = 1.0;
-    }
-  };
-  SessionRefinementResult out;
+  RefinementProblem problem;
+  problem.layout = lay;
+  problem.t_ref_s = t_ref;
+  problem.x_prior = std::move(x0);
+  problem.scale = std::move(d);
+  problem.prior_rows = lay.psi0;
+  return problem;
+}
+
+void FillRefinementResult(const SessionRefinementInput& in, const Calibration& prior,
+                          const SessionRefinementOptions& opt, const RefinementProblem& problem,
+                          const Eigen::VectorXd& x, const Eigen::MatrixXd& cov,
+                          SessionRefinementResult* result) {
+  SessionRefinementResult& out = *result;
   auto& sum = out.summary;
-  Eigen::VectorXd x = x0, r;
-  Eigen::MatrixXd jz;
-  int data_rows = 0;
-  evaluate(x, &r, &jz, &data_rows);
-  double cost = r.squaredNorm();
-  double lambda = 1e-3;
-  for (int it = 0; it < opt.max_iterations; ++it) {
-    sum.iterations = it + 1;
-    const Eigen::MatrixXd h = jz.transpose() * jz;
-    const Eigen::VectorXd g = jz.transpose() * r;
-    bool improved = false;
-    for (int tries = 0; tries < 30 && !improved; ++tries) {
-      Eigen::MatrixXd a = h;
-      a.diagonal() += lambda * (h.diagonal().array() + 1e-12).matrix();
-      const Eigen::VectorXd dz = -a.ldlt().solve(g);
-      const Eigen::VectorXd xn = x + d.cwiseProduct(dz);
-      Eigen::VectorXd rn;
-      Eigen::MatrixXd jn;
-      int m = 0;
-      evaluate(xn, &rn, &jn, &m);
-      const double cn = rn.squaredNorm();
-      if (std::isfinite(cn) && cn <= cost) {
-        improved = true;
-        const bool small = dz.norm() < opt.tolerance * (1.0 + (x - x0).cwiseQuotient(d).norm()) ||
-                           cost - cn < 1e-14 * (1.0 + cost);
-        x = xn;
-        r = rn;
-        jz = jn;
-        cost = cn;
-        lambda = std::max(lambda / 10.0, 1e-12);
-        if (small) sum.converged = true;
-      } else {
-        lambda *= 10.0;
-      }
-    }
-    if (!improved) sum.converged = true;  // no descent left: a minimum within rounding
-    if (sum.converged) break;
-  }
-  if (!sum.converged) {
-    sum.warnings.push_back(fmt::format("not converged after {} iterations", opt.max_iterations));
-  }
-  // Posterior covariance from the inverse normal matrix (scaled), mapped back to raw units.
-  const Eigen::MatrixXd h = jz.transpose() * jz;
-  const Eigen::MatrixXd cov = d.asDiagonal() *
-                              h.ldlt().solve(Eigen::MatrixXd::Identity(lay.size, lay.size)) *
-                              d.asDiagonal();
-  sum.holds = n;
-  sum.chi2 = cost;
-  sum.dof = static_cast<int>(r.size()) - lay.size;
-  int data_nonzero = 0;
-  double data_ss = 0.0;
-  for (int i = 0; i < data_rows; ++i) {
-    if (jz.row(i).squaredNorm() == 0.0) continue;  // unusable step rows
-    ++data_nonzero;
-    data_ss += r(i) * r(i);
-  }
-  sum.residual_rms = data_nonzero > 0 ? std::sqrt(data_ss / data_nonzero) : 0.0;
-  {
-    // Row order of Residuals(): readings, then steps, then gyro hold means.
-    const int accel_rows = 2 * static_cast<int>(lay.accels.size()) * n;
-    const int step_rows = lay.gyro && !in.steps.empty() ? n - 1 : 0;
-    auto rms = [&](int from, int count) {
-      double ss = 0.0;
-      int used = 0;
-      for (int i = from; i < from + count; ++i) {
-        if (jz.row(i).squaredNorm() == 0.0) continue;
-        ss += r(i) * r(i);
-        ++used;
-      }
-      return used > 0 ? std::sqrt(ss / used) : 0.0;
-    };
-    sum.residual_rms_accel = rms(0, accel_rows);
-    sum.residual_rms_steps = rms(accel_rows, step_rows);
-    sum.residual_rms_gyro_means = rms(accel_rows + step_rows, data_rows - accel_rows - step_rows);
-  }
-  if (lay.gyro && !in.steps.empty()) {
-    for (const auto& st : in.steps) sum.steps_used += st.usable ? 1 : 0;
-  }
+  const RefinementLayout& lay = problem.layout;
+  const Eigen::VectorXd& x0 = problem.x_prior;
+  const Eigen::VectorXd& d = problem.scale;
+  const double t_ref = problem.t_ref_s;
+  const int n = lay.holds;
+  out.psi_rad.clear();
+  out.parameters.clear();
   double psi_min = x(lay.psi0), psi_max = x(lay.psi0);
   for (int j = 0; j < n; ++j) {
     const double psi = x(lay.psi0 + j);
@@ -604,6 +507,136 @@ Result<SessionRefinementResult> RefineSession(const SessionRefinementInput& in,
       sum.residual_rms, sum.residual_rms_accel, sum.residual_rms_steps, sum.residual_rms_gyro_means,
       sum.dof > 0 ? sum.chi2 / sum.dof : 0.0,
       sum.accepted ? "" : "; NOT applied (stored calibration kept)");
+}
+
+Result<SessionRefinementResult> RefineSession(const SessionRefinementInput& in,
+                                              const Calibration& prior,
+                                              const SessionRefinementOptions& opt) {
+  ACCELPOS_RETURN_IF_ERROR(opt.Validate());
+  const int n = static_cast<int>(in.holds.size());
+  if (n < 2) {
+    return FailedPrecondition(fmt::format(
+        "session refinement: {} static hold(s) found; at least 2 are needed (and {} spread "
+        "over more than {:.0f} degrees to refine the accelerometers)",
+        n, opt.min_holds, opt.min_spread_rad * 180.0 / std::numbers::pi));
+  }
+  if (!in.steps.empty() && static_cast<int>(in.steps.size()) != n - 1) {
+    return InvalidArgument(fmt::format("session refinement: {} gyro steps for {} holds (need {})",
+                                       in.steps.size(), n, n - 1));
+  }
+  for (int j = 0; j < n; ++j) {
+    const Hold& h = in.holds[static_cast<std::size_t>(j)];
+    if (!(h.t_end_s >= h.t_begin_s) || (j > 0 && h.t_begin_s < in.holds[j - 1].t_end_s)) {
+      return InvalidArgument(fmt::format("session refinement: hold {} is not in time order", j));
+    }
+  }
+  if (prior.gyro && !(std::abs(prior.gyro->sensitivity_per_rad_s) > 0.0)) {
+    return InvalidArgument("session refinement: gyro sensitivity_per_rad_s is 0");
+  }
+  ACCELPOS_ASSIGN_OR_RETURN(const RefinementProblem problem, MakeRefinementProblem(in, prior, opt));
+  const RefinementLayout& lay = problem.layout;
+  const double t_ref = problem.t_ref_s;
+  const Eigen::VectorXd& x0 = problem.x_prior;
+  const Eigen::VectorXd& d = problem.scale;
+  const Weights w = MakeWeights(in, prior, opt, lay);
+  const int prior_rows = lay.psi0;  // every non-nuisance parameter has a prior
+  auto evaluate = [&](const Eigen::VectorXd& x, Eigen::VectorXd* r, Eigen::MatrixXd* jz,
+                      int* data_rows) {
+    Eigen::VectorXd rd;
+    Eigen::MatrixXd jd;
+    Residuals(in, prior, opt, lay, w, t_ref, x, &rd, &jd);
+    const int m = static_cast<int>(rd.size());
+    *data_rows = m;
+    r->setZero(m + prior_rows);
+    jz->setZero(m + prior_rows, lay.size);
+    r->head(m) = rd;
+    jz->topRows(m) = jd * d.asDiagonal();
+    for (int p = 0; p < prior_rows; ++p) {
+      (*r)(m + p) = (x(p) - x0(p)) / d(p);
+      (*jz)(m + p, p) = 1.0;
+    }
+  };
+  SessionRefinementResult out;
+  auto& sum = out.summary;
+  Eigen::VectorXd x = x0, r;
+  Eigen::MatrixXd jz;
+  int data_rows = 0;
+  evaluate(x, &r, &jz, &data_rows);
+  double cost = r.squaredNorm();
+  double lambda = 1e-3;
+  for (int it = 0; it < opt.max_iterations; ++it) {
+    sum.iterations = it + 1;
+    const Eigen::MatrixXd h = jz.transpose() * jz;
+    const Eigen::VectorXd g = jz.transpose() * r;
+    bool improved = false;
+    for (int tries = 0; tries < 30 && !improved; ++tries) {
+      Eigen::MatrixXd a = h;
+      a.diagonal() += lambda * (h.diagonal().array() + 1e-12).matrix();
+      const Eigen::VectorXd dz = -a.ldlt().solve(g);
+      const Eigen::VectorXd xn = x + d.cwiseProduct(dz);
+      Eigen::VectorXd rn;
+      Eigen::MatrixXd jn;
+      int m = 0;
+      evaluate(xn, &rn, &jn, &m);
+      const double cn = rn.squaredNorm();
+      if (std::isfinite(cn) && cn <= cost) {
+        improved = true;
+        const bool small = dz.norm() < opt.tolerance * (1.0 + (x - x0).cwiseQuotient(d).norm()) ||
+                           cost - cn < 1e-14 * (1.0 + cost);
+        x = xn;
+        r = rn;
+        jz = jn;
+        cost = cn;
+        lambda = std::max(lambda / 10.0, 1e-12);
+        if (small) sum.converged = true;
+      } else {
+        lambda *= 10.0;
+      }
+    }
+    if (!improved) sum.converged = true;  // no descent left: a minimum within rounding
+    if (sum.converged) break;
+  }
+  if (!sum.converged) {
+    sum.warnings.push_back(fmt::format("not converged after {} iterations", opt.max_iterations));
+  }
+  // Posterior covariance from the inverse normal matrix (scaled), mapped back to raw units.
+  const Eigen::MatrixXd h = jz.transpose() * jz;
+  const Eigen::MatrixXd cov = d.asDiagonal() *
+                              h.ldlt().solve(Eigen::MatrixXd::Identity(lay.size, lay.size)) *
+                              d.asDiagonal();
+  sum.holds = n;
+  sum.chi2 = cost;
+  sum.dof = static_cast<int>(r.size()) - lay.size;
+  int data_nonzero = 0;
+  double data_ss = 0.0;
+  for (int i = 0; i < data_rows; ++i) {
+    if (jz.row(i).squaredNorm() == 0.0) continue;  // unusable step rows
+    ++data_nonzero;
+    data_ss += r(i) * r(i);
+  }
+  sum.residual_rms = data_nonzero > 0 ? std::sqrt(data_ss / data_nonzero) : 0.0;
+  {
+    // Row order of Residuals(): readings, then steps, then gyro hold means.
+    const int accel_rows = 2 * static_cast<int>(lay.accels.size()) * n;
+    const int step_rows = lay.gyro && !in.steps.empty() ? n - 1 : 0;
+    auto rms = [&](int from, int count) {
+      double ss = 0.0;
+      int used = 0;
+      for (int i = from; i < from + count; ++i) {
+        if (jz.row(i).squaredNorm() == 0.0) continue;
+        ss += r(i) * r(i);
+        ++used;
+      }
+      return used > 0 ? std::sqrt(ss / used) : 0.0;
+    };
+    sum.residual_rms_accel = rms(0, accel_rows);
+    sum.residual_rms_steps = rms(accel_rows, step_rows);
+    sum.residual_rms_gyro_means = rms(accel_rows + step_rows, data_rows - accel_rows - step_rows);
+  }
+  if (lay.gyro && !in.steps.empty()) {
+    for (const auto& st : in.steps) sum.steps_used += st.usable ? 1 : 0;
+  }
+  FillRefinementResult(in, prior, opt, problem, x, cov, &out);
   return out;
 }
 
@@ -807,6 +840,7 @@ Result<RecordingRefinementResult> RefineCalibrationFromRecording(
   out.steps = in.steps;
   SessionRefinementOptions ro = options.refinement;
   ro.adc_lsb = lsb;
+  out.options_used = ro;
   ACCELPOS_ASSIGN_OR_RETURN(out.refinement, RefineSession(in, calibration, ro));
   for (const auto& why : out.rejected_holds) out.refinement.summary.warnings.push_back(why);
   return out;

@@ -204,6 +204,29 @@ void RefinementResiduals(const SessionRefinementInput& input, const Calibration&
                          double t_ref_s, const Eigen::VectorXd& x, Eigen::VectorXd* r,
                          Eigen::MatrixXd* j);
 
+// The problem RefineSession solves, for solvers that extend it with more residuals
+// (core/positioning/joint_refinement.h): the layout, the drift's reference time, the prior
+// (the stored calibration; for the psi_j, which carry no prior row, the starting angles from
+// a1 with the prior) and the parameter scales (the prior widths; ≈ 0.01 rad for the psi_j).
+struct RefinementProblem {
+  RefinementLayout layout;
+  double t_ref_s = 0.0;
+  Eigen::VectorXd x_prior;  // layout order
+  Eigen::VectorXd scale;    // layout order
+  int prior_rows = 0;       // parameters [0, prior_rows) have the prior row (x − x_prior) / scale
+};
+Result<RefinementProblem> MakeRefinementProblem(const SessionRefinementInput& input,
+                                                const Calibration& prior,
+                                                const SessionRefinementOptions& options);
+
+// From a solution x (layout order) and its covariance (raw units): the refined angles, the
+// per-parameter report and warnings, the acceptance decision (needs result->summary.converged
+// and the residual statistics set) and the calibration. Appends to summary.warnings.
+void FillRefinementResult(const SessionRefinementInput& input, const Calibration& prior,
+                          const SessionRefinementOptions& options, const RefinementProblem& problem,
+                          const Eigen::VectorXd& x, const Eigen::MatrixXd& covariance,
+                          SessionRefinementResult* result);
+
 // Drops detected "holds" in which the link was not still: the static detector also fires at
 // the turning points of slow swings, where the gyro sweeps through zero. In a true hold the
 // gyro shows only its noise, the same in every hold, so a hold whose gyro variance exceeds
@@ -241,6 +264,7 @@ struct RecordingRefinementResult {
   std::vector<Hold> holds;  // the holds used (after TrimHolds)
   std::vector<std::string> rejected_holds;
   std::vector<GyroStep> steps;
+  SessionRefinementOptions options_used;  // with the ADC step filled in
 };
 
 // FindHolds on the recording, the gyro integrated between consecutive holds, RefineSession.

@@ -27,7 +27,8 @@ Result<MethodOutcome> SolveWithMethod(const Recording& recording, const Calibrat
                               SolveBatchLsRefined(recording, calibration, ro));
     out.refinement_attempted = ro.refine;
     out.message = solved.solve.summary.message +
-                  (solved.refined() ? " (calibration refined in-session)" : "");
+                  (solved.refined() ? " (calibration refined in-session)" : "") +
+                  (solved.joint_status.ok() ? "" : "; " + solved.joint_status.message());
     out.result = std::move(solved.solve.result);
     out.refinement = std::move(solved.refinement);
     out.refinement_status = solved.refinement_status;

@@ -1,0 +1,535 @@
+#include "core/positioning/joint_refinement.h"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <limits>
+#include <vector>
+
+#include <fmt/format.h>
+#include <Eigen/Dense>
+
+#include "core/common/eigen_types.h"
+#include "core/io/recording_csv.h"
+#include "core/positioning/batch_channels.h"
+#include "core/signal/savitzky_golay.h"
+
+namespace accelpos::positioning {
+namespace {
+
+using calibration::Hold;
+using calibration::RefinementLayout;
+using calibration::RefinementProblem;
+
+// Scale of the position unknowns in the LM (m): a millimetre is a small step for any geometry.
+constexpr double kPositionScaleM = 1e-3;
+// Columns one dynamic row touches: O (2), S (3), delta, o, o', s, psi_j, p (2) = 12.
+constexpr int kMaxRowColumns = 12;
+using RowJacobian = Eigen::Matrix<double, 2, kMaxRowColumns>;
+
+Mat2 SymS(double xx, double xy, double yy) {
+  Mat2 s;
+  s << xx, xy, xy, yy;
+  return s;
+}
+
+double RobustSigma(std::vector<double> v) {
+  if (v.empty()) return 0.0;
+  for (double& x : v) x = std::abs(x);
+  std::nth_element(v.begin(), v.begin() + static_cast<long>(v.size() / 2), v.end());
+  return 1.4826 * v[v.size() / 2];
+}
+
+// Per-sample data that do not depend on the parameters.
+struct DynamicData {
+  Eigen::VectorXd t, gs, g2s, alpha_raw;   // SG(w), SG(w²), D(SG(w))
+  Eigen::VectorXd cum;                     // ∫_0^t w dt (trapezoid)
+  std::array<Eigen::VectorXd, 2> vx, vy;   // SG(V_k), raw
+  std::vector<int> anchor_hold;            // per sample: the hold its psi is anchored to
+  std::vector<Eigen::Index> anchor_index;  // the anchor sample (-1: inside the hold)
+  std::vector<Eigen::Index> rows;          // selected samples (every stride-th)
+  double var_w = 0.0;                      // raw gyro noise variance (holds)
+  double var_alpha = 0.0;                  // raw alpha noise variance (holds)
+};
+
+struct Evaluation {
+  double cost = 0.0;                            // EIV-corrected
+  Eigen::MatrixXd h;                            // J'J (corrected), raw parameters
+  Eigen::VectorXd g;                            // J'r (corrected)
+  std::array<std::vector<double>, 4> residual;  // unweighted dynamic residuals (a1x, a1y, a2x, a2y)
+};
+
+}  // namespace
+
+Status JointRefinementOptions::Validate() const {
+  if (!(sg_window_s > 0.0)) return InvalidArgument("joint refinement: sg_window_s must be > 0");
+  if (sg_order < 2) return InvalidArgument("joint refinement: sg_order must be >= 2");
+  if (!(min_excitation_rad2_s2 >= 0.0)) {
+    return InvalidArgument("joint refinement: min_excitation_rad2_s2 must be >= 0");
+  }
+  if (stride < 1) return InvalidArgument("joint refinement: stride must be >= 1");
+  if (weight_passes < 1) return InvalidArgument("joint refinement: weight_passes must be >= 1");
+  if (max_iterations < 1) return InvalidArgument("joint refinement: max_iterations must be >= 1");
+  if (!(tolerance > 0.0)) return InvalidArgument("joint refinement: tolerance must be > 0");
+  return Status::Ok();
+}
+
+Result<JointRefinementResult> RefineCalibrationAndGeometry(
+    const Recording& recording, const Calibration& stored,
+    const calibration::RecordingRefinementResult& holds_in, const PositioningResult& start,
+    const JointRefinementOptions& options) {
+  ACCELPOS_RETURN_IF_ERROR(options.Validate());
+  ChannelSet need;
+  need.gyro = true;
+  need.accel[0] = need.accel[1] = true;
+  ACCELPOS_RETURN_IF_ERROR(RequireChannels(recording.header.channels, need, "joint refinement"));
+  ACCELPOS_ASSIGN_OR_RETURN(const TimeBaseInfo time_base, AnalyzeTimeBase(recording));
+  if (!time_base.gaps.empty()) {
+    return FailedPrecondition("joint refinement: the recording has gaps (one stretch needed)");
+  }
+  calibration::SessionRefinementInput in;
+  in.holds = holds_in.holds;
+  in.steps = holds_in.steps;
+  const calibration::SessionRefinementOptions& ropt = holds_in.options_used;
+  if (in.holds.size() < 2 || in.steps.size() + 1 != in.holds.size()) {
+    return FailedPrecondition("joint refinement: needs >= 2 holds with the gyro steps between");
+  }
+  ACCELPOS_ASSIGN_OR_RETURN(const RefinementProblem problem,
+                            calibration::MakeRefinementProblem(in, stored, ropt));
+  const RefinementLayout& lay = problem.layout;
+  if (!lay.gyro || lay.accels.size() < 2 || lay.accels[1] != 1) {
+    return FailedPrecondition("joint refinement: needs the gyro and a1, a2 in every hold");
+  }
+  const int nh = lay.holds;
+  const int np_cal = lay.size;
+  const int np = np_cal + 4;  // + p_1, p_2
+  const double t_ref = problem.t_ref_s;
+  const double grav = stored.gravity_mps2;
+
+  // Starting point: the holds' solution when accepted, else the stored calibration; the
+  // holds' refined angles either way; the geometry from `start`.
+  Eigen::VectorXd x(np), scale(np);
+  x.head(np_cal) = problem.x_prior;
+  scale.head(np_cal) = problem.scale;
+  const auto& hr = holds_in.refinement;
+  if (hr.summary.accepted && static_cast<int>(hr.parameters.size()) == lay.psi0) {
+    for (int p = 0; p < lay.psi0; ++p) x(p) = hr.parameters[static_cast<std::size_t>(p)].refined;
+  }
+  if (static_cast<int>(hr.psi_rad.size()) == nh) {
+    for (int j = 0; j < nh; ++j) x(lay.psi0 + j) = hr.psi_rad[static_cast<std::size_t>(j)];
+  }
+  const int ip = np_cal;  // p_1 at ip, p_2 at ip + 2
+  x.segment<2>(ip) = start.r_in_a1 - 0.5 * start.l_in_a1;
+  x.segment<2>(ip + 2) = start.r_in_a1 + 0.5 * start.l_in_a1;
+  scale.segment<4>(ip).setConstant(kPositionScaleM);
+
+  // --- Parameter-free preparation -------------------------------------------------------
+  const auto& samples = recording.samples;
+  const Eigen::Index n = static_cast<Eigen::Index>(samples.size());
+  const double dt = time_base.median_dt_s;
+  int window = static_cast<int>(std::lround(options.sg_window_s / dt)) | 1;
+  if (window <= options.sg_order + 1) window = options.sg_order + 2 + (options.sg_order % 2 == 0);
+  if (n < 3 * window) return FailedPrecondition("joint refinement: recording too short");
+  signal::SavitzkyGolayOptions sg;
+  sg.window_length = window;
+  sg.polynomial_order = options.sg_order;
+  sg.delta_s = dt;
+  auto smooth = [&](const Eigen::VectorXd& v) -> Result<Eigen::VectorXd> {
+    ACCELPOS_ASSIGN_OR_RETURN(auto r, signal::SavitzkyGolayFilter(v, sg, 0));
+    return std::move(r.output);
+  };
+  DynamicData dd;
+  dd.t.resize(n);
+  Eigen::VectorXd w(n), w2(n);
+  std::array<Eigen::VectorXd, 2> vx_raw, vy_raw;
+  for (int k = 0; k < 2; ++k) {
+    vx_raw[k].resize(n);
+    vy_raw[k].resize(n);
+  }
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const Sample& s = samples[static_cast<std::size_t>(i)];
+    dd.t[i] = s.t_s;
+    w[i] = s.gyro;
+    w2[i] = s.gyro * s.gyro;
+    for (int k = 0; k < 2; ++k) {
+      vx_raw[k][i] = s.accel[k].x();
+      vy_raw[k][i] = s.accel[k].y();
+    }
+  }
+  // Squares of raw values near 2.5 V: centre them first so SG(w²) keeps its precision.
+  const double w_centre = x(lay.gyro_offset);
+  for (Eigen::Index i = 0; i < n; ++i) w2[i] = (w[i] - w_centre) * (w[i] - w_centre);
+  ACCELPOS_ASSIGN_OR_RETURN(dd.gs, smooth(w));
+  ACCELPOS_ASSIGN_OR_RETURN(dd.g2s, smooth(w2));  // SG((w − c)²)
+  for (int k = 0; k < 2; ++k) {
+    ACCELPOS_ASSIGN_OR_RETURN(dd.vx[k], smooth(vx_raw[k]));
+    ACCELPOS_ASSIGN_OR_RETURN(dd.vy[k], smooth(vy_raw[k]));
+  }
+  dd.alpha_raw.resize(n);
+  for (Eigen::Index i = 1; i + 1 < n; ++i) {
+    dd.alpha_raw[i] = (dd.gs[i + 1] - dd.gs[i - 1]) / (dd.t[i + 1] - dd.t[i - 1]);
+  }
+  dd.alpha_raw[0] = dd.alpha_raw[1];
+  dd.alpha_raw[n - 1] = dd.alpha_raw[n - 2];
+  dd.cum.resize(n);
+  dd.cum[0] = 0.0;
+  for (Eigen::Index i = 1; i < n; ++i) {
+    dd.cum[i] = dd.cum[i - 1] + 0.5 * (w[i] + w[i - 1]) * (dd.t[i] - dd.t[i - 1]);
+  }
+  // Noise variances pooled over the holds (each hold's mean removed, half a window cut at
+  // both ends where the smoother spreads the motion in), as batch-ls with noise_ranges.
+  {
+    double ss_w = 0.0, ss_a = 0.0;
+    double dof_w = 0.0, dof_a = 0.0;
+    for (const Hold& h : in.holds) {
+      const double nn = static_cast<double>(h.samples);
+      ss_w += h.var_gyro * std::max(0.0, nn - 1.0);
+      dof_w += std::max(0.0, nn - 1.0);
+      const Eigen::Index b = std::max<Eigen::Index>(0, h.begin_index + window / 2);
+      const Eigen::Index e = std::min<Eigen::Index>(n - 1, h.end_index - window / 2);
+      if (e - b + 1 < 10) continue;
+      const Eigen::VectorXd a = dd.alpha_raw.segment(b, e - b + 1);
+      ss_a += (a.array() - a.mean()).square().sum();
+      dof_a += static_cast<double>(e - b);
+    }
+    dd.var_w = dof_w > 0.0 ? ss_w / dof_w : 0.0;
+    dd.var_alpha = dof_a > 0.0 ? ss_a / dof_a : 0.0;
+  }
+  // psi anchors: inside hold j → j; after hold j's end (before the next hold) → j from its
+  // end; before the first hold → hold 0 from its start.
+  dd.anchor_hold.assign(static_cast<std::size_t>(n), 0);
+  dd.anchor_index.assign(static_cast<std::size_t>(n), -1);
+  {
+    int j = -1;  // last hold whose begin <= i
+    for (Eigen::Index i = 0; i < n; ++i) {
+      while (j + 1 < nh && in.holds[static_cast<std::size_t>(j + 1)].begin_index <= i) ++j;
+      const std::size_t si = static_cast<std::size_t>(i);
+      if (j < 0) {
+        dd.anchor_hold[si] = 0;
+        dd.anchor_index[si] = in.holds[0].begin_index;
+      } else if (i <= in.holds[static_cast<std::size_t>(j)].end_index) {
+        dd.anchor_hold[si] = j;
+        dd.anchor_index[si] = -1;
+      } else {
+        dd.anchor_hold[si] = j;
+        dd.anchor_index[si] = in.holds[static_cast<std::size_t>(j)].end_index;
+      }
+    }
+  }
+  // Sample selection on the starting calibration, alpha smoothed twice (batch_ls.h: the
+  // selection must not see alpha's own noise).
+  {
+    const double o = x(lay.gyro_offset), s = x(lay.gyro_scale);
+    ACCELPOS_ASSIGN_OR_RETURN(const Eigen::VectorXd alpha_sel, smooth(dd.alpha_raw));
+    Eigen::Index count = 0;
+    for (Eigen::Index i = 0; i < n; ++i) {
+      if (dd.anchor_index[static_cast<std::size_t>(i)] < 0) continue;  // inside a hold
+      const double c = o - w_centre;
+      const double om2 = (dd.g2s[i] - 2.0 * c * (dd.gs[i] - w_centre) + c * c - dd.var_w) / (s * s);
+      const double al = alpha_sel[i] / s;
+      if (std::sqrt(om2 * om2 + al * al) < options.min_excitation_rad2_s2) continue;
+      if (count++ % options.stride == 0) dd.rows.push_back(i);
+    }
+  }
+  if (dd.rows.size() < 50) {
+    return FailedPrecondition(
+        fmt::format("joint refinement: insufficient excitation ({} rows)", dd.rows.size()));
+  }
+
+  // --- Evaluation -----------------------------------------------------------------------
+  const Mat2 jm = J90();
+  std::array<Vec2, 2> inv_sigma{Vec2::Ones(), Vec2::Ones()};  // per accel, per axis
+  const double eiv = options.errors_in_variables_correction ? dd.var_alpha : 0.0;
+  Eigen::VectorXd psi(n), ux(n), uy(n);
+  auto evaluate = [&](const Eigen::VectorXd& xv, bool want_residuals, Evaluation* ev) -> Status {
+    const double o = xv(lay.gyro_offset), od = lay.drift ? xv(lay.gyro_drift) : 0.0;
+    const double s = xv(lay.gyro_scale);
+    // psi(t) on every sample, then the smoothed gravity direction.
+    for (Eigen::Index i = 0; i < n; ++i) {
+      const std::size_t si = static_cast<std::size_t>(i);
+      const double psi_j = xv(lay.psi0 + dd.anchor_hold[si]);
+      const Eigen::Index a = dd.anchor_index[si];
+      if (a < 0) {
+        psi[i] = psi_j;
+        continue;
+      }
+      const double ta = dd.t[a], ti = dd.t[i];
+      const double big_t = ti - ta;
+      const double big_d = 0.5 * ((ti - t_ref) * (ti - t_ref) - (ta - t_ref) * (ta - t_ref));
+      psi[i] = psi_j + (dd.cum[i] - dd.cum[a] - o * big_t - od * big_d) / s;
+    }
+    for (Eigen::Index i = 0; i < n; ++i) {
+      ux[i] = std::sin(psi[i]);
+      uy[i] = std::cos(psi[i]);
+    }
+    ACCELPOS_ASSIGN_OR_RETURN(const Eigen::VectorXd uxs, smooth(ux));
+    ACCELPOS_ASSIGN_OR_RETURN(const Eigen::VectorXd uys, smooth(uy));
+
+    // Holds, steps (RefineSession's residuals) and priors.
+    Eigen::VectorXd rh;
+    Eigen::MatrixXd jh;
+    calibration::RefinementResiduals(in, stored, ropt, lay, t_ref, xv.head(np_cal), &rh, &jh);
+    ev->h.setZero(np, np);
+    ev->g.setZero(np);
+    ev->h.topLeftCorner(np_cal, np_cal) = jh.transpose() * jh;
+    ev->g.head(np_cal) = jh.transpose() * rh;
+    ev->cost = rh.squaredNorm();
+    for (int p = 0; p < problem.prior_rows; ++p) {
+      const double sp = problem.scale(p);
+      const double rp = (xv(p) - problem.x_prior(p)) / sp;
+      ev->cost += rp * rp;
+      ev->h(p, p) += 1.0 / (sp * sp);
+      ev->g(p) += rp / sp;
+    }
+    for (auto& v : ev->residual) v.clear();
+
+    // Dynamic rows. Row Jacobian over the parameters this accelerometer touches: its block
+    // (O 2, S 3, delta), gyro (o, o', s), psi_anchor, p_k (2): at most 14 columns.
+    std::array<int, kMaxRowColumns> cols{};
+    RowJacobian jr, dv;
+    for (int k = 0; k < 2; ++k) {
+      const int b = lay.AccelBlock(k);
+      const Mat2 sm = SymS(xv(b + 2), xv(b + 3), xv(b + 4));
+      const double delta = k == 0 ? 0.0 : xv(b + 5);
+      const bool mirrored = k == 1 && stored.accelerometers[1]->mirrored;
+      Mat2 am = Rotation2(-delta);
+      if (mirrored) am.row(1) *= -1.0;
+      Mat2 dam = -jm * Rotation2(-delta);
+      if (mirrored) dam.row(1) *= -1.0;
+      const Vec2 p = xv.segment<2>(ip + 2 * k);
+      const Mat2 sa = sm * am;
+      const Vec2 jp = jm * p;
+      const Vec2 isg = inv_sigma[static_cast<std::size_t>(k)];
+      for (Eigen::Index i : dd.rows) {
+        const std::size_t si = static_cast<std::size_t>(i);
+        const int hj = dd.anchor_hold[si];
+        const Eigen::Index a = dd.anchor_index[si];
+        const double ot = o + od * (dd.t[i] - t_ref);
+        const double c = ot - w_centre;
+        const double omega = (dd.gs[i] - ot) / s;
+        const double om2 =
+            (dd.g2s[i] - 2.0 * c * (dd.gs[i] - w_centre) + c * c - dd.var_w) / (s * s);
+        const double al = dd.alpha_raw[i] / s;
+        Mat2 kin;
+        kin << -om2, -al, al, -om2;
+        const Vec2 ubar(uxs[i], uys[i]);
+        const Vec2 m = kin * p / grav + ubar;
+        const Vec2 am_m = am * m;
+        const Vec2 vk(dd.vx[k][i], dd.vy[k][i]);
+        const Vec2 e = vk - xv.segment<2>(b) - sm * am_m;
+        const Vec2 r = e.cwiseProduct(isg);
+        if (want_residuals) {
+          ev->residual[static_cast<std::size_t>(2 * k)].push_back(e.x());
+          ev->residual[static_cast<std::size_t>(2 * k + 1)].push_back(e.y());
+        }
+        // Derivatives of e.
+        jr.setZero();
+        dv.setZero();
+        int c_ = 0;
+        auto col = [&](int param) {
+          cols[static_cast<std::size_t>(c_)] = param;
+          return c_++;
+        };
+        {
+          const int cx = col(b), cy = col(b + 1);
+          jr(0, cx) = -1.0;
+          jr(1, cy) = -1.0;
+        }
+        // v = −S A J p / (s g) (per unit raw alpha noise), before the sigma weights.
+        const Vec2 ajp = am * jp / (s * grav);
+        const Vec2 v = -sm * ajp;
+        {
+          const int cxx = col(b + 2), cxy = col(b + 3), cyy = col(b + 4);
+          jr(0, cxx) = -am_m.x();
+          jr(0, cxy) = -am_m.y();
+          jr(1, cxy) = -am_m.x();
+          jr(1, cyy) = -am_m.y();
+          dv(0, cxx) = -ajp.x();
+          dv(0, cxy) = -ajp.y();
+          dv(1, cxy) = -ajp.x();
+          dv(1, cyy) = -ajp.y();
+        }
+        if (k == 1) {
+          const int cd = col(b + 5);
+          jr.col(cd) = -sm * (dam * m);
+          dv.col(cd) = -sm * (dam * jp) / (s * grav);
+        }
+        // Through omega², alpha, psi.
+        const Vec2 dm_dom2 = -p / grav;
+        const Vec2 dm_dal = jp / grav;
+        const Vec2 dm_dpsi(std::cos(psi[i]), -std::sin(psi[i]));
+        double big_t = 0.0, big_d = 0.0, dpsi = 0.0;
+        if (a >= 0) {
+          const double ta = dd.t[a], ti = dd.t[i];
+          big_t = ti - ta;
+          big_d = 0.5 * ((ti - t_ref) * (ti - t_ref) - (ta - t_ref) * (ta - t_ref));
+          dpsi = psi[i] - xv(lay.psi0 + hj);
+        }
+        {
+          const int co = col(lay.gyro_offset);
+          const Vec2 dm = dm_dom2 * (-2.0 * omega / s) + dm_dpsi * (-big_t / s);
+          jr.col(co) = -sa * dm;
+        }
+        if (lay.drift) {
+          const int cod = col(lay.gyro_drift);
+          const Vec2 dm = dm_dom2 * (-2.0 * omega / s * (dd.t[i] - t_ref)) + dm_dpsi * (-big_d / s);
+          jr.col(cod) = -sa * dm;
+        }
+        {
+          const int cs = col(lay.gyro_scale);
+          const Vec2 dm = dm_dom2 * (-2.0 * om2 / s) + dm_dal * (-al / s) + dm_dpsi * (-dpsi / s);
+          jr.col(cs) = -sa * dm;
+          dv.col(cs) = -v / s;
+        }
+        {
+          const int cpsi = col(lay.psi0 + hj);
+          jr.col(cpsi) = -sa * dm_dpsi;
+        }
+        {
+          const int cp = col(ip + 2 * k);
+          col(ip + 2 * k + 1);
+          jr.block<2, 2>(0, cp) = -sa * kin / grav;
+          dv.block<2, 2>(0, cp) = -sa * jm / (s * grav);
+        }
+        // Weighted accumulation (rows scaled by 1/sigma).
+        const int nc = c_;
+        const RowJacobian jw = isg.asDiagonal() * jr;
+        const RowJacobian vw = isg.asDiagonal() * dv;
+        const Vec2 vvw = v.cwiseProduct(isg);
+        const Eigen::Matrix<double, kMaxRowColumns, kMaxRowColumns> hh =
+            jw.transpose() * jw - eiv * (vw.transpose() * vw);
+        const Eigen::Matrix<double, kMaxRowColumns, 1> gg =
+            jw.transpose() * r - eiv * (vw.transpose() * vvw);
+        for (int u = 0; u < nc; ++u) {
+          ev->g(cols[static_cast<std::size_t>(u)]) += gg(u);
+          for (int q = 0; q < nc; ++q) {
+            ev->h(cols[static_cast<std::size_t>(u)], cols[static_cast<std::size_t>(q)]) += hh(u, q);
+          }
+        }
+        ev->cost += r.squaredNorm() - eiv * vvw.squaredNorm();
+      }
+    }
+    return Status::Ok();
+  };
+
+  JointRefinementResult out;
+  auto& sum = out.summary;
+  sum.dynamic_rows = static_cast<int>(dd.rows.size());
+  sum.alpha_noise_variance_raw = dd.var_alpha;
+  Evaluation ev;
+  for (int pass = 0; pass < options.weight_passes; ++pass) {
+    // Residual sigmas at the current point; tau_int of the full-rate series is estimated
+    // from the strided rows (lag in rows × stride).
+    ACCELPOS_RETURN_IF_ERROR(evaluate(x, true, &ev));
+    double tau_rows = 1.0;
+    for (int c = 0; c < 4; ++c) {
+      tau_rows = std::max(tau_rows, IntegratedAutocorrelationTime(
+                                        ev.residual[static_cast<std::size_t>(c)], 2 * window));
+    }
+    // Rows strided by `stride` keep a correlation of tau_rows rows each: inflate by it.
+    sum.tau_int_samples = tau_rows * options.stride;
+    for (int k = 0; k < 2; ++k) {
+      const Vec2 sg_k(RobustSigma(ev.residual[static_cast<std::size_t>(2 * k)]),
+                      RobustSigma(ev.residual[static_cast<std::size_t>(2 * k + 1)]));
+      sum.dynamic_sigma_raw[k] = sg_k;
+      inv_sigma[static_cast<std::size_t>(k)] =
+          (sg_k * std::sqrt(tau_rows)).cwiseMax(1e-12).cwiseInverse();
+    }
+    ACCELPOS_RETURN_IF_ERROR(evaluate(x, false, &ev));
+    double lambda = 1e-3;
+    bool converged = false;
+    for (int it = 0; it < options.max_iterations && !converged; ++it) {
+      ++sum.iterations;
+      const Eigen::MatrixXd hs = scale.asDiagonal() * ev.h * scale.asDiagonal();
+      const Eigen::VectorXd gs = scale.cwiseProduct(ev.g);
+      bool improved = false;
+      for (int tries = 0; tries < 30 && !improved; ++tries) {
+        Eigen::MatrixXd a = hs;
+        a.diagonal() += lambda * (hs.diagonal().array().abs() + 1e-12).matrix();
+        const Eigen::VectorXd dz = -a.ldlt().solve(gs);
+        const Eigen::VectorXd xn = x + scale.cwiseProduct(dz);
+        Evaluation en;
+        ACCELPOS_RETURN_IF_ERROR(evaluate(xn, false, &en));
+        if (std::isfinite(en.cost) && en.cost <= ev.cost) {
+          improved = true;
+          converged = dz.norm() < options.tolerance * (1.0 + x.cwiseQuotient(scale).norm()) ||
+                      ev.cost - en.cost < 1e-12 * (1.0 + std::abs(ev.cost));
+          x = xn;
+          ev = std::move(en);
+          lambda = std::max(lambda / 10.0, 1e-12);
+        } else {
+          lambda *= 10.0;
+        }
+      }
+      if (!improved) converged = true;  // no descent left: a minimum within rounding
+    }
+    sum.converged = converged;
+  }
+  const Eigen::MatrixXd cov = ev.h.ldlt().solve(Eigen::MatrixXd::Identity(np, np));
+  if (!cov.allFinite() || (cov.diagonal().array() < 0.0).any()) {
+    return Internal("joint refinement: the normal matrix is not positive definite");
+  }
+
+  // The calibration report: RefineSession's fields, with the joint solution and posterior.
+  calibration::SessionRefinementResult& rf = out.refinement;
+  rf.summary = hr.summary;
+  rf.summary.warnings.clear();
+  rf.summary.converged = sum.converged;
+  rf.summary.iterations = sum.iterations;
+  rf.t_ref_s = t_ref;
+  // The holds' weak-data rule (session_refinement.h) is about gravity seen at too few
+  // angles; the dynamic rows see it at every angle the motion sweeps, so their spread counts:
+  // with §11's 90° there, bias and sensitivity separate whatever the holds' spread.
+  ACCELPOS_RETURN_IF_ERROR(evaluate(x, false, &ev));
+  {
+    double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+    for (Eigen::Index i : dd.rows) {
+      lo = std::min(lo, psi[i]);
+      hi = std::max(hi, psi[i]);
+    }
+    for (int j = 0; j < nh; ++j) {
+      lo = std::min(lo, x(lay.psi0 + j));
+      hi = std::max(hi, x(lay.psi0 + j));
+    }
+    sum.angle_spread_rad = hi - lo;
+  }
+  calibration::SessionRefinementOptions fill_options = ropt;
+  fill_options.accept_weak = ropt.accept_weak || sum.angle_spread_rad >= ropt.good_spread_rad;
+  calibration::FillRefinementResult(in, stored, fill_options, problem, x.head(np_cal),
+                                    cov.topLeftCorner(np_cal, np_cal), &rf);
+  for (const auto& why : holds_in.rejected_holds) rf.summary.warnings.push_back(why);
+
+  // The geometry.
+  const Vec2 p1 = x.segment<2>(ip), p2 = x.segment<2>(ip + 2);
+  const Eigen::Matrix4d cp = cov.block<4, 4>(ip, ip);
+  PositioningResult& res = out.result;
+  res.method = "batch-ls";
+  res.l_in_a1 = p2 - p1;
+  res.r_in_a1 = 0.5 * (p1 + p2);
+  res.DeriveFromLR();
+  auto sigma_of = [&](const Eigen::Vector4d& grad) {
+    return std::sqrt(std::max(0.0, grad.dot(cp * grad)));
+  };
+  auto unit = [](const Vec2& v) { return v.norm() > 0.0 ? Vec2(v / v.norm()) : Vec2::Zero(); };
+  Eigen::Vector4d g12, g1, g2;
+  const Vec2 u12 = unit(p2 - p1), u1 = unit(p1), u2 = unit(p2);
+  g12 << -u12, u12;
+  g1 << u1, Vec2::Zero();
+  g2 << Vec2::Zero(), u2;
+  res.sigma.distance_a1_a2_m = sigma_of(g12);
+  res.sigma.distance_joint_a1_m = sigma_of(g1);
+  res.sigma.distance_joint_a2_m = sigma_of(g2);
+  res.delta_rad = x(lay.AccelBlock(1) + 5);
+  auto small = [](double sigma, double value) { return sigma <= std::max(0.01 * value, 0.002); };
+  res.converged = sum.converged && small(*res.sigma.distance_a1_a2_m, res.distance_a1_a2_m) &&
+                  small(*res.sigma.distance_joint_a1_m, res.distance_joint_a1_m) &&
+                  small(*res.sigma.distance_joint_a2_m, res.distance_joint_a2_m);
+  sum.message = fmt::format(
+      "joint calibration + geometry: {} rows per accelerometer (stride {}), tau_int {:.0f} "
+      "samples, {} iterations{}",
+      sum.dynamic_rows, options.stride, sum.tau_int_samples, sum.iterations,
+      sum.converged ? "" : " (not converged)");
+  return out;
+}
+
+}  // namespace accelpos::positioning

@@ -1,0 +1,117 @@
+#include "core/positioning/joint_refinement.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "core/positioning/refined_solve.h"
+#include "core/sim/simulator.h"
+
+namespace accelpos::positioning {
+namespace {
+
+sim::SimulationOutput Simulate(const std::string& scenario, std::uint64_t seed, bool ideal) {
+  sim::ScenarioOptions options;
+  options.name = scenario;
+  options.seed = seed;
+  options.ideal = ideal;
+  auto out = sim::Simulate(options);
+  EXPECT_TRUE(out.ok()) << out.status().ToString();
+  return std::move(out).value();
+}
+
+struct Errors {
+  double worst = 0.0;
+  std::array<double, 3> relative{}, sigma_ratio{};  // (estimate − truth) / truth, / sigma
+};
+
+Errors DistanceErrors(const PositioningResult& r, const nlohmann::json& truth) {
+  Errors e;
+  const std::array<std::pair<const char*, double>, 3> est{
+      std::pair{"distance_a1_a2_m", r.distance_a1_a2_m},
+      std::pair{"distance_joint_a1_m", r.distance_joint_a1_m},
+      std::pair{"distance_joint_a2_m", r.distance_joint_a2_m}};
+  const std::array<std::optional<double>, 3> sig{
+      r.sigma.distance_a1_a2_m, r.sigma.distance_joint_a1_m, r.sigma.distance_joint_a2_m};
+  for (std::size_t i = 0; i < 3; ++i) {
+    const double t = truth[est[i].first].get<double>();
+    e.relative[i] = (est[i].second - t) / t;
+    e.sigma_ratio[i] = sig[i] && *sig[i] > 0.0 ? (est[i].second - t) / *sig[i] : 1e9;
+    e.worst = std::max(e.worst, std::abs(e.relative[i]));
+  }
+  return e;
+}
+
+double GyroScaleRelativeError(const Calibration& c, const Calibration& truth) {
+  return c.gyro->sensitivity_per_rad_s / truth.gyro->sensitivity_per_rad_s - 1.0;
+}
+
+// Ideal data (no noise, filters, ADC or drift), perturbed calibration. What remains is the
+// discretisation of the smoother's edges and the central difference (≈ 1e-5 of the geometry,
+// 1e-6 of the gyro scale measured here; batch_ls_test allows 1e-4 for its own): bounds 5e-5
+// and 1e-5 keep a margin of ~6x while a wrong Jacobian term or a missed gyro-scale coupling
+// (the holds alone leave the scale at ≈ 1e-5) would exceed them.
+constexpr double kIdealGeometryTolerance = 5e-5;
+constexpr double kIdealGyroScaleTolerance = 1e-5;
+
+TEST(JointRefinement, IdealDataWithPerturbedCalibrationRecoversTheGeometry) {
+  const auto sim = Simulate("thesis", 1, /*ideal=*/true);
+  RefinedSolveOptions options;
+  options.refinement.adc_lsb = 1e-6;  // ideal: no ADC; see session_refinement_test
+  options.refinement.holds.detector.accel_noise_variance = 1e-12;
+  options.refinement.holds.detector.gyro_noise_variance = 1e-12;
+  options.refinement.refinement.step_sigma_floor_rad = 1e-7;
+  auto solved = SolveBatchLsRefined(sim.recording, sim.perturbed_calibration, options);
+  ASSERT_TRUE(solved.ok()) << solved.status().ToString();
+  ASSERT_TRUE(solved->joint.has_value()) << solved->joint_status.ToString();
+  const Errors e = DistanceErrors(solved->solve.result, sim.truth);
+  EXPECT_LT(e.worst, kIdealGeometryTolerance);
+  EXPECT_LT(std::abs(GyroScaleRelativeError(solved->calibration_used, sim.true_calibration)),
+            kIdealGyroScaleTolerance);
+}
+
+// Datasheet noise, perturbed calibration, thesis seed 4 (fixed). The target for the
+// seed's geometry is 0.5 %; the joint solve measured 0.04 % here and ≤ 0.21 % over seeds 1–5
+// (docs/accuracy.md), so 0.5 % is the stated bound with room for the noise of one seed.
+constexpr double kNoisyThesisTolerance = 5e-3;
+// Posterior sigma honesty: each distance error within 3 posterior sigmas (the joint posterior
+// includes the calibration's uncertainty, which the two-step sigma leaves out).
+constexpr double kSigmaBound = 3.0;
+
+TEST(JointRefinement, NoisyThesisMeetsTheTargetAndItsSigmasCoverTheError) {
+  const auto sim = Simulate("thesis", 4, /*ideal=*/false);
+  RefinedSolveOptions two_step;
+  two_step.joint = false;
+  auto plain = SolveBatchLsRefined(sim.recording, sim.perturbed_calibration, two_step);
+  auto joint = SolveBatchLsRefined(sim.recording, sim.perturbed_calibration);
+  ASSERT_TRUE(plain.ok() && joint.ok());
+  ASSERT_TRUE(joint->joint.has_value()) << joint->joint_status.ToString();
+  ASSERT_TRUE(joint->refined());
+  const Errors e = DistanceErrors(joint->solve.result, sim.truth);
+  EXPECT_LT(e.worst, kNoisyThesisTolerance);
+  for (double z : e.sigma_ratio) EXPECT_LT(std::abs(z), kSigmaBound);
+  // The dynamic phase determines the gyro scale that the holds' angle steps leave loose: its
+  // posterior sigma shrinks (identifiability, §11 residual 3).
+  auto sigma_of = [](const calibration::SessionRefinementResult& r, const std::string& name) {
+    for (const auto& p : r.parameters) {
+      if (p.name == name) return p.posterior_sigma;
+    }
+    return -1.0;
+  };
+  const double s_holds = sigma_of(plain->refinement->refinement, "gyro.sensitivity_per_rad_s");
+  const double s_joint = sigma_of(joint->refinement->refinement, "gyro.sensitivity_per_rad_s");
+  ASSERT_GT(s_holds, 0.0);
+  ASSERT_GT(s_joint, 0.0);
+  EXPECT_LT(s_joint, s_holds);
+  EXPECT_EQ(*joint->solve.result.delta_rad, joint->calibration_used.accelerometers[1]->delta_rad);
+}
+
+TEST(JointRefinement, OptionsAreValidated) {
+  JointRefinementOptions o;
+  EXPECT_TRUE(o.Validate().ok());
+  o.stride = 0;
+  EXPECT_FALSE(o.Validate().ok());
+}
+
+}  // namespace
+}  // namespace accelpos::positioning
