@@ -23,6 +23,7 @@
 //
 // Push() never allocates (the window and reservoir are preallocated in Create()).
 
+#include <span>
 #include <vector>
 
 #include "core/common/archive.h"
@@ -68,6 +69,12 @@ class AnalyticEngine {
   EngineEstimate Estimate();
   void Reset();
   const AnalyticEngineSummary& summary() const { return summary_; }
+  // Read-only view of the density's reservoir (for reports): the accepted pair estimates of
+  // parameter p (0 rx, 1 ry, 2 lx, 3 ly), in m, in ring order (not time order).
+  std::span<const double> DensitySamples(int p) const {
+    return {reservoir_.data() + static_cast<std::size_t>(p) * options_.reservoir_size,
+            static_cast<std::size_t>(reservoir_count_)};
+  }
 
   // Mode of a Gaussian KDE with Silverman's bandwidth (exposed for tests). `scratch` must hold
   // n values; `bandwidth` receives h.

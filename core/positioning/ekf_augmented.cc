@@ -20,6 +20,7 @@ Status EkfAugmentedOptions::Validate() const {
     return InvalidArgument("ekf-aug: warmup_sigma_m >= 0 and warmup_psi_sigma_rad > 0");
   }
   if (!(gravity_mps2 > 0.0)) return InvalidArgument("ekf-aug: gravity_mps2 must be > 0");
+  ACCELPOS_RETURN_IF_ERROR(warm_start.Validate());
   return ValidateMeasurementNoise(r, r_floor, "ekf-aug");
 }
 
@@ -33,7 +34,10 @@ Result<EkfAugmented> EkfAugmented::Create(const EkfAugmentedOptions& options) {
 }
 
 void EkfAugmented::Reset() {
+  warm_ = EkfWarmStart(options_.warm_start);
+  warm_done_ = !options_.warm_start.enabled;
   x_.setZero();
+  x_.segment<4>(2) = options_.initial_rl_m;
   p_.setZero();
   p_(0, 0) = r_(4, 4);
   p_(1, 1) = options_.initial_sigma_alpha * options_.initial_sigma_alpha;
@@ -109,6 +113,13 @@ EkfStepInfo EkfAugmented::Push(const EngineSample& s) {
     p_(1, 1) += q * dt;
     for (int i = 2; i < 6; ++i) p_(i, i) += options_.q_distance * dt;
     p_(7, 7) += options_.q_bias * dt;
+    if (!warm_done_) {
+      warm_.Push(s, dt, options_.gravity_mps2);
+      if (warm_.ready()) {
+        ApplyWarmStart<8>(warm_, options_.warm_start.sigma_m, &x_, &p_);
+        warm_done_ = true;
+      }
+    }
   }
   last_t_s_ = s.t_s;
   ++samples_;
@@ -160,16 +171,18 @@ EngineEstimate EkfAugmented::Estimate() const {
 }
 
 void EkfAugmented::Save(ArchiveWriter* w) const {
-  w->Tag(0x454b4101);
+  w->Tag(0x454b4102);  // "EKA" v2: + warm start
   w->Matrix(x_);
   w->Matrix(p_);
   w->Matrix(r_);
   w->F64(last_t_s_);
   w->I64(samples_);
+  warm_.Save(w);
+  w->Bool(warm_done_);
 }
 
 Status EkfAugmented::Load(ArchiveReader* r) {
-  ACCELPOS_RETURN_IF_ERROR(r->Tag(0x454b4101, "EkfAugmented"));
+  ACCELPOS_RETURN_IF_ERROR(r->Tag(0x454b4102, "EkfAugmented"));
   ACCELPOS_RETURN_IF_ERROR(r->Matrix(&x_, "EkfAugmented x"));
   ACCELPOS_RETURN_IF_ERROR(r->Matrix(&p_, "EkfAugmented P"));
   ACCELPOS_RETURN_IF_ERROR(r->Matrix(&r_, "EkfAugmented R"));
@@ -177,7 +190,8 @@ Status EkfAugmented::Load(ArchiveReader* r) {
   std::int64_t n = 0;
   ACCELPOS_RETURN_IF_ERROR(r->I64(&n, "EkfAugmented samples"));
   samples_ = n;
-  return Status::Ok();
+  ACCELPOS_RETURN_IF_ERROR(warm_.Load(r));
+  return r->Bool(&warm_done_, "EkfAugmented warm start done");
 }
 
 }  // namespace accelpos::positioning

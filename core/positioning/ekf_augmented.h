@@ -32,6 +32,7 @@ struct EkfAugmentedOptions {
   double q_distance = 1e-9;  // m²/s
   double q_bias = 1e-10;     // (rad/s)²/s: drift of a few mV/h is ≈ 1e-6 rad/s per s
   double initial_sigma_m = 1.0;
+  Vec4 initial_rl_m = Vec4::Zero();  // prior mean of [rx, ry, lx, ly], as EkfSeedOptions
   double initial_sigma_alpha = 10.0;
   double initial_sigma_psi_rad = 0.02;
   double initial_sigma_bias_rad_s = 0.01;  // a few mV of gyro offset ≈ 0.003 rad/s
@@ -40,6 +41,7 @@ struct EkfAugmentedOptions {
   double gravity_mps2 = 9.80665;
   double r_floor = 1e-10;
   Mat5 r = Mat5::Identity() * 1e-4;  // as EkfSeedOptions::r (channels dx, dy, sx, sy, gyro)
+  EkfWarmStartOptions warm_start;    // ekf_seed.h
   Status Validate() const;
 };
 
@@ -71,6 +73,8 @@ class EkfAugmented {
   Mat5 r_ = Mat5::Identity();
   double last_t_s_ = 0.0;
   long long samples_ = 0;
+  EkfWarmStart warm_;
+  bool warm_done_ = false;
 };
 
 }  // namespace accelpos::positioning

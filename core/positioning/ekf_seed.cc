@@ -8,7 +8,53 @@
 
 namespace accelpos::positioning {
 
+Status EkfWarmStartOptions::Validate() const {
+  if (!(excitation > 0.0)) return InvalidArgument("ekf warm start: excitation must be > 0");
+  if (!(sigma_m > 0.0)) return InvalidArgument("ekf warm start: sigma_m must be > 0");
+  if (!(alpha_noise_variance >= 0.0)) {
+    return InvalidArgument("ekf warm start: alpha_noise_variance must be >= 0");
+  }
+  return Status::Ok();
+}
+
+void EkfWarmStart::Push(const EngineSample& s, double dt_s, double g) {
+  if (s.is_static) return;
+  const double w2 = s.omega_rad_s * s.omega_rad_s, a = s.alpha_rad_s2;
+  // Kᵀ = −alpha J − omega² I (Jᵀ = −J); positioning-math.md §3.
+  const Vec2 d = s.f2_in_a1 - s.f1_in_a1;
+  const Vec2 m =
+      0.5 * (s.f1_in_a1 + s.f2_in_a1) - g * Vec2(std::sin(s.psi_rad), std::cos(s.psi_rad));
+  auto kt = [&](const Vec2& b) { return Vec2(-w2 * b.x() + a * b.y(), -a * b.x() - w2 * b.y()); };
+  ktd_ += kt(d);
+  kts_ += kt(m);
+  normal_ += w2 * w2 + a * a - options_.alpha_noise_variance;
+  excitation_ += (w2 * w2 + a * a) * dt_s;
+}
+
+Vec4 EkfWarmStart::Solution() const {
+  Vec4 x = Vec4::Zero();
+  if (normal_ > 0.0) x << kts_ / normal_, ktd_ / normal_;
+  return x;
+}
+
+void EkfWarmStart::Save(ArchiveWriter* w) const {
+  w->F64(options_.alpha_noise_variance);  // set by the driver, not by the configuration
+  w->F64(normal_);
+  w->Matrix(ktd_);
+  w->Matrix(kts_);
+  w->F64(excitation_);
+}
+
+Status EkfWarmStart::Load(ArchiveReader* r) {
+  ACCELPOS_RETURN_IF_ERROR(r->F64(&options_.alpha_noise_variance, "warm start"));
+  ACCELPOS_RETURN_IF_ERROR(r->F64(&normal_, "warm start"));
+  ACCELPOS_RETURN_IF_ERROR(r->Matrix(&ktd_, "warm start"));
+  ACCELPOS_RETURN_IF_ERROR(r->Matrix(&kts_, "warm start"));
+  return r->F64(&excitation_, "warm start");
+}
+
 Status EkfSeedOptions::Validate() const {
+  ACCELPOS_RETURN_IF_ERROR(warm_start.Validate());
   if (!(q_jerk > 0.0)) return InvalidArgument("ekf: q_jerk must be > 0");
   if (!(q_distance >= 0.0)) return InvalidArgument("ekf: q_distance must be >= 0");
   if (!(initial_sigma_m > 0.0)) return InvalidArgument("ekf: initial_sigma_m must be > 0");
@@ -27,7 +73,10 @@ Result<EkfSeed> EkfSeed::Create(const EkfSeedOptions& options) {
 }
 
 void EkfSeed::Reset() {
+  warm_ = EkfWarmStart(options_.warm_start);
+  warm_done_ = !options_.warm_start.enabled;
   x_.setZero();
+  x_.segment<4>(2) = options_.initial_rl_m;
   p_.setZero();
   p_(0, 0) = r_(4, 4);
   p_(1, 1) = options_.initial_sigma_alpha * options_.initial_sigma_alpha;
@@ -102,6 +151,13 @@ EkfStepInfo EkfSeed::Push(const EngineSample& s) {
     p_(1, 0) += q * dt * dt / 2.0;
     p_(1, 1) += q * dt;
     for (int i = 2; i < 6; ++i) p_(i, i) += options_.q_distance * dt;
+    if (!warm_done_) {
+      warm_.Push(s, dt, options_.gravity_mps2);
+      if (warm_.ready()) {
+        ApplyWarmStart<6>(warm_, options_.warm_start.sigma_m, &x_, &p_);
+        warm_done_ = true;
+      }
+    }
   }
   last_t_s_ = s.t_s;
   ++samples_;
@@ -136,16 +192,18 @@ EngineEstimate EkfSeed::Estimate() const {
 }
 
 void EkfSeed::Save(ArchiveWriter* w) const {
-  w->Tag(0x454b4601);
+  w->Tag(0x454b4602);  // "EKF" v2: + warm start
   w->Matrix(x_);
   w->Matrix(p_);
   w->Matrix(r_);
   w->F64(last_t_s_);
   w->I64(samples_);
+  warm_.Save(w);
+  w->Bool(warm_done_);
 }
 
 Status EkfSeed::Load(ArchiveReader* r) {
-  ACCELPOS_RETURN_IF_ERROR(r->Tag(0x454b4601, "EkfSeed"));
+  ACCELPOS_RETURN_IF_ERROR(r->Tag(0x454b4602, "EkfSeed"));
   ACCELPOS_RETURN_IF_ERROR(r->Matrix(&x_, "EkfSeed x"));
   ACCELPOS_RETURN_IF_ERROR(r->Matrix(&p_, "EkfSeed P"));
   ACCELPOS_RETURN_IF_ERROR(r->Matrix(&r_, "EkfSeed R"));
@@ -153,7 +211,8 @@ Status EkfSeed::Load(ArchiveReader* r) {
   std::int64_t n = 0;
   ACCELPOS_RETURN_IF_ERROR(r->I64(&n, "EkfSeed samples"));
   samples_ = n;
-  return Status::Ok();
+  ACCELPOS_RETURN_IF_ERROR(warm_.Load(r));
+  return r->Bool(&warm_done_, "EkfSeed warm start done");
 }
 
 }  // namespace accelpos::positioning

@@ -20,10 +20,52 @@
 
 namespace accelpos::positioning {
 
+// Warm start of the distance states (both EKFs). Started at zero distances, the EKF
+// linearises d = (alpha J − omega² I) l at l = 0, where the accelerometers carry no
+// information on alpha, so alpha comes from the gyro alone (sd ≈ 2.6 rad/s² with the default
+// Q on the thesis gyro) and the distances shrink by the errors-in-variables ratio
+// var(alpha error) / mean(omega⁴ + alpha²); the shrunken l in turn leaves alpha gyro-only:
+// measured on the thesis, both EKFs settled 7–74 % short and stayed there. Initialised near
+// the truth (sd 1 cm) the same filters stay within 1.2 %. So the distances are first
+// solved by the linear least squares of §3 over the first dynamic samples, with the
+// driver's smoothed omega and alpha (EngineSample, alpha noise sd ≈ 0.03 rad/s², corrected
+// for errors in variables by alpha_noise_variance from the static period): K = alpha J −
+// omega² I is a scaled rotation, so the normal matrix is Σ (omega⁴ + alpha²) I and the
+// sums are O(1). When their excitation Σ (omega⁴ + alpha²)·dt reaches `excitation`, the
+// filter's distances are set to that solution with sd `sigma_m` and no correlations, and
+// the filter runs on alone (its final estimate is its own: 60+ s of data move it).
+struct EkfWarmStartOptions {
+  bool enabled = true;
+  double excitation = 20.0;  // (rad/s²)²·s: ≈ 2 s of thesis motion; LS noise sd then < 1 mm
+  double sigma_m = 0.01;     // sd given to the warm-started distances (LS bias ≲ 1 %)
+  double alpha_noise_variance = 0.0;  // (rad/s²)², set by the driver from the static period
+  Status Validate() const;
+};
+
+class EkfWarmStart {
+ public:
+  explicit EkfWarmStart(const EkfWarmStartOptions& o = {}) : options_(o) {}
+  // Accumulates a dynamic sample (gravity removed with sample.psi_rad); false while not ready.
+  void Push(const EngineSample& s, double dt_s, double gravity_mps2);
+  bool ready() const { return options_.enabled && excitation_ >= options_.excitation; }
+  // [rx, ry, lx, ly] of the least squares (valid when ready()).
+  Vec4 Solution() const;
+  double excitation() const { return excitation_; }
+  void Save(ArchiveWriter* w) const;
+  Status Load(ArchiveReader* r);
+
+ private:
+  EkfWarmStartOptions options_;
+  double normal_ = 0.0;  // Σ (omega⁴ + alpha² − var_alpha)
+  Vec2 ktd_ = Vec2::Zero(), kts_ = Vec2::Zero();
+  double excitation_ = 0.0;
+};
+
 struct EkfSeedOptions {
   double q_jerk = 2000.0;        // (rad/s³)²/Hz: 1 Hz swings at 70 °/s have jerk ≈ 50 rad/s³
   double q_distance = 1e-9;      // m²/s per distance state
-  double initial_sigma_m = 1.0;  // prior sd of rx, ry, lx, ly (prior mean zero: no knowledge)
+  double initial_sigma_m = 1.0;  // prior sd of rx, ry, lx, ly around initial_rl_m
+  Vec4 initial_rl_m = Vec4::Zero();   // prior mean of [rx, ry, lx, ly] (zero: no knowledge)
   double initial_sigma_alpha = 10.0;  // rad/s²
   double gravity_mps2 = 9.80665;
   double r_floor = 1e-10;            // added to R's diagonal (ideal data have zero static noise)
@@ -32,6 +74,7 @@ struct EkfSeedOptions {
   // from the gyro alone and the filter is linear in r, l given them (see the report: with a
   // noisy gyro the full EKF locked onto ≈ −0.5× the geometry on the thesis).
   bool accel_updates_kinematics = true;
+  EkfWarmStartOptions warm_start;
   Status Validate() const;
 };
 
@@ -57,6 +100,9 @@ class EkfSeed {
   void Save(ArchiveWriter* w) const;
   Status Load(ArchiveReader* r);
 
+  // True once the warm start has set the distances (or when it is disabled).
+  bool warm_started() const { return warm_done_; }
+
   // h(X) and its Jacobian (§3), exposed for the finite-difference test.
   static Vec5 Measurement(const Vec6& x);
   static Mat56 MeasurementJacobian(const Vec6& x);
@@ -73,6 +119,20 @@ class EkfSeed {
   Mat5 r_ = Mat5::Identity();
   double last_t_s_ = 0.0;
   long long samples_ = 0;
+  EkfWarmStart warm_;
+  bool warm_done_ = false;
 };
+
+// Applies a ready warm start to a filter's distance states (indices 2..5 of x and P).
+template <int N>
+void ApplyWarmStart(const EkfWarmStart& w, double sigma_m, Eigen::Matrix<double, N, 1>* x,
+                    Eigen::Matrix<double, N, N>* p) {
+  x->template segment<4>(2) = w.Solution();
+  for (int i = 2; i < 6; ++i) {
+    p->row(i).setZero();
+    p->col(i).setZero();
+    (*p)(i, i) = sigma_m * sigma_m;
+  }
+}
 
 }  // namespace accelpos::positioning

@@ -37,6 +37,10 @@ Status EngineRunOptions::Validate() const {
   if (!(initial_static_s > 0.0)) return InvalidArgument("engine: initial_static_s must be > 0");
   if (!(static_omega_rad_s > 0.0)) return InvalidArgument("engine: static_omega_rad_s > 0");
   if (estimate_every < 1) return InvalidArgument("engine: estimate_every must be >= 1");
+  if (!(hold_min_s > 0.0) || !(hold_strict_rad_s > 0.0) || !(offset_memory_s > 0.0) ||
+      !(hold_edge_s >= 0.0)) {
+    return InvalidArgument("engine: hold_min_s, hold_strict_rad_s, offset_memory_s must be > 0");
+  }
   ACCELPOS_RETURN_IF_ERROR(analytic.Validate());
   ACCELPOS_RETURN_IF_ERROR(convergence.Validate());
   ACCELPOS_RETURN_IF_ERROR(rls.Validate());
@@ -160,7 +164,7 @@ void EngineRunner::ProcessRaw(const Sample& raw) {
   c.f2 = conv_->SpecificForceInA1(1, raw.accel[1]);
   if (!rls_sg_.empty()) ProcessRawForRls(c);
   signal::SavitzkyGolayEstimate est;
-  const bool ready = sg_->Push(c.omega, &est);
+  const bool ready = sg_->Push(c.omega - omega_correction_, &est);
   ++raw_count_;
   if (!ready) return;
   // The smoother's output refers to the sample pushed m pushes ago (§3: delay the rest).
@@ -169,9 +173,9 @@ void EngineRunner::ProcessRaw(const Sample& raw) {
   s.t_s = old.t_s;
   s.omega_rad_s = est.value;
   s.alpha_rad_s2 = est.first_derivative;
-  s.omega_gyro_rad_s = old.omega;
-  s.f1_in_a1 = old.f1;
-  s.f2_in_a1 = old.f2;
+  s.omega_gyro_rad_s = old.omega - omega_correction_;
+  s.f1_in_a1 = old.f1 - (m_correction_ - 0.5 * d_correction_);
+  s.f2_in_a1 = old.f2 - (m_correction_ + 0.5 * d_correction_);
   if (have_prev_) psi_ += 0.5 * (est.value + prev_omega_) * (old.t_s - prev_t_);
   have_prev_ = true;
   prev_omega_ = est.value;
@@ -180,7 +184,61 @@ void EngineRunner::ProcessRaw(const Sample& raw) {
   if (!rls_sg_.empty() && rls_latest_ready_) RlsStep(est.value, old.t_s);
   s.is_static = std::abs(est.value) < options_.convergence.dynamic_omega_rad_s &&
                 std::abs(est.first_derivative) < options_.convergence.dynamic_omega_rad_s;
+  if (options_.reanchor_at_holds) HoldStep(s);
   ProcessAligned(s);
+}
+
+void EngineRunner::HoldStep(const EngineSample& s) {
+  const double thr = options_.hold_strict_rad_s;
+  const long long edge = std::max<long long>(1, std::llround(options_.hold_edge_s / dt_s_));
+  const long long block = std::max<long long>(1, edge / (kHoldSnapshots / 2));
+  // Only omega: the smoothed alpha's noise (sd ≈ 0.03 rad/s² with the seed's SG 301/4 on the
+  // thesis gyro) crosses is_static's 0.05 within a hold and would cut it into pieces.
+  if (std::abs(s.omega_rad_s) < thr) {
+    ++hold_n_;
+    // Uncorrected sums (the corrections in use added back).
+    hold_sum_m_ += 0.5 * (s.f1_in_a1 + s.f2_in_a1) + m_correction_;
+    hold_sum_d_ += s.f2_in_a1 - s.f1_in_a1 + d_correction_;
+    hold_sum_psi_ += s.psi_rad;
+    // The gyro without the correction: the pooled mean is the whole residual offset.
+    hold_sum_w_ += s.omega_gyro_rad_s + omega_correction_;
+    const HoldSums now{hold_n_, hold_sum_m_, hold_sum_d_, hold_sum_psi_, hold_sum_w_};
+    if (hold_n_ == edge) hold_start_ = now;
+    if (hold_n_ % block == 0) hold_snap_[(hold_n_ / block) % kHoldSnapshots] = now;
+    return;
+  }
+  // The newest snapshot at least `edge` samples before the hold's end.
+  const HoldSums* end = nullptr;
+  for (const HoldSums& h : hold_snap_) {
+    if (h.n > 0 && h.n <= hold_n_ - edge && (!end || h.n > end->n)) end = &h;
+  }
+  const long long n = end ? end->n - hold_start_.n : 0;
+  const bool long_enough = static_cast<double>(n) * dt_s_ >= options_.hold_min_s;
+  if (long_enough && engine_started_) {
+    const double nn = static_cast<double>(n);
+    const Vec2 m = (end->m - hold_start_.m) / nn;
+    // §2 at rest: m = g (sin psi, cos psi).
+    const double psi_acc = std::atan2(m.x(), m.y());
+    psi_ += psi_acc - (end->psi - hold_start_.psi) / nn;
+    d_correction_ = (end->d - hold_start_.d) / nn;
+    m_correction_ = m - gravity_mps2_ * m.normalized();
+    if (pool_n_ == 0.0) pool_n_ = static_cast<double>(static_needed_);  // initial period: 0
+    pool_n_ += nn;
+    pool_sum_w_ += end->w - hold_start_.w;
+    const double cap = options_.offset_memory_s / dt_s_;
+    if (pool_n_ > cap) {
+      pool_sum_w_ *= cap / pool_n_;
+      pool_n_ = cap;
+    }
+    omega_correction_ = pool_sum_w_ / pool_n_;
+    ++holds_used_;
+  }
+  hold_n_ = 0;
+  hold_sum_m_.setZero();
+  hold_sum_d_.setZero();
+  hold_sum_psi_ = hold_sum_w_ = 0.0;
+  hold_start_ = HoldSums{};
+  for (HoldSums& h : hold_snap_) h = HoldSums{};
 }
 
 void EngineRunner::ProcessRawForRls(const Converted& c) {
@@ -252,16 +310,29 @@ void EngineRunner::ProcessAligned(const EngineSample& s) {
     if (static_aligned_.size() + sg_->window_length() - 1 < static_needed_) return;
     r_ = EkfSeed::StaticMeasurementCovariance(
         static_aligned_.data(), static_cast<int>(static_aligned_.size()), gravity_mps2_);
+    // The smoothed alpha's noise variance (errors in variables of the EKFs' warm start).
+    double alpha_var = 0.0;
+    if (static_aligned_.size() > 1) {
+      double sum = 0.0, sum_sq = 0.0;
+      for (const EngineSample& a : static_aligned_) {
+        sum += a.alpha_rad_s2;
+        sum_sq += a.alpha_rad_s2 * a.alpha_rad_s2;
+      }
+      const double n = static_cast<double>(static_aligned_.size());
+      alpha_var = std::max(0.0, sum_sq / n - (sum / n) * (sum / n));
+    }
     if (kind_ == EngineKind::kEkf) {
       EkfSeedOptions o = options_.ekf;
       o.r = r_;
       o.gravity_mps2 = gravity_mps2_;
+      o.warm_start.alpha_noise_variance = alpha_var;
       auto e = EkfSeed::Create(o);
       if (e.ok()) ekf_ = std::move(e).value();
     } else if (kind_ == EngineKind::kEkfAugmented) {
       EkfAugmentedOptions o = options_.ekf_aug;
       o.r = r_;
       o.gravity_mps2 = gravity_mps2_;
+      o.warm_start.alpha_noise_variance = alpha_var;
       auto e = EkfAugmented::Create(o);
       if (e.ok()) ekf_aug_ = std::move(e).value();
     }
@@ -332,6 +403,7 @@ Result<EngineRunResult> EngineRunner::Finish() {
   m.excitation = monitor_->excitation();
   m.motion_time_s = monitor_->motion_time_s();
   m.slips_detected = monitor_->slips_detected();
+  m.holds_used = holds_used_;
   m.state = monitor_->state();
   m.last_nis_mean = monitor_->last_nis_mean();
   m.r = r_;
@@ -366,7 +438,7 @@ Result<EngineRunResult> RunEngineOnRecording(const Recording& recording,
 }
 
 namespace {
-constexpr std::uint32_t kRunnerTag = 0x52554e01;  // "RUN" v1
+constexpr std::uint32_t kRunnerTag = 0x52554e02;  // "RUN" v2: + static-hold re-anchoring
 
 void SaveEngineSample(ArchiveWriter* w, const EngineSample& s) {
   for (double v : {s.t_s, s.omega_rad_s, s.alpha_rad_s2, s.omega_gyro_rad_s, s.psi_rad}) w->F64(v);
@@ -441,6 +513,19 @@ void EngineRunner::Save(ArchiveWriter* w) const {
   w->Bool(rls_cur_.is_static);
   w->Doubles(rls_latest_, 5);
   w->Bool(rls_latest_ready_);
+  w->I64(hold_n_);
+  w->I64(holds_used_);
+  for (const Vec2* v : {&hold_sum_m_, &hold_sum_d_, &d_correction_, &m_correction_}) w->Matrix(*v);
+  for (double v : {hold_sum_psi_, hold_sum_w_, pool_n_, pool_sum_w_, omega_correction_}) w->F64(v);
+  auto save_sums = [&](const HoldSums& h) {
+    w->I64(h.n);
+    w->Matrix(h.m);
+    w->Matrix(h.d);
+    w->F64(h.psi);
+    w->F64(h.w);
+  };
+  save_sums(hold_start_);
+  for (const HoldSums& h : hold_snap_) save_sums(h);
 }
 
 Status EngineRunner::Load(ArchiveReader* r) {
@@ -550,7 +635,30 @@ Status EngineRunner::Load(ArchiveReader* r) {
   ACCELPOS_RETURN_IF_ERROR(r->Matrix(&rls_cur_.s_minus_g_mps2, "rls sample"));
   ACCELPOS_RETURN_IF_ERROR(r->Bool(&rls_cur_.is_static, "rls sample"));
   ACCELPOS_RETURN_IF_ERROR(r->Doubles(rls_latest_, 5, "rls latest"));
-  return r->Bool(&rls_latest_ready_, "rls latest ready");
+  ACCELPOS_RETURN_IF_ERROR(r->Bool(&rls_latest_ready_, "rls latest ready"));
+  std::int64_t hold_n = 0, holds_used = 0;
+  ACCELPOS_RETURN_IF_ERROR(r->I64(&hold_n, "hold samples"));
+  ACCELPOS_RETURN_IF_ERROR(r->I64(&holds_used, "holds used"));
+  hold_n_ = hold_n;
+  holds_used_ = static_cast<int>(holds_used);
+  for (Vec2* v : {&hold_sum_m_, &hold_sum_d_, &d_correction_, &m_correction_}) {
+    ACCELPOS_RETURN_IF_ERROR(r->Matrix(v, "hold re-anchoring"));
+  }
+  for (double* v : {&hold_sum_psi_, &hold_sum_w_, &pool_n_, &pool_sum_w_, &omega_correction_}) {
+    ACCELPOS_RETURN_IF_ERROR(r->F64(v, "hold re-anchoring"));
+  }
+  auto load_sums = [&](HoldSums* h) -> Status {
+    std::int64_t n = 0;
+    ACCELPOS_RETURN_IF_ERROR(r->I64(&n, "hold sums"));
+    h->n = n;
+    ACCELPOS_RETURN_IF_ERROR(r->Matrix(&h->m, "hold sums"));
+    ACCELPOS_RETURN_IF_ERROR(r->Matrix(&h->d, "hold sums"));
+    ACCELPOS_RETURN_IF_ERROR(r->F64(&h->psi, "hold sums"));
+    return r->F64(&h->w, "hold sums");
+  };
+  ACCELPOS_RETURN_IF_ERROR(load_sums(&hold_start_));
+  for (HoldSums& h : hold_snap_) ACCELPOS_RETURN_IF_ERROR(load_sums(&h));
+  return Status::Ok();
 }
 
 }  // namespace accelpos::positioning

@@ -50,6 +50,27 @@ struct EngineRunOptions {
   RlsEngineOptions rls;         // noise variances are replaced by the static period's
   ConvergenceOptions convergence;
   bool detect_slips = true;  // run the innovation test; re-open the EKF's distances on a hit
+  // Static-hold re-anchoring of the smoothed path (EngineSample::psi_rad and the gyro
+  // offset the smoother sees; the rls front end keeps its own open-loop angle): the angle
+  // integrated from an offset measured over initial_static_s drifts by (offset error)·t, on
+  // the thesis 0.02–0.06 rad after 80 s (measured against the simulator's hold angles), which
+  // puts g·0.05 ≈ 0.5 m/s² into the mean equation (§3, §10) and made the seed EKF's NIS
+  // ≈ 600. At the end of every static hold with at least hold_min_s of samples whose smoothed
+  // |omega| stays below hold_strict_rad_s (rad/s; 5× its noise sd on the thesis, and at the end
+  // of a minimum-jerk move the residual tangential acceleration then averages to < 0.5 mrad
+  // over a 2 s hold), psi is reset to the
+  // hold's accelerometer angle atan2(mx, my) of m = (f1 + f2_in_a1)/2 (§2 at rest), and the
+  // gyro offset to the pooled mean of the gyro over all holds so far (the initial static
+  // period included), with older holds forgotten after offset_memory_s of hold time. The same
+  // hold also zeroes the accelerometers' static residue on the smoothed path: at rest d must
+  // be 0 and |m| = g (§3), so the hold's mean d and the radial excess of its mean m are
+  // subtracted from later samples (a 3 mV bias error, the perturbed calibration's, is
+  // ≈ 0.2 m/s² in d: as large as the swing's difference signal on the short arms).
+  bool reanchor_at_holds = true;
+  double hold_min_s = 1.0;
+  double hold_strict_rad_s = 0.01;
+  double offset_memory_s = 60.0;
+  double hold_edge_s = 0.3;  // dropped at both ends of a hold (≥ the smoother's half window)
   Status Validate() const;
 };
 
@@ -61,6 +82,7 @@ struct EngineRunSummary {
   double excitation = 0.0;
   double motion_time_s = 0.0;
   int slips_detected = 0;
+  int holds_used = 0;  // static holds that re-anchored psi (reanchor_at_holds)
   ConvergenceState state = ConvergenceState::kWaitingForStatic;
   double last_nis_mean = 0.0;
   Mat5 r = Mat5::Zero();
@@ -90,6 +112,8 @@ class EngineRunner {
   // The last time-aligned sample the engine consumed (omega, alpha, t of the estimate).
   const EngineSample& last_sample() const { return last_sample_; }
   EngineKind kind() const { return kind_; }
+  // The analytic engine itself (its density, for reports); null for the other kinds.
+  const AnalyticEngine* analytic_engine() const { return analytic_ ? &*analytic_ : nullptr; }
   // Checkpoint: the whole streaming state. Load() needs a runner created with the same
   // calibration, units, channels, dt and options; continuing after Load() gives bit-identical
   // estimates to never having stopped.
@@ -104,6 +128,8 @@ class EngineRunner {
     Vec2 f1 = Vec2::Zero(), f2 = Vec2::Zero();
   };
   void ProcessAligned(const EngineSample& s);
+  // Accumulates a strict-static sample, or ends a hold (options_.reanchor_at_holds).
+  void HoldStep(const EngineSample& s);
   void ProcessRaw(const Sample& raw);
   void Anchor();
   // The rls front end (rls_engine.h): every §3 term through the same smoother.
@@ -145,6 +171,25 @@ class EngineRunner {
   EngineEstimate last_estimate_;
   EngineSample last_sample_;
   Mat5 r_ = Mat5::Zero();
+  // Static-hold re-anchoring (EngineRunOptions::reanchor_at_holds): the running hold's sums,
+  // the pooled residual gyro offset and the correction in use on the smoothed path.
+  // Cumulative sums over the running hold; only the part at least hold_edge_s from both of its
+  // ends is used (snapshots), since the smoothed omega reaches the threshold while the
+  // minimum-jerk moves' alpha is still ≈ 0.5 rad/s² (their ends are not rest).
+  struct HoldSums {
+    long long n = 0;
+    Vec2 m = Vec2::Zero(), d = Vec2::Zero();
+    double psi = 0.0, w = 0.0;
+  };
+  static constexpr int kHoldSnapshots = 8;
+  HoldSums hold_start_, hold_snap_[kHoldSnapshots];
+  long long hold_n_ = 0;
+  Vec2 hold_sum_m_ = Vec2::Zero(), hold_sum_d_ = Vec2::Zero();
+  Vec2 d_correction_ = Vec2::Zero(), m_correction_ = Vec2::Zero();  // m/s², a1 axes
+  double hold_sum_psi_ = 0.0, hold_sum_w_ = 0.0;
+  double pool_n_ = 0.0, pool_sum_w_ = 0.0;
+  double omega_correction_ = 0.0;  // rad/s, subtracted from the smoother's input
+  int holds_used_ = 0;
 
   // rls front end: smoothers of dx, dy, (s − g)x, (s − g)y, omega² − var; the raw-rate
   // gravity angle; the last two smoothed omegas for alpha = D(SG(omega)); the static-period

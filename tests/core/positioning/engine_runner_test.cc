@@ -40,11 +40,10 @@ double WorstRelativeError(const PositioningResult& r, const nlohmann::json& trut
   return worst;
 }
 
-// NOT MET (disabled, see the report): measured worst errors with seed 5, 90 s: analytic 22 %,
-// ekf 53 %, ekf-aug 47 %. On exact kinematics with white noise the analytic engine is within
-// 0.5 %, so the loss is in the pipeline (to be found); the EKFs lock onto a wrong geometry
-// when the gyro is noisy (errors in variables through the alpha state).
-TEST(EngineRunner, DISABLED_NoisyThesisWithTrueCalibrationWithinThreePercent) {
+// Fixed seed 5, 90 s, full sensor model. Measured worst errors: analytic 0.54 %, ekf 0.65 %,
+// ekf-aug 0.21 % (was 22 %, 53 %, 47 % before the static-hold re-anchoring of psi and the EKFs'
+// least-squares warm start, engine_runner.h, ekf_seed.h). The bound is the 3 %.
+TEST(EngineRunner, NoisyThesisWithTrueCalibrationWithinThreePercent) {
   const auto sim = Simulate("thesis", 5, /*ideal=*/false, 90.0);
   for (EngineKind kind : {EngineKind::kAnalytic, EngineKind::kEkf, EngineKind::kEkfAugmented}) {
     SCOPED_TRACE(EngineKindName(kind));
@@ -92,10 +91,9 @@ TEST(EngineRunner, IdealThesisRecoversTheGeometryAndConverges) {
                               {EngineKind::kEkfAugmented, kIdealEkfAugTolerance}});
 }
 
-// Disabled, not loosened: in the lead's build the seed EKF ends "converging" with 2 slips
-// counted although detect_slips is off (geometry within 2.4e-4, so only the convergence
-// state fails); its author saw it pass. Open in the positioning issue's note.
-TEST(EngineRunner, DISABLED_IdealThesisSeedEkfConverges) {
+// The seed EKF on ideal data (without slip detection, see above): measured 2.4e-4 and converged
+// once psi is re-anchored at the holds (it ended "converging" before).
+TEST(EngineRunner, IdealThesisSeedEkfConverges) {
   ExpectIdealThesisRecovered({{EngineKind::kEkf, kIdealEkfTolerance}});
 }
 

@@ -126,5 +126,47 @@ TEST(EkfAugmented, ConvergesOnExactInputs) {
   EXPECT_LT(RelativeError(e.r_in_a1, in.r_true), kExactRelativeTolerance);
 }
 
+// The warm start's least squares on exact kinematics: nothing but rounding, so 1e-9.
+constexpr double kWarmStartExactTolerance = 1e-9;
+
+TEST(EkfWarmStart, SolvesTheExactGeometry) {
+  ExactInputOptions o;
+  o.duration_s = 20.0;
+  const auto in = MakeExactInputs(o);
+  EkfWarmStartOptions wo;
+  wo.excitation = 10.0;
+  EkfWarmStart w(wo);
+  for (const EngineSample& s : in.samples) {
+    w.Push(s, in.dt_s, 9.80665);
+    if (w.ready()) break;
+  }
+  ASSERT_TRUE(w.ready());
+  const Vec4 x = w.Solution();
+  EXPECT_LT(RelativeError(x.segment<2>(0), in.r_true), kWarmStartExactTolerance);
+  EXPECT_LT(RelativeError(x.segment<2>(2), in.l_true), kWarmStartExactTolerance);
+}
+
+// After the warm start the filter's own updates decide: started from a warm start biased by
+// +5 % (simulated by a biased prior with the warm start off and the same sd), the seed EKF
+// still ends at the exact geometry, well inside 1 % of the bias it was given.
+constexpr double kFromBiasedStartTolerance = 1e-3;
+
+TEST(EkfSeed, LeavesABiasedStartForTheTruth) {
+  ExactInputOptions o;
+  o.duration_s = 40.0;
+  const auto in = MakeExactInputs(o);
+  EkfSeedOptions eo;
+  eo.r = testing::WhiteNoiseR(1e-4, 1e-5);
+  eo.warm_start.enabled = false;
+  eo.initial_rl_m << 1.05 * in.r_true, 1.05 * in.l_true;
+  eo.initial_sigma_m = EkfWarmStartOptions{}.sigma_m;
+  auto ekf = EkfSeed::Create(eo);
+  ASSERT_TRUE(ekf.ok());
+  for (const EngineSample& s : in.samples) ekf->Push(s);
+  const EngineEstimate e = ekf->Estimate();
+  EXPECT_LT(RelativeError(e.l_in_a1, in.l_true), kFromBiasedStartTolerance);
+  EXPECT_LT(RelativeError(e.r_in_a1, in.r_true), kFromBiasedStartTolerance);
+}
+
 }  // namespace
 }  // namespace accelpos::positioning
