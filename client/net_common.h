@@ -1,11 +1,15 @@
 #pragma once
-// Helpers shared by the networked subcommands (net_*.cc): the --server/--token/--timeout
-// flags with their ACCELPOS_* environment defaults, the channel, and the exit code of a
-// failed call (3 unreachable: UNAVAILABLE or DEADLINE_EXCEEDED; 4 refused by the server).
+// Helpers shared by the networked subcommands (net_*.cc), the one place that knows how to reach
+// a server: the --server/--token/--timeout and TLS (--ca/--cert/--key/--tls) flags with their
+// ACCELPOS_* environment defaults, the channel and its credentials, the bearer token, and the
+// exit code of a failed call (3 unreachable: UNAVAILABLE or DEADLINE_EXCEEDED; 4 refused by
+// the server).
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
+#include <fstream>
 #include <memory>
+#include <sstream>
 #include <string>
 
 #include <grpcpp/grpcpp.h>
@@ -16,36 +20,91 @@ namespace accelpos::cli {
 
 struct ServerFlags {
   std::string server = "127.0.0.1:50061";
-  std::string token;
+  std::string token;  // bearer secret ("apt_…"); empty: none sent
   double timeout_s = 30.0;
+  // TLS: PEM root certificate(s) that verify the server (env ACCELPOS_CA); with a client
+  // certificate and its key for mutual TLS. `tls`: TLS with the system's roots.
+  std::string ca_path;
+  std::string cert_path;
+  std::string key_path;
+  bool tls = false;
+  bool UseTls() const { return tls || !ca_path.empty() || !cert_path.empty(); }
 };
 
-inline void AddServerFlags(CLI::App* cmd, ServerFlags* flags) {
+// --server, --token and the TLS flags, for commands without a call deadline (stream).
+inline void AddConnectionFlags(CLI::App* cmd, ServerFlags* flags) {
   if (const char* env = std::getenv("ACCELPOS_SERVER"); env && *env) flags->server = env;
   if (const char* env = std::getenv("ACCELPOS_TOKEN"); env && *env) flags->token = env;
+  if (const char* env = std::getenv("ACCELPOS_CA"); env && *env) flags->ca_path = env;
   cmd->add_option("--server", flags->server, "HOST:PORT of the server (env ACCELPOS_SERVER)")
       ->capture_default_str();
   cmd->add_option("--token", flags->token, "bearer token (env ACCELPOS_TOKEN)");
+  cmd->add_option("--ca", flags->ca_path,
+                  "PEM CA certificate(s) verifying the server: connect with TLS (env ACCELPOS_CA)")
+      ->check(CLI::ExistingFile);
+  auto* cert = cmd->add_option("--cert", flags->cert_path,
+                               "PEM client certificate for mutual TLS (with --key)")
+                   ->check(CLI::ExistingFile);
+  auto* key = cmd->add_option("--key", flags->key_path, "PEM private key of --cert")
+                  ->check(CLI::ExistingFile);
+  cert->needs(key);
+  key->needs(cert);
+  cmd->add_flag("--tls", flags->tls, "connect with TLS, verifying the server with system roots");
+}
+
+inline void AddServerFlags(CLI::App* cmd, ServerFlags* flags) {
+  AddConnectionFlags(cmd, flags);
   cmd->add_option("--timeout", flags->timeout_s, "seconds to wait for the server")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
 }
 
-inline std::shared_ptr<grpc::Channel> MakeChannel(const ServerFlags& flags) {
+inline grpc::ChannelArguments DefaultChannelArguments() {
   grpc::ChannelArguments args;
   args.SetInt(GRPC_ARG_KEEPALIVE_TIME_MS, 20000);
   args.SetInt(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 10000);
   args.SetMaxSendMessageSize(8 * 1024 * 1024);
   args.SetMaxReceiveMessageSize(64 * 1024 * 1024);
-  return grpc::CreateCustomChannel(flags.server, grpc::InsecureChannelCredentials(), args);
+  return args;
 }
 
-// Deadline and, on an insecure loopback channel, the bearer token as plain metadata
-// (service.md "Auth").
+// A PEM file's text; "" when unreadable (the flags were checked to exist at parse time).
+inline std::string ReadPemFile(const std::string& path) {
+  if (path.empty()) return "";
+  std::ifstream in(path, std::ios::binary);
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+// Insecure, or TLS (server verified against --ca or the system roots; --cert/--key presented
+// for mutual TLS). The token is not part of the credentials: PrepareContext sends it as
+// metadata on both kinds of channel (service.md "Auth": gRPC drops call credentials on an
+// insecure channel, and the server checks the header in one place either way).
+inline std::shared_ptr<grpc::ChannelCredentials> MakeCredentials(const ServerFlags& flags) {
+  if (!flags.UseTls()) return grpc::InsecureChannelCredentials();
+  grpc::SslCredentialsOptions options;
+  options.pem_root_certs = ReadPemFile(flags.ca_path);
+  options.pem_cert_chain = ReadPemFile(flags.cert_path);
+  options.pem_private_key = ReadPemFile(flags.key_path);
+  return grpc::SslCredentials(options);
+}
+
+inline std::shared_ptr<grpc::Channel> MakeChannel(
+    const ServerFlags& flags, const grpc::ChannelArguments& args = DefaultChannelArguments()) {
+  return grpc::CreateCustomChannel(flags.server, MakeCredentials(flags), args);
+}
+
+// The bearer token as `authorization` metadata (service.md "Auth").
+inline void AddToken(const ServerFlags& flags, grpc::ClientContext* context) {
+  if (!flags.token.empty()) context->AddMetadata("authorization", "Bearer " + flags.token);
+}
+
+// Deadline and token.
 inline void PrepareContext(const ServerFlags& flags, grpc::ClientContext* context) {
   context->set_deadline(std::chrono::system_clock::now() +
                         std::chrono::milliseconds(static_cast<long>(flags.timeout_s * 1000.0)));
-  if (!flags.token.empty()) context->AddMetadata("authorization", "Bearer " + flags.token);
+  AddToken(flags, context);
 }
 
 inline bool IsUnreachable(const grpc::Status& st) {

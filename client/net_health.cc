@@ -7,29 +7,28 @@
 #include <grpcpp/grpcpp.h>
 
 #include "client/command_registry.h"
+#include "client/net_common.h"
 #include "grpc/health/v1/health.grpc.pb.h"
 
 namespace accelpos::cli {
 namespace {
 
 struct HealthOptions {
-  std::string server = "127.0.0.1:50061";
+  ServerFlags server;  // timeout_s defaults to 3 s here (a container health check)
   std::string service;
-  double timeout_s = 3.0;
 };
 
 int RunHealth(const HealthOptions& options) {
-  auto channel = grpc::CreateChannel(options.server, grpc::InsecureChannelCredentials());
-  auto stub = grpc::health::v1::Health::NewStub(channel);
+  // Health is open (no token needed), but over TLS the channel must speak TLS.
+  auto stub = grpc::health::v1::Health::NewStub(MakeChannel(options.server));
   grpc::ClientContext context;
-  context.set_deadline(std::chrono::system_clock::now() +
-                       std::chrono::milliseconds(static_cast<long>(options.timeout_s * 1000)));
+  PrepareContext(options.server, &context);
   grpc::health::v1::HealthCheckRequest request;
   request.set_service(options.service);
   grpc::health::v1::HealthCheckResponse response;
   const grpc::Status status = stub->Check(&context, request, &response);
   if (!status.ok()) {
-    std::fprintf(stderr, "accelpos health: %s: %s\n", options.server.c_str(),
+    std::fprintf(stderr, "accelpos health: %s: %s\n", options.server.server.c_str(),
                  status.error_message().c_str());
     return status.error_code() == grpc::StatusCode::UNAVAILABLE ||
                    status.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED
@@ -43,13 +42,13 @@ int RunHealth(const HealthOptions& options) {
 
 ACCELPOS_REGISTER_COMMAND(health, [](CLI::App& app) -> std::function<int()> {
   auto options = std::make_shared<HealthOptions>();
-  if (const char* env = std::getenv("ACCELPOS_SERVER"); env && *env) options->server = env;
+  options->server.timeout_s = 3.0;
   auto* cmd = app.add_subcommand("health", "Ask a server whether it is serving (grpc.health.v1)");
-  cmd->footer("Example: accelpos health --server 127.0.0.1:50061");
-  cmd->add_option("--server", options->server, "HOST:PORT of the server (env ACCELPOS_SERVER)")
-      ->capture_default_str();
+  cmd->footer(
+      "Example: accelpos health --server 127.0.0.1:50061\n"
+      "         accelpos health --server host:50061 --ca ca.pem   (a TLS server)");
+  AddServerFlags(cmd, &options->server);
   cmd->add_option("--service", options->service, "service name to check (empty: the server)");
-  cmd->add_option("--timeout", options->timeout_s, "seconds to wait")->capture_default_str();
   return [options] { return RunHealth(*options); };
 });
 

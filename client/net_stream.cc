@@ -20,6 +20,7 @@
 
 #include "accelpos/v1/positioning.grpc.pb.h"
 #include "client/command_registry.h"
+#include "client/net_common.h"
 #include "client/net_print.h"
 #include "core/io/recording_csv.h"
 
@@ -31,7 +32,7 @@ namespace v1 = accelpos::v1;
 struct StreamOptions {
   std::string recording;
   std::string sensor_set;
-  std::string server = "127.0.0.1:50061";
+  ServerFlags server;       // --server, --token, TLS (net_common.h); no call deadline
   std::string calibration;  // a calibration file sent inline instead of the stored one
   std::string speed = "1";  // 1 = real time, N = N× faster, max = no pacing
   std::vector<std::string> engines;
@@ -111,14 +112,11 @@ int RunStream(const StreamOptions& options) {
     calibration_text = ss.str();
   }
 
-  grpc::ChannelArguments args;
-  args.SetInt(GRPC_ARG_KEEPALIVE_TIME_MS, 20000);
-  args.SetInt(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 10000);
+  grpc::ChannelArguments args = DefaultChannelArguments();
   // Reconnect promptly after a server restart (gRPC's own backoff would start at 1 s).
   args.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, 100);
   args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, 2000);
-  auto channel =
-      grpc::CreateCustomChannel(options.server, grpc::InsecureChannelCredentials(), args);
+  auto channel = MakeChannel(options.server, args);
   auto stub = v1::PositioningService::NewStub(channel);
 
   v1::GatewayMessage open;
@@ -192,6 +190,7 @@ int RunStream(const StreamOptions& options) {
     }
     grpc::ClientContext context;
     context.AddMetadata("x-accelpos-sensor-set", options.sensor_set);
+    AddToken(options.server, &context);
     auto stream = stub->Stream(&context);
     std::string session_id;
     {
@@ -278,7 +277,7 @@ int RunStream(const StreamOptions& options) {
       connected = state.opened > opened_before;
     }
     // A server never reached, or a refusal (bad sensor set, bad calibration, ...): no retry.
-    if (!transient || sid.empty()) return ExitForStatus(st, options.server);
+    if (!transient || sid.empty()) return ExitForStatus(st, options.server.server);
     if (connected) {
       failing_since = std::chrono::steady_clock::time_point::max();
       backoff = std::chrono::milliseconds(100);
@@ -286,7 +285,7 @@ int RunStream(const StreamOptions& options) {
     const auto now = std::chrono::steady_clock::now();
     if (failing_since == std::chrono::steady_clock::time_point::max()) failing_since = now;
     if (now - failing_since > std::chrono::duration<double>(options.retry_for_s)) {
-      return ExitForStatus(st, options.server);
+      return ExitForStatus(st, options.server.server);
     }
     std::fprintf(stderr, "accelpos stream: connection lost (%s); resuming in %lld ms\n",
                  st.error_message().c_str(), static_cast<long long>(backoff.count()));
@@ -307,7 +306,6 @@ int RunStream(const StreamOptions& options) {
 
 ACCELPOS_REGISTER_COMMAND(stream, [](CLI::App& app) -> std::function<int()> {
   auto options = std::make_shared<StreamOptions>();
-  if (const char* env = std::getenv("ACCELPOS_SERVER"); env && *env) options->server = env;
   auto* cmd = app.add_subcommand(
       "stream", "Stream a recording into a server session like a sensor gateway, paced in time");
   cmd->footer(
@@ -315,8 +313,7 @@ ACCELPOS_REGISTER_COMMAND(stream, [](CLI::App& app) -> std::function<int()> {
       "--calibration out/thesis/calibration_perturbed.json --create-sensor-set");
   cmd->add_option("recording", options->recording, "recording CSV (formats.md)")->required();
   cmd->add_option("--sensor-set", options->sensor_set, "sensor set id")->required();
-  cmd->add_option("--server", options->server, "HOST:PORT (env ACCELPOS_SERVER)")
-      ->capture_default_str();
+  AddConnectionFlags(cmd, &options->server);
   cmd->add_option("--calibration", options->calibration,
                   "calibration JSON to use instead of the sensor set's stored one");
   cmd->add_option("--speed", options->speed, "1 = real time, N = N times faster, max")

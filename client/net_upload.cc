@@ -153,9 +153,7 @@ int RunUpload(const UploadOptions& options) {
   // No deadline on the call: the server's processing time grows with the recording; --timeout
   // bounds the wait for a connection only.
   grpc::ClientContext context;
-  if (!options.server.token.empty()) {
-    context.AddMetadata("authorization", "Bearer " + options.server.token);
-  }
+  AddToken(options.server, &context);
   v1::UploadResult result;
   auto writer = stub->Upload(&context, &result);
 

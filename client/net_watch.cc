@@ -40,9 +40,7 @@ int RunWatch(const WatchOptions& options) {
   }
   auto stub = v1::PositioningService::NewStub(channel);
   grpc::ClientContext context;
-  if (!options.server.token.empty()) {
-    context.AddMetadata("authorization", "Bearer " + options.server.token);
-  }
+  AddToken(options.server, &context);
   v1::WatchRequest request;
   if (!options.session_id.empty()) {
     request.set_session_id(options.session_id);

@@ -15,6 +15,7 @@
 #include "core/io/calibration_json.h"
 #include "core/io/recording_csv.h"
 #include "core/io/sha256.h"
+#include "server/authorized_unary.h"
 #include "server/grpc_status.h"
 #include "storage/calibration_components.h"
 
@@ -98,23 +99,6 @@ Result<Provenance> ProvenanceFromProto(const v1::CalibrationProvenance& p,
   return out;
 }
 
-// Runs `body` (which fills the response and returns its Status) and finishes the call; any
-// exception becomes INTERNAL rather than crossing the gRPC boundary.
-template <typename Body>
-grpc::ServerUnaryReactor* Unary(grpc::CallbackServerContext* context, const char* rpc,
-                                Body&& body) {
-  Status status;
-  try {
-    status = body();
-  } catch (const std::exception& e) {
-    spdlog::error("CalibrationService.{}: unexpected exception: {}", rpc, e.what());
-    status = Internal(std::string(rpc) + ": " + e.what());
-  }
-  auto* reactor = context->DefaultReactor();
-  reactor->Finish(ToGrpcStatus(status));
-  return reactor;
-}
-
 Result<RawUnits> RawUnitsFromProto(v1::Units u, const std::string& field) {
   switch (u) {
     case v1::UNITS_VOLTS:
@@ -180,8 +164,15 @@ Status CheckPlausible(storage::Store* store, const CalibrationVersion& v) {
 
 class ComputeReactor final : public grpc::ServerReadReactor<v1::ComputeCalibrationMessage> {
  public:
-  ComputeReactor(CalibrationServiceImpl* service, v1::ComputeCalibrationResponse* response)
+  // `principal`: Authorize's answer for this call; a refusal finishes the call at once.
+  ComputeReactor(CalibrationServiceImpl* service, v1::ComputeCalibrationResponse* response,
+                 const Result<Principal>& principal)
       : service_(service), response_(response) {
+    if (!principal.ok()) {
+      Finish(ToGrpcStatus(principal.status()));
+      return;
+    }
+    created_by_ = principal->Name();
     StartRead(&message_);
   }
 
@@ -243,7 +234,7 @@ class ComputeReactor final : public grpc::ServerReadReactor<v1::ComputeCalibrati
     std::thread([this] {
       Status status;
       try {
-        auto out = ComputeAndPropose(service_->store(), start_, csv_);
+        auto out = ComputeAndPropose(service_->store(), start_, csv_, created_by_);
         if (out.ok()) {
           *response_ = std::move(out).value();
         } else {
@@ -264,6 +255,7 @@ class ComputeReactor final : public grpc::ServerReadReactor<v1::ComputeCalibrati
   v1::ComputeCalibrationMessage message_;
   v1::ComputeCalibrationStart start_;
   std::string csv_;
+  std::string created_by_;  // the authenticated principal (stored as created_by)
   bool started_ = false;
   int messages_ = 0;
 };
@@ -292,7 +284,8 @@ v1::CalibrationComponentVersion VersionToProto(const CalibrationVersion& v) {
 
 Result<v1::ComputeCalibrationResponse> ComputeAndPropose(storage::Store* store,
                                                          const v1::ComputeCalibrationStart& start,
-                                                         const std::string& csv) {
+                                                         const std::string& csv,
+                                                         const std::string& created_by) {
   ACCELPOS_RETURN_IF_ERROR(ValidateComputeStart(store, start));
   ACCELPOS_ASSIGN_OR_RETURN(const calibration::CalibrationKind kind,
                             calibration::ParseCalibrationKind(start.kind()));
@@ -359,6 +352,7 @@ Result<v1::ComputeCalibrationResponse> ComputeAndPropose(storage::Store* store,
     v.sigma = c.sigma;
     v.provenance = c.provenance;
     v.recording_file = start.recording_file();
+    v.created_by = created_by;
     ACCELPOS_ASSIGN_OR_RETURN(const CalibrationVersion stored, store->ProposeCalibration(v));
     *response.add_proposed() = VersionToProto(stored);
   }
@@ -403,204 +397,218 @@ void CalibrationServiceImpl::EndCompute() {
 grpc::ServerUnaryReactor* CalibrationServiceImpl::Get(grpc::CallbackServerContext* context,
                                                       const v1::GetCalibrationRequest* request,
                                                       v1::GetCalibrationResponse* response) {
-  return Unary(context, "Get", [&]() -> Status {
-    ACCELPOS_RETURN_IF_ERROR(RequireSensorSet(request->sensor_set()));
-    if (request->version() < 0) return InvalidArgument("version: must be >= 0");
-    if (request->version() > 0 && request->component().empty()) {
-      return InvalidArgument("component: required with version");
-    }
-    if (request->version() > 0 && !request->as_of().empty()) {
-      return InvalidArgument("as_of: not with version (a version is the same at any time)");
-    }
-    if (!request->component().empty()) {
-      ACCELPOS_RETURN_IF_ERROR(RequireKnownComponent(request->component(), "component"));
-    }
-    ACCELPOS_ASSIGN_OR_RETURN(const storage::TimeUs at_us, ParseAsOf(request->as_of()));
-    if (request->version() > 0) {
-      ACCELPOS_ASSIGN_OR_RETURN(
-          const CalibrationVersion v,
-          store_->GetCalibrationVersion(request->sensor_set(), request->component(),
-                                        request->version()));
-      *response->add_versions() = VersionToProto(v);
-      return Status::Ok();
-    }
-    ACCELPOS_ASSIGN_OR_RETURN(const std::vector<CalibrationVersion> versions,
-                              store_->VersionsInForce(request->sensor_set(), at_us));
-    if (!request->component().empty()) {
-      for (const auto& v : versions) {
-        if (v.component == request->component()) {
+  return AuthorizedUnary(
+      store_, context, Rpc::kCalibrationGet, request->sensor_set(), [&]() -> Status {
+        ACCELPOS_RETURN_IF_ERROR(RequireSensorSet(request->sensor_set()));
+        if (request->version() < 0) return InvalidArgument("version: must be >= 0");
+        if (request->version() > 0 && request->component().empty()) {
+          return InvalidArgument("component: required with version");
+        }
+        if (request->version() > 0 && !request->as_of().empty()) {
+          return InvalidArgument("as_of: not with version (a version is the same at any time)");
+        }
+        if (!request->component().empty()) {
+          ACCELPOS_RETURN_IF_ERROR(RequireKnownComponent(request->component(), "component"));
+        }
+        ACCELPOS_ASSIGN_OR_RETURN(const storage::TimeUs at_us, ParseAsOf(request->as_of()));
+        if (request->version() > 0) {
+          ACCELPOS_ASSIGN_OR_RETURN(
+              const CalibrationVersion v,
+              store_->GetCalibrationVersion(request->sensor_set(), request->component(),
+                                            request->version()));
           *response->add_versions() = VersionToProto(v);
           return Status::Ok();
         }
-      }
-      return NotFound("sensor set '" + request->sensor_set() + "' has no version of '" +
-                      request->component() + "' in force" +
-                      (request->as_of().empty() ? "" : " at " + request->as_of()));
-    }
-    ACCELPOS_ASSIGN_OR_RETURN(const Calibration calibration,
-                              store_->CalibrationAsOf(request->sensor_set(), at_us));
-    response->set_calibration_json(CalibrationToJson(calibration));
-    for (const auto& v : versions) *response->add_versions() = VersionToProto(v);
-    return Status::Ok();
-  });
+        ACCELPOS_ASSIGN_OR_RETURN(const std::vector<CalibrationVersion> versions,
+                                  store_->VersionsInForce(request->sensor_set(), at_us));
+        if (!request->component().empty()) {
+          for (const auto& v : versions) {
+            if (v.component == request->component()) {
+              *response->add_versions() = VersionToProto(v);
+              return Status::Ok();
+            }
+          }
+          return NotFound("sensor set '" + request->sensor_set() + "' has no version of '" +
+                          request->component() + "' in force" +
+                          (request->as_of().empty() ? "" : " at " + request->as_of()));
+        }
+        ACCELPOS_ASSIGN_OR_RETURN(const Calibration calibration,
+                                  store_->CalibrationAsOf(request->sensor_set(), at_us));
+        response->set_calibration_json(CalibrationToJson(calibration));
+        for (const auto& v : versions) *response->add_versions() = VersionToProto(v);
+        return Status::Ok();
+      });
 }
 
 grpc::ServerUnaryReactor* CalibrationServiceImpl::List(grpc::CallbackServerContext* context,
                                                        const v1::ListCalibrationsRequest* request,
                                                        v1::ListCalibrationsResponse* response) {
-  return Unary(context, "List", [&]() -> Status {
-    ACCELPOS_RETURN_IF_ERROR(RequireSensorSet(request->sensor_set()));
-    ACCELPOS_ASSIGN_OR_RETURN(const storage::TimeUs at_us, ParseAsOf(request->as_of()));
-    // VersionsInForce of an unknown set is empty: say NOT_FOUND instead.
-    ACCELPOS_RETURN_IF_ERROR(store_->GetSensorSet(request->sensor_set()).status());
-    ACCELPOS_ASSIGN_OR_RETURN(const std::vector<CalibrationVersion> in_force,
-                              store_->VersionsInForce(request->sensor_set(), at_us));
-    std::map<std::string, int> in_force_version;
-    for (const auto& v : in_force) {
-      in_force_version[v.component] = v.version;
-      *response->add_in_force() = VersionToProto(v);
-    }
-    if (request->include_proposed()) {
-      ACCELPOS_ASSIGN_OR_RETURN(const std::vector<CalibrationVersion> all,
-                                store_->CalibrationHistory(request->sensor_set(), ""));
-      for (const auto& v : all) {
-        if (v.status != storage::CalibrationStatus::kProposed) continue;
-        if (at_us != storage::kEndOfTime && v.created_at_us > at_us) continue;
-        const auto it = in_force_version.find(v.component);
-        if (it == in_force_version.end() || v.version > it->second) {
-          *response->add_proposed() = VersionToProto(v);
+  return AuthorizedUnary(
+      store_, context, Rpc::kCalibrationList, request->sensor_set(), [&]() -> Status {
+        ACCELPOS_RETURN_IF_ERROR(RequireSensorSet(request->sensor_set()));
+        ACCELPOS_ASSIGN_OR_RETURN(const storage::TimeUs at_us, ParseAsOf(request->as_of()));
+        // VersionsInForce of an unknown set is empty: say NOT_FOUND instead.
+        ACCELPOS_RETURN_IF_ERROR(store_->GetSensorSet(request->sensor_set()).status());
+        ACCELPOS_ASSIGN_OR_RETURN(const std::vector<CalibrationVersion> in_force,
+                                  store_->VersionsInForce(request->sensor_set(), at_us));
+        std::map<std::string, int> in_force_version;
+        for (const auto& v : in_force) {
+          in_force_version[v.component] = v.version;
+          *response->add_in_force() = VersionToProto(v);
         }
-      }
-    }
-    return Status::Ok();
-  });
+        if (request->include_proposed()) {
+          ACCELPOS_ASSIGN_OR_RETURN(const std::vector<CalibrationVersion> all,
+                                    store_->CalibrationHistory(request->sensor_set(), ""));
+          for (const auto& v : all) {
+            if (v.status != storage::CalibrationStatus::kProposed) continue;
+            if (at_us != storage::kEndOfTime && v.created_at_us > at_us) continue;
+            const auto it = in_force_version.find(v.component);
+            if (it == in_force_version.end() || v.version > it->second) {
+              *response->add_proposed() = VersionToProto(v);
+            }
+          }
+        }
+        return Status::Ok();
+      });
 }
 
 grpc::ServerUnaryReactor* CalibrationServiceImpl::History(
     grpc::CallbackServerContext* context, const v1::CalibrationHistoryRequest* request,
     v1::CalibrationHistoryResponse* response) {
-  return Unary(context, "History", [&]() -> Status {
-    ACCELPOS_RETURN_IF_ERROR(RequireSensorSet(request->sensor_set()));
-    if (!request->component().empty()) {
-      ACCELPOS_RETURN_IF_ERROR(RequireKnownComponent(request->component(), "component"));
-    }
-    ACCELPOS_RETURN_IF_ERROR(store_->GetSensorSet(request->sensor_set()).status());
-    ACCELPOS_ASSIGN_OR_RETURN(
-        const std::vector<CalibrationVersion> versions,
-        store_->CalibrationHistory(request->sensor_set(), request->component()));
-    for (const auto& v : versions) *response->add_versions() = VersionToProto(v);
-    return Status::Ok();
-  });
+  return AuthorizedUnary(
+      store_, context, Rpc::kCalibrationHistory, request->sensor_set(), [&]() -> Status {
+        ACCELPOS_RETURN_IF_ERROR(RequireSensorSet(request->sensor_set()));
+        if (!request->component().empty()) {
+          ACCELPOS_RETURN_IF_ERROR(RequireKnownComponent(request->component(), "component"));
+        }
+        ACCELPOS_RETURN_IF_ERROR(store_->GetSensorSet(request->sensor_set()).status());
+        ACCELPOS_ASSIGN_OR_RETURN(
+            const std::vector<CalibrationVersion> versions,
+            store_->CalibrationHistory(request->sensor_set(), request->component()));
+        for (const auto& v : versions) *response->add_versions() = VersionToProto(v);
+        return Status::Ok();
+      });
 }
 
 grpc::ServerUnaryReactor* CalibrationServiceImpl::Put(grpc::CallbackServerContext* context,
                                                       const v1::PutCalibrationRequest* request,
                                                       v1::PutCalibrationResponse* response) {
-  return Unary(context, "Put", [&]() -> Status {
-    ACCELPOS_RETURN_IF_ERROR(RequireSensorSet(request->sensor_set()));
-    if (request->has_component()) {
-      const v1::ComponentValue& c = request->component();
-      ACCELPOS_RETURN_IF_ERROR(RequireKnownComponent(c.component(), "component.component"));
-      CalibrationVersion v;
-      v.sensor_set = request->sensor_set();
-      v.component = c.component();
-      ACCELPOS_ASSIGN_OR_RETURN(v.value,
-                                ParseJsonField(c.value_json(), "component.value_json", false));
-      if (!v.value.is_object()) {
-        return InvalidArgument("component.value_json: must be a JSON object");
-      }
-      ACCELPOS_ASSIGN_OR_RETURN(v.sigma,
-                                ParseJsonField(c.sigma_json(), "component.sigma_json", true));
-      if (c.has_provenance()) {
-        ACCELPOS_ASSIGN_OR_RETURN(v.provenance,
-                                  ProvenanceFromProto(c.provenance(), "component.provenance"));
-      }
-      v.recording_file = request->recording_file();
-      ACCELPOS_RETURN_IF_ERROR(CheckPlausible(store_, v));
-      // Store errors name the component and field ("gyro.offset: field 'offset' ...").
-      auto stored = store_->PutCalibration(v);
-      if (!stored.ok()) {
-        if (stored.status().code() == StatusCode::kInvalidArgument) {
-          return InvalidArgument("component.value_json: " + stored.status().message());
+  return AuthorizedUnary(
+      store_, context, Rpc::kCalibrationPut, request->sensor_set(),
+      [&](const Principal& principal) -> Status {
+        ACCELPOS_RETURN_IF_ERROR(RequireSensorSet(request->sensor_set()));
+        if (request->has_component()) {
+          const v1::ComponentValue& c = request->component();
+          ACCELPOS_RETURN_IF_ERROR(RequireKnownComponent(c.component(), "component.component"));
+          CalibrationVersion v;
+          v.sensor_set = request->sensor_set();
+          v.component = c.component();
+          ACCELPOS_ASSIGN_OR_RETURN(v.value,
+                                    ParseJsonField(c.value_json(), "component.value_json", false));
+          if (!v.value.is_object()) {
+            return InvalidArgument("component.value_json: must be a JSON object");
+          }
+          ACCELPOS_ASSIGN_OR_RETURN(v.sigma,
+                                    ParseJsonField(c.sigma_json(), "component.sigma_json", true));
+          if (c.has_provenance()) {
+            ACCELPOS_ASSIGN_OR_RETURN(v.provenance,
+                                      ProvenanceFromProto(c.provenance(), "component.provenance"));
+          }
+          v.recording_file = request->recording_file();
+          v.created_by = principal.Name();
+          ACCELPOS_RETURN_IF_ERROR(CheckPlausible(store_, v));
+          // Store errors name the component and field ("gyro.offset: field 'offset' ...").
+          auto stored = store_->PutCalibration(v);
+          if (!stored.ok()) {
+            if (stored.status().code() == StatusCode::kInvalidArgument) {
+              return InvalidArgument("component.value_json: " + stored.status().message());
+            }
+            return stored.status();
+          }
+          *response->add_versions() = VersionToProto(*stored);
+          return Status::Ok();
         }
-        return stored.status();
-      }
-      *response->add_versions() = VersionToProto(*stored);
-      return Status::Ok();
-    }
-    if (request->has_calibration_json()) {
-      if (request->calibration_json().empty()) {
-        return InvalidArgument("calibration_json: required (JSON text)");
-      }
-      auto parsed = ParseCalibrationJson(request->calibration_json());
-      if (!parsed.ok()) {
-        return Status(parsed.status().code(), "calibration_json: " + parsed.status().message());
-      }
-      Calibration calibration = std::move(parsed).value();
-      if (!calibration.sensor_set.empty() && calibration.sensor_set != request->sensor_set()) {
-        return InvalidArgument("calibration_json: sensor_set '" + calibration.sensor_set +
-                               "' is not '" + request->sensor_set() + "'");
-      }
-      calibration.sensor_set = request->sensor_set();
-      storage::CalibrationWriteOptions options;
-      options.accept = true;
-      options.recording_file = request->recording_file();
-      ACCELPOS_ASSIGN_OR_RETURN(const std::vector<CalibrationVersion> stored,
-                                store_->StoreCalibration(calibration, options));
-      for (const auto& v : stored) *response->add_versions() = VersionToProto(v);
-      return Status::Ok();
-    }
-    return InvalidArgument("value: give component or calibration_json");
-  });
+        if (request->has_calibration_json()) {
+          if (request->calibration_json().empty()) {
+            return InvalidArgument("calibration_json: required (JSON text)");
+          }
+          auto parsed = ParseCalibrationJson(request->calibration_json());
+          if (!parsed.ok()) {
+            return Status(parsed.status().code(), "calibration_json: " + parsed.status().message());
+          }
+          Calibration calibration = std::move(parsed).value();
+          if (!calibration.sensor_set.empty() && calibration.sensor_set != request->sensor_set()) {
+            return InvalidArgument("calibration_json: sensor_set '" + calibration.sensor_set +
+                                   "' is not '" + request->sensor_set() + "'");
+          }
+          calibration.sensor_set = request->sensor_set();
+          storage::CalibrationWriteOptions options;
+          options.accept = true;
+          options.recording_file = request->recording_file();
+          options.created_by = principal.Name();
+          ACCELPOS_ASSIGN_OR_RETURN(const std::vector<CalibrationVersion> stored,
+                                    store_->StoreCalibration(calibration, options));
+          for (const auto& v : stored) *response->add_versions() = VersionToProto(v);
+          return Status::Ok();
+        }
+        return InvalidArgument("value: give component or calibration_json");
+      });
 }
 
 grpc::ServerReadReactor<v1::ComputeCalibrationMessage>* CalibrationServiceImpl::Compute(
-    grpc::CallbackServerContext*, v1::ComputeCalibrationResponse* response) {
-  return new ComputeReactor(this, response);
+    grpc::CallbackServerContext* context, v1::ComputeCalibrationResponse* response) {
+  return new ComputeReactor(this, response, Authorize(store_, *context, Rpc::kCalibrationCompute));
 }
 
 grpc::ServerUnaryReactor* CalibrationServiceImpl::Accept(
     grpc::CallbackServerContext* context, const v1::AcceptCalibrationRequest* request,
     v1::AcceptCalibrationResponse* response) {
-  return Unary(context, "Accept", [&]() -> Status {
-    ACCELPOS_RETURN_IF_ERROR(RequireSensorSet(request->sensor_set()));
-    ACCELPOS_RETURN_IF_ERROR(RequireKnownComponent(request->component(), "component"));
-    if (request->version() < 1) return InvalidArgument("version: must be >= 1");
-    ACCELPOS_ASSIGN_OR_RETURN(
-        const CalibrationVersion v,
-        store_->AcceptCalibration(request->sensor_set(), request->component(), request->version(),
-                                  /*accepted_by=*/""));
-    *response->mutable_version() = VersionToProto(v);
-    return Status::Ok();
-  });
+  return AuthorizedUnary(
+      store_, context, Rpc::kCalibrationAccept, request->sensor_set(),
+      [&](const Principal& principal) -> Status {
+        ACCELPOS_RETURN_IF_ERROR(RequireSensorSet(request->sensor_set()));
+        ACCELPOS_RETURN_IF_ERROR(RequireKnownComponent(request->component(), "component"));
+        if (request->version() < 1) return InvalidArgument("version: must be >= 1");
+        ACCELPOS_ASSIGN_OR_RETURN(
+            const CalibrationVersion v,
+            store_->AcceptCalibration(request->sensor_set(), request->component(),
+                                      request->version(),
+                                      /*accepted_by=*/principal.Name()));
+        *response->mutable_version() = VersionToProto(v);
+        return Status::Ok();
+      });
 }
 
 grpc::ServerUnaryReactor* CalibrationServiceImpl::Pin(grpc::CallbackServerContext* context,
                                                       const v1::PinCalibrationRequest* request,
                                                       v1::PinCalibrationResponse* response) {
-  return Unary(context, "Pin", [&]() -> Status {
-    ACCELPOS_RETURN_IF_ERROR(RequireSensorSet(request->sensor_set()));
-    ACCELPOS_RETURN_IF_ERROR(RequireKnownComponent(request->component(), "component"));
-    if (request->unpin()) {
-      ACCELPOS_RETURN_IF_ERROR(
-          store_->UnpinCalibration(request->sensor_set(), request->component()));
-    } else {
-      if (request->version() < 1) return InvalidArgument("version: must be >= 1 (or unpin)");
-      // Pinning a version that does not exist is NOT_FOUND (not a precondition failure).
-      ACCELPOS_RETURN_IF_ERROR(store_
-                                   ->GetCalibrationVersion(request->sensor_set(),
-                                                           request->component(), request->version())
-                                   .status());
-      ACCELPOS_RETURN_IF_ERROR(
-          store_->PinCalibration(request->sensor_set(), request->component(), request->version()));
-    }
-    ACCELPOS_ASSIGN_OR_RETURN(const std::vector<CalibrationVersion> in_force,
-                              store_->VersionsInForce(request->sensor_set(), storage::kEndOfTime));
-    for (const auto& v : in_force) {
-      if (v.component == request->component()) *response->mutable_in_force() = VersionToProto(v);
-    }
-    return Status::Ok();
-  });
+  return AuthorizedUnary(
+      store_, context, Rpc::kCalibrationPin, request->sensor_set(), [&]() -> Status {
+        ACCELPOS_RETURN_IF_ERROR(RequireSensorSet(request->sensor_set()));
+        ACCELPOS_RETURN_IF_ERROR(RequireKnownComponent(request->component(), "component"));
+        if (request->unpin()) {
+          ACCELPOS_RETURN_IF_ERROR(
+              store_->UnpinCalibration(request->sensor_set(), request->component()));
+        } else {
+          if (request->version() < 1) return InvalidArgument("version: must be >= 1 (or unpin)");
+          // Pinning a version that does not exist is NOT_FOUND (not a precondition failure).
+          ACCELPOS_RETURN_IF_ERROR(store_
+                                       ->GetCalibrationVersion(request->sensor_set(),
+                                                               request->component(),
+                                                               request->version())
+                                       .status());
+          ACCELPOS_RETURN_IF_ERROR(store_->PinCalibration(
+              request->sensor_set(), request->component(), request->version()));
+        }
+        ACCELPOS_ASSIGN_OR_RETURN(
+            const std::vector<CalibrationVersion> in_force,
+            store_->VersionsInForce(request->sensor_set(), storage::kEndOfTime));
+        for (const auto& v : in_force) {
+          if (v.component == request->component())
+            *response->mutable_in_force() = VersionToProto(v);
+        }
+        return Status::Ok();
+      });
 }
 
 }  // namespace accelpos::server

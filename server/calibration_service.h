@@ -28,10 +28,10 @@ accelpos::v1::CalibrationComponentVersion VersionToProto(const storage::Calibrat
 
 // Compute's work once the recording is complete (exposed for tests): parses `csv`, runs the
 // procedure from the calibration in force and files each component it produced as a
-// proposed version.
+// proposed version. `created_by`: the authenticated principal, stored with each version.
 Result<accelpos::v1::ComputeCalibrationResponse> ComputeAndPropose(
     storage::Store* store, const accelpos::v1::ComputeCalibrationStart& start,
-    const std::string& csv);
+    const std::string& csv, const std::string& created_by = "");
 
 class CalibrationServiceImpl final : public accelpos::v1::CalibrationService::CallbackService {
  public:

@@ -1,6 +1,7 @@
 #pragma once
 // A live positioning session as the PositioningService holds it (private to server/).
 #include <atomic>
+#include <chrono>
 #include <cstdint>
 #include <limits>
 #include <memory>
@@ -101,6 +102,15 @@ class SessionObservers {
   accelpos::v1::ServerMessage closed_message_;
 };
 
+// The stream attached to a session, as the session's worker sees it (positioning_service.cc):
+// told when the idle sweeper expired the session, on the session's worker, with `mu` not held.
+class SessionWriter {
+ public:
+  virtual ~SessionWriter() = default;
+  // The session was checkpointed and expired: end the stream with UNAVAILABLE and `why`.
+  virtual void SessionExpired(const std::string& why) = 0;
+};
+
 // Owned by the registry, used by at most one stream at a time. `mu` guards the pipeline,
 // applied_seq and closed (a stream's batches, and checkpoints or closes from other threads);
 // durable_seq is raised by the storage writer thread.
@@ -119,6 +129,20 @@ struct LiveSession {
   bool closed = false;
   SessionObservers observers;  // PositioningService.Watch
   Metrics* metrics = nullptr;  // the server's (set by PositioningServiceImpl::Register)
+  // Idle timeout: steady_clock time (ns since its epoch) of the last batch, open or resume.
+  std::atomic<std::int64_t> last_activity_ns{0};
+  bool expired = false;  // guarded by mu; the registry no longer holds it
+  // Guarded by mu: the worker that processed the last batch, and whether a batch ever ran on
+  // another worker than the one before (it must not: sessions are pinned).
+  int worker = -1;
+  bool worker_changed = false;
+  std::weak_ptr<SessionWriter> writer;  // guarded by mu; the attached stream, if any
+  void Touch() {
+    last_activity_ns.store(std::chrono::duration_cast<std::chrono::nanoseconds>(
+                               std::chrono::steady_clock::now().time_since_epoch())
+                               .count(),
+                           std::memory_order_relaxed);
+  }
 };
 
 // The final results of every engine into `out`, stored as final results; the session's state

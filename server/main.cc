@@ -4,9 +4,11 @@
 #include <cstdio>
 #include <thread>
 
+#include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 #include <CLI/CLI.hpp>
 
+#include "server/auth.h"
 #include "server/server.h"
 
 namespace {
@@ -15,6 +17,8 @@ void OnSignal(int) { g_stop = 1; }
 }  // namespace
 
 int main(int argc, char** argv) {
+  // Logs go to stderr: stdout's first line is the `listening on HOST:PORT` contract.
+  spdlog::set_default_logger(spdlog::stderr_color_mt("accelpos-server"));
   accelpos::server::ServerConfig config;
   CLI::App app{"accelpos-server: accelerometer positioning and calibration service"};
   auto* listen =
@@ -37,6 +41,16 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--max-batch-samples", config.max_batch_samples, "samples per batch at most")
       ->capture_default_str();
+  app.add_option("--workers", config.workers,
+                 "session worker threads (0: one per core); each session runs on one of them")
+      ->capture_default_str();
+  app.add_option("--idle-timeout", config.idle_timeout_s,
+                 "seconds without a batch after which a session is checkpointed and expired "
+                 "(resumable; 0: never)")
+      ->capture_default_str();
+  app.add_option("--max-upload-bytes", config.max_upload_bytes,
+                 "recording bytes one Upload may send")
+      ->capture_default_str();
   auto* metrics =
       app.add_option("--metrics", config.metrics_address,
                      "HOST:PORT serving Prometheus /metrics (port 0: any free port; default: "
@@ -44,6 +58,21 @@ int main(int argc, char** argv) {
   std::string backup_path;
   app.add_option("--backup", backup_path,
                  "copy the database online to FILE (sqlite3_backup) and exit");
+  app.add_option("--tls-cert", config.tls_cert_path,
+                 "PEM certificate chain of the server: serve TLS (env ACCELPOS_TLS_CERT)");
+  app.add_option("--tls-key", config.tls_key_path,
+                 "PEM private key of --tls-cert (env ACCELPOS_TLS_KEY)");
+  app.add_option("--tls-client-ca", config.tls_client_ca_path,
+                 "PEM CA bundle: require and verify client certificates, mutual TLS (env "
+                 "ACCELPOS_TLS_CLIENT_CA)");
+  std::string create_token_scope;
+  std::string create_token_description;
+  app.add_option("--create-token", create_token_scope,
+                 "mint a token with this scope (admin, reader, gateway:SENSOR_SET) in the "
+                 "database, print its secret once, and exit (bootstrap before exposing the "
+                 "server)");
+  app.add_option("--token-description", create_token_description,
+                 "description of the --create-token token");
   CLI11_PARSE(app, argc, argv);
   config.ApplyEnvironment(listen->count() > 0, db->count() > 0, metrics->count() > 0);
 
@@ -56,6 +85,23 @@ int main(int argc, char** argv) {
       return 1;
     }
     std::printf("backed up %s to %s\n", config.database_path.c_str(), backup_path.c_str());
+    return 0;
+  }
+
+  if (!create_token_scope.empty()) {
+    auto store = accelpos::server::OpenStore(config.database_path);
+    auto minted = accelpos::server::MintToken(create_token_scope, create_token_description, "");
+    accelpos::Status s = !store.ok()    ? store.status()
+                         : !minted.ok() ? minted.status()
+                                        : (*store)->CreateToken(minted->record);
+    if (!s.ok()) {
+      std::fprintf(stderr, "accelpos-server: --create-token: %s\n", s.message().c_str());
+      return 1;
+    }
+    // The secret last and alone on its line, for scripts; it is not stored and not shown again.
+    std::printf("created token %s (%s) in %s; its secret, shown only now:\n%s\n",
+                minted->record.id.c_str(), minted->record.scope.c_str(),
+                config.database_path.c_str(), minted->secret.c_str());
     return 0;
   }
 

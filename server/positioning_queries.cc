@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 
 #include "core/io/result_json.h"
+#include "server/auth.h"
 #include "server/grpc_status.h"
 #include "server/live_session.h"
 #include "server/positioning_service.h"
@@ -48,11 +49,17 @@ Result<storage::TimeUs> ParseBound(const std::string& text, const char* field,
 grpc::ServerUnaryReactor* PositioningServiceImpl::GetSession(grpc::CallbackServerContext* context,
                                                              const v1::GetSessionRequest* request,
                                                              v1::SessionInfo* response) {
+  // The session's sensor set decides (a gateway reads its own): authenticate before the lookup.
+  auto principal = Authenticate(store_, *context);
+  if (!principal.ok()) return Done(context, ToGrpcStatus(principal.status()));
   if (request->session_id().empty()) {
     return Done(context, {grpc::StatusCode::INVALID_ARGUMENT, "session_id is required"});
   }
   auto record = store_->GetSession(request->session_id());
   if (!record.ok()) return Done(context, ToGrpcStatus(record.status()));
+  if (Status st = Permit(*principal, Rpc::kGetSession, record->sensor_set); !st.ok()) {
+    return Done(context, ToGrpcStatus(st));
+  }
   FillInfo(*record, response);
   if (auto live = FindSession(request->session_id())) {
     response->set_attached(live->attached.load());
@@ -66,6 +73,9 @@ grpc::ServerUnaryReactor* PositioningServiceImpl::GetSession(grpc::CallbackServe
 grpc::ServerUnaryReactor* PositioningServiceImpl::ListSessions(
     grpc::CallbackServerContext* context, const v1::ListSessionsRequest* request,
     v1::ListSessionsResponse* response) {
+  if (auto p = Authorize(store_, *context, Rpc::kListSessions, request->sensor_set()); !p.ok()) {
+    return Done(context, ToGrpcStatus(p.status()));
+  }
   if (request->sensor_set().empty()) {
     return Done(context, {grpc::StatusCode::INVALID_ARGUMENT, "sensor_set is required"});
   }
@@ -93,8 +103,18 @@ grpc::ServerUnaryReactor* PositioningServiceImpl::ListSessions(
 grpc::ServerUnaryReactor* PositioningServiceImpl::CloseSession(
     grpc::CallbackServerContext* context, const v1::CloseSessionRequest* request,
     v1::SessionClosed* response) {
+  auto principal = Authenticate(store_, *context);
+  if (!principal.ok()) return Done(context, ToGrpcStatus(principal.status()));
   if (request->session_id().empty()) {
     return Done(context, {grpc::StatusCode::INVALID_ARGUMENT, "session_id is required"});
+  }
+  {
+    // Closing is a write on the session's sensor set (gateway:<set> or admin).
+    auto record = store_->GetSession(request->session_id());
+    if (!record.ok()) return Done(context, ToGrpcStatus(record.status()));
+    if (Status st = Permit(*principal, Rpc::kCloseSession, record->sensor_set); !st.ok()) {
+      return Done(context, ToGrpcStatus(st));
+    }
   }
   std::shared_ptr<LiveSession> s = FindSession(request->session_id());
   if (!s) {
@@ -123,6 +143,9 @@ grpc::ServerUnaryReactor* PositioningServiceImpl::CloseSession(
 grpc::ServerUnaryReactor* PositioningServiceImpl::GetResults(grpc::CallbackServerContext* context,
                                                              const v1::GetResultsRequest* request,
                                                              v1::GetResultsResponse* response) {
+  if (auto p = Authorize(store_, *context, Rpc::kGetResults, request->sensor_set()); !p.ok()) {
+    return Done(context, ToGrpcStatus(p.status()));
+  }
   if (request->sensor_set().empty()) {
     return Done(context, {grpc::StatusCode::INVALID_ARGUMENT, "sensor_set is required"});
   }

@@ -1,5 +1,7 @@
 #include "server/positioning_service.h"
 
+#include <algorithm>
+#include <array>
 #include <atomic>
 #include <chrono>
 #include <deque>
@@ -16,6 +18,7 @@
 #include "core/io/calibration_json.h"
 #include "core/io/result_json.h"
 #include "core/session/session_pipeline.h"
+#include "server/auth.h"
 #include "server/grpc_status.h"
 #include "server/live_session.h"
 
@@ -192,40 +195,74 @@ void FinalizeSessionLocked(storage::Store* store, LiveSession* s, v1::SessionClo
 
 namespace {
 
-class StreamReactor final : public grpc::ServerBidiReactor<v1::GatewayMessage, v1::ServerMessage>,
-                            public session::SessionSink {
+class StreamReactor;
+
+// What a stream's reactions (gRPC threads) and its worker tasks share. The reactor owns it
+// through a shared_ptr and so does every task queued for it, so a task that runs after the
+// call ended never touches a deleted reactor: `reactor_` is cleared under `mu_` in OnDone and
+// every StartRead/StartWrite/Finish goes through it under `mu_`.
+//
+// Threads: open/resume (the first message) run on the gRPC thread that read it, before any
+// other message is read; from then on every batch, close and the end of input run on the
+// session's worker, in the order read. `session_` and the pipeline sink are worker-side.
+class StreamState final : public session::SessionSink,
+                          public SessionWriter,
+                          public std::enable_shared_from_this<StreamState> {
  public:
-  StreamReactor(PositioningServiceImpl* service, grpc::CallbackServerContext* context)
-      : service_(service), context_(context) {
-    StartRead(&in_);
+  StreamState(PositioningServiceImpl* service, grpc::CallbackServerContext* context,
+              grpc::ServerBidiReactor<v1::GatewayMessage, v1::ServerMessage>* reactor)
+      : service_(service), context_(context), reactor_(reactor) {}
+
+  void Start() {
+    std::lock_guard<std::mutex> lock(mu_);
+    MaybeReadLocked();
   }
 
-  void OnReadDone(bool ok) override {
+  void OnReadDone(bool ok) {
+    std::shared_ptr<v1::GatewayMessage> m;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      reading_ = false;
+      m = std::move(in_);
+      if (ended_) return;  // finished already: what is still read is dropped (never acked)
+    }
     if (!ok) {  // the gateway half-closed or the connection broke: the session stays
-      Detach();
-      FinishWhenDrained(grpc::Status::OK);
+      if (worker_ < 0) {
+        FinishWhenDrained(grpc::Status::OK);
+        return;
+      }
+      {
+        std::lock_guard<std::mutex> lock(mu_);
+        input_ended_ = true;
+      }
+      Post([](StreamState* self) { self->EndOfInput(); });
       return;
     }
-    if (service_->shutting_down() && session_) {
-      Detach();  // checkpoints the session
-      FinishWhenDrained({grpc::StatusCode::UNAVAILABLE,
-                         "the server is shutting down: resume the session after it restarts"});
+    const auto received = std::chrono::steady_clock::now();
+    if (worker_ < 0) {  // the first message: open or resume, here (it decides the worker)
+      const grpc::Status st = First(*m);
+      if (!st.ok()) {
+        End(st);
+        return;
+      }
+      worker_ = service_->workers().WorkerFor(session_->id);
+      std::lock_guard<std::mutex> lock(mu_);
+      Recycle(std::move(m));
+      MaybeReadLocked();
       return;
     }
-    const grpc::Status st = Handle(in_);
-    if (!st.ok()) {
-      Detach();
-      FinishWhenDrained(st);
-      return;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      ++queued_;
+      service_->metrics().StreamQueued(queued_);
+      if (m->has_close()) closing_read_ = true;  // nothing is read after a close
     }
-    if (closing_) {
-      FinishWhenDrained(grpc::Status::OK);
-      return;
-    }
-    StartRead(&in_);
+    Post([m, received](StreamState* self) { self->Process(m, received); });
+    std::lock_guard<std::mutex> lock(mu_);
+    MaybeReadLocked();
   }
 
-  void OnWriteDone(bool ok) override {
+  void OnWriteDone(bool ok) {
     std::unique_lock<std::mutex> lock(mu_);
     writing_ = false;
     if (!ok) {
@@ -236,14 +273,22 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::GatewayMessage, v
     WriteNextLocked(lock);
   }
 
-  void OnDone() override {
-    Detach();
-    delete this;
+  void OnDone() {
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      reactor_ = nullptr;
+      ended_ = true;
+    }
+    // A call that ended without its input ending (cancelled while reads were paused): the
+    // session detaches after what was queued, on its worker. Without a worker, on this thread.
+    if (worker_ >= 0) {
+      Post([](StreamState* self) { self->Detach(); });
+    } else {
+      Detach();
+    }
   }
 
-  void OnCancel() override {}
-
-  // SessionSink: estimates and convergence changes from the pipeline (read thread).
+  // SessionSink: estimates and convergence changes from the pipeline (the session's worker).
   void OnEstimate(const session::EstimateEvent& e) override {
     v1::ServerMessage m;
     v1::Estimate* out = m.mutable_estimate();
@@ -267,7 +312,9 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::GatewayMessage, v
     out->set_sigma_distance_joint_a2_m(e.distances.sigma_joint_a2);
     out->set_state(ConvergenceStateName(e.state));
     session_->observers.Notify(m, /*coalescable=*/true);
-    Enqueue(std::move(m), /*coalescable=*/true);
+    Outgoing o{std::move(m)};
+    o.timed = ReceiptOf(e.t_s, &o.received);
+    Enqueue(std::move(o), /*coalescable=*/true);
   }
   void OnConvergence(const session::ConvergenceEvent& e) override {
     v1::ServerMessage m;
@@ -280,17 +327,140 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::GatewayMessage, v
     Enqueue(std::move(m), false);
   }
 
+  // SessionWriter (the session's worker): the idle sweeper checkpointed and expired it.
+  void SessionExpired(const std::string& why) override {
+    if (session_) session_->attached = false;
+    session_.reset();
+    End({grpc::StatusCode::UNAVAILABLE, why});
+  }
+
  private:
-  // Queued messages beyond which a new estimate replaces a queued one of the same engine.
+  // Queued messages beyond which a new estimate replaces a queued one of the same engine, and
+  // a new ack the queued ack: what a reader that stopped reading can cost (an ack plus one
+  // estimate per engine, and the few convergence changes and rejections).
   static constexpr size_t kCoalesceAbove = 32;
+  // Batches whose receipt times are kept for the latency measure: the half SG window (150 ms
+  // at 1 kHz) spans 3 batches of 50; 64 covers it for batches down to 3 samples.
+  static constexpr size_t kReceipts = 64;
+
+  struct Outgoing {
+    v1::ServerMessage m;
+    std::chrono::steady_clock::time_point received{};  // of the batch holding the sample
+    bool timed = false;                                // an estimate with a known receipt
+  };
+  struct Receipt {
+    double t_first_s = 0.0;
+    double t_last_s = 0.0;
+    std::chrono::steady_clock::time_point at{};
+  };
+
+  // Runs fn(this) on the session's worker (keeps this state alive until it has run).
+  template <typename Fn>
+  void Post(Fn fn) {
+    service_->workers().Submit(
+        worker_, [self = shared_from_this(), fn = std::move(fn)]() mutable { fn(self.get()); });
+  }
+
+  // Starts the next read unless one is outstanding, the call ended, the input ended or closed,
+  // or max_queued_batches are waiting for the worker (resumed when the worker drains).
+  void MaybeReadLocked() {
+    if (reading_ || ended_ || input_ended_ || closing_read_ || reactor_ == nullptr) return;
+    if (queued_ >= service_->limits().max_queued_batches) return;
+    if (free_.empty()) {
+      in_ = std::make_shared<v1::GatewayMessage>();
+    } else {
+      in_ = std::move(free_.back());
+      free_.pop_back();
+    }
+    reading_ = true;
+    reactor_->StartRead(in_.get());
+  }
+
+  void Recycle(std::shared_ptr<v1::GatewayMessage> m) {
+    if (m && free_.size() <= service_->limits().max_queued_batches) {
+      m->Clear();
+      free_.push_back(std::move(m));
+    }
+  }
+
+  // The worker: one batch or close, in the order read.
+  void Process(const std::shared_ptr<v1::GatewayMessage>& m,
+               std::chrono::steady_clock::time_point received) {
+    bool ended;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      ended = ended_;
+    }
+    if (!ended && session_) {
+      if (service_->shutting_down()) {
+        Detach();  // checkpoints the session
+        End({grpc::StatusCode::UNAVAILABLE,
+             "the server is shutting down: resume the session after it restarts"});
+      } else {
+        received_ = received;
+        const grpc::Status st = Handle(*m);
+        if (!st.ok()) {
+          Detach();
+          End(st);
+        } else if (closing_) {
+          End(grpc::Status::OK);
+        }
+      }
+    }
+    std::lock_guard<std::mutex> lock(mu_);
+    --queued_;
+    Recycle(m);
+    MaybeReadLocked();
+  }
+
+  // The worker: the gateway half-closed after everything queued before it was processed.
+  void EndOfInput() {
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      if (ended_) return;
+    }
+    Detach();
+    End(grpc::Status::OK);
+  }
+
+  // Ends the call with `st` once the queued messages are written; nothing more is processed.
+  void End(grpc::Status st) {
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      if (ended_) return;
+      ended_ = true;
+    }
+    FinishWhenDrained(std::move(st));
+  }
+
+  // The receipt time of the batch that held sample time `t_s` (false when it is older than
+  // the receipts kept).
+  bool ReceiptOf(double t_s, std::chrono::steady_clock::time_point* at) const {
+    const size_t n = std::min(receipts_n_, kReceipts);
+    for (size_t k = 0; k < n; ++k) {  // newest first
+      const Receipt& r = receipts_[(receipts_n_ - 1 - k) % kReceipts];
+      if (r.t_last_s < t_s) return false;
+      if (r.t_first_s <= t_s) {
+        *at = r.at;
+        return true;
+      }
+    }
+    return false;
+  }
+
+  grpc::Status First(const v1::GatewayMessage& m) {
+    // server/auth.h: gateway:<set> (or admin) on the set the open names or the resumed
+    // session belongs to, checked before anything else is looked up or created.
+    if (Status st = AuthorizeStreamOpen(service_->store(), *context_, m); !st.ok()) {
+      return ToGrpcStatus(st);
+    }
+    if (m.has_open()) return Open(m.open());
+    if (m.has_resume()) return Resume(m.resume());
+    return {grpc::StatusCode::INVALID_ARGUMENT,
+            "the first message of a stream must be `open` or `resume`"};
+  }
 
   grpc::Status Handle(const v1::GatewayMessage& m) {
-    if (!session_) {
-      if (m.has_open()) return Open(m.open());
-      if (m.has_resume()) return Resume(m.resume());
-      return {grpc::StatusCode::INVALID_ARGUMENT,
-              "the first message of a stream must be `open` or `resume`"};
-    }
     if (m.has_batch()) {
       Batch(m.batch());
       return grpc::Status::OK;
@@ -407,6 +577,10 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::GatewayMessage, v
       service_->Forget(s->id);
       return ToGrpcStatus(st);
     }
+    {
+      std::lock_guard<std::mutex> lock(s->mu);
+      LinkLocked(s);
+    }
     session_ = s;
     spdlog::info("session {} opened for sensor set {}", s->id, s->sensor_set);
     SendOpened(false);
@@ -427,6 +601,16 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::GatewayMessage, v
     if (!s->attached.compare_exchange_strong(expected, true)) {
       return {grpc::StatusCode::FAILED_PRECONDITION,
               fmt::format("resume: session '{}' already has a live stream", r.session_id())};
+    }
+    {
+      std::lock_guard<std::mutex> lock(s->mu);
+      if (s->expired) {  // the idle sweeper got there first: its checkpoint is being stored
+        s->attached = false;
+        return {grpc::StatusCode::UNAVAILABLE,
+                fmt::format("resume: session '{}' is being expired (idle); resume it again",
+                            r.session_id())};
+      }
+      LinkLocked(s);
     }
     session_ = s;
     SendOpened(true);
@@ -466,6 +650,10 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::GatewayMessage, v
 
   void Batch(const v1::SampleBatch& b) {
     std::lock_guard<std::mutex> lock(session_->mu);
+    session_->Touch();
+    const int worker = WorkerPool::CurrentWorker();
+    session_->worker_changed |= session_->worker >= 0 && session_->worker != worker;
+    session_->worker = worker;
     if (b.seq() <= session_->applied_seq) {  // a resent batch: exactly once
       SendAck();
       return;
@@ -480,7 +668,11 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::GatewayMessage, v
       Reject(b.seq(), st);
       return;
     }
+    // Before the push: the estimates this batch produces look their sample's batch up.
+    receipts_[receipts_n_ % kReceipts] = {samples_.front().t_s, samples_.back().t_s, received_};
+    ++receipts_n_;
     if (Status st = session_->pipeline->Push(samples_.data(), samples_.size(), this); !st.ok()) {
+      --receipts_n_;
       Reject(b.seq(), st);
       return;
     }
@@ -498,59 +690,90 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::GatewayMessage, v
     {
       std::lock_guard<std::mutex> lock(session_->mu);
       FinalizeSessionLocked(service_->store(), session_.get(), m.mutable_closed());
+      session_->writer.reset();
     }
     service_->Forget(session_->id);
     Enqueue(std::move(m), false);
     closing_ = true;
   }
 
+  // The stream holds `session_` from now on: the idle sweeper may tell it the session expired,
+  // and the latency measure subtracts the pipeline's half window. Caller holds s->mu.
+  void LinkLocked(const std::shared_ptr<LiveSession>& s) {
+    s->writer = weak_from_this();
+    s->Touch();
+    const double rate_hz = s->config.value("nominal_rate_hz", 0.0);
+    // The smoother's output lags its newest input by (window - 1) / 2 samples.
+    half_window_s_ = rate_hz > 0.0
+                         ? 0.5 * (s->pipeline->options().engine.sg_window_s - 1.0 / rate_hz)
+                         : 0.5 * s->pipeline->options().engine.sg_window_s;
+  }
+
   void Detach() {
-    std::shared_ptr<LiveSession> s;
-    {
-      std::lock_guard<std::mutex> lock(mu_);
-      s = std::move(session_);
-    }
+    std::shared_ptr<LiveSession> s = std::move(session_);
     if (!s) return;
     {
       // A dropped stream: make what was applied durable so that a restart loses nothing.
       std::lock_guard<std::mutex> lock(s->mu);
-      if (!s->closed) CheckpointLocked(service_->store(), s);
+      if (!s->closed && !s->expired) CheckpointLocked(service_->store(), s);
+      s->writer.reset();
     }
     s->attached = false;
   }
 
   void Enqueue(v1::ServerMessage m, bool coalescable) {
+    Enqueue(Outgoing{std::move(m)}, coalescable);
+  }
+
+  void Enqueue(Outgoing o, bool coalescable) {
     std::unique_lock<std::mutex> lock(mu_);
-    if (coalescable && outbox_.size() > kCoalesceAbove) {
-      // Latest wins: replace a queued estimate of the same engine (never the one in flight).
+    if (finished_ || reactor_ == nullptr) return;  // nobody will read it
+    const bool ack = o.m.has_ack();
+    if ((coalescable || ack) && outbox_.size() > kCoalesceAbove) {
+      // Latest wins: drop a queued estimate of the same engine, or the queued ack (never the
+      // one in flight), and queue the new one last, after what came before it.
       for (size_t i = outbox_.size(); i-- > 1;) {
-        if (outbox_[i].has_estimate() && outbox_[i].estimate().engine() == m.estimate().engine()) {
-          outbox_[i] = std::move(m);
-          return;
+        const v1::ServerMessage& q = outbox_[i].m;
+        if (ack ? q.has_ack()
+                : (q.has_estimate() && q.estimate().engine() == o.m.estimate().engine())) {
+          outbox_.erase(outbox_.begin() + static_cast<std::ptrdiff_t>(i));
+          break;
         }
       }
     }
-    outbox_.push_back(std::move(m));
+    outbox_.push_back(std::move(o));
+    service_->metrics().StreamOutbox(outbox_.size());
     WriteNextLocked(lock);
   }
 
   void WriteNextLocked(std::unique_lock<std::mutex>& lock) {
-    if (writing_) return;
+    if (writing_ || finished_ || reactor_ == nullptr) return;
     if (outbox_.empty()) {
-      if (finish_pending_ && !finished_) {
+      if (finish_pending_) {
         finished_ = true;
         const grpc::Status st = finish_status_;
+        auto* reactor = reactor_;
+        // OnDone (which clears reactor_ under mu_) cannot run before Finish is called.
         lock.unlock();
-        Finish(st);
+        reactor->Finish(st);
       }
       return;
     }
     writing_ = true;
-    StartWrite(&outbox_.front());
+    Outgoing& next = outbox_.front();
+    if (next.timed) {
+      // service.md "Measures": receipt of the batch holding the estimate's sample to the
+      // estimate's write to the stream, minus the pipeline's inherent delay.
+      service_->metrics().EstimateWritten(
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - next.received).count() -
+          half_window_s_);
+    }
+    reactor_->StartWrite(&next.m);
   }
 
   void FinishWhenDrained(grpc::Status st) {
     std::unique_lock<std::mutex> lock(mu_);
+    if (finish_pending_) return;
     finish_pending_ = true;
     finish_status_ = std::move(st);
     WriteNextLocked(lock);
@@ -558,22 +781,138 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::GatewayMessage, v
 
   PositioningServiceImpl* service_;
   grpc::CallbackServerContext* context_;
-  v1::GatewayMessage in_;
-  std::vector<Sample> samples_;  // reused batch buffer
-  std::shared_ptr<LiveSession> session_;
-  bool closing_ = false;
+  int worker_ = -1;  // set once the first message opened or resumed a session
 
-  std::mutex mu_;  // guards the outbox and the finish flags (writes complete on other threads)
-  std::deque<v1::ServerMessage> outbox_;
+  // Worker-side (and the first message's gRPC thread, before any other message is read).
+  std::shared_ptr<LiveSession> session_;
+  std::vector<Sample> samples_;  // reused batch buffer
+  bool closing_ = false;
+  std::chrono::steady_clock::time_point received_{};
+  std::array<Receipt, kReceipts> receipts_{};
+  size_t receipts_n_ = 0;
+
+  std::mutex mu_;  // guards everything below (reactions and tasks run on different threads)
+  grpc::ServerBidiReactor<v1::GatewayMessage, v1::ServerMessage>* reactor_;  // null after OnDone
+  std::shared_ptr<v1::GatewayMessage> in_;                 // the outstanding read's buffer
+  std::vector<std::shared_ptr<v1::GatewayMessage>> free_;  // read buffers for reuse
+  bool reading_ = false;
+  size_t queued_ = 0;            // batches read and not yet processed by the worker
+  bool input_ended_ = false;     // the last read failed (half-close or broken call)
+  bool closing_read_ = false;    // a close was read: nothing more is
+  bool ended_ = false;           // End() was called or the call is done: nothing more runs
+  std::deque<Outgoing> outbox_;  // front() is in flight while writing_
   bool writing_ = false;
   bool finish_pending_ = false;
   bool finished_ = false;
   grpc::Status finish_status_;
+  double half_window_s_ = 0.0;
+};
+
+class StreamReactor final : public grpc::ServerBidiReactor<v1::GatewayMessage, v1::ServerMessage> {
+ public:
+  StreamReactor(PositioningServiceImpl* service, grpc::CallbackServerContext* context)
+      : state_(std::make_shared<StreamState>(service, context, this)) {
+    state_->Start();
+  }
+  void OnReadDone(bool ok) override { state_->OnReadDone(ok); }
+  void OnWriteDone(bool ok) override { state_->OnWriteDone(ok); }
+  void OnDone() override {
+    state_->OnDone();
+    delete this;
+  }
+  void OnCancel() override {}
+
+ private:
+  std::shared_ptr<StreamState> state_;
 };
 
 }  // namespace
 
-PositioningServiceImpl::~PositioningServiceImpl() = default;
+PositioningServiceImpl::PositioningServiceImpl(storage::Store* store, PositioningLimits limits,
+                                               Metrics* metrics)
+    : store_(store),
+      limits_(limits),
+      metrics_(metrics ? metrics : &own_metrics_),
+      workers_(std::make_unique<WorkerPool>(limits.workers)) {
+  if (limits_.idle_timeout_s > 0.0) {
+    // A quarter of the timeout between sweeps (at most 1 s): a session expires within
+    // 1.25 × the timeout of its last batch.
+    const auto period = std::chrono::duration<double>(std::min(1.0, limits_.idle_timeout_s / 4));
+    sweeper_ = std::thread([this, period] {
+      std::unique_lock<std::mutex> lock(sweeper_mu_);
+      while (!sweeper_cv_.wait_for(lock, period, [this] { return sweeper_stop_; })) {
+        lock.unlock();
+        ExpireIdleSessions();
+        lock.lock();
+      }
+    });
+  }
+  spdlog::info("positioning: {} session workers, idle timeout {} s", workers_->size(),
+               limits_.idle_timeout_s);
+}
+
+PositioningServiceImpl::~PositioningServiceImpl() {
+  {
+    std::lock_guard<std::mutex> lock(sweeper_mu_);
+    sweeper_stop_ = true;
+  }
+  sweeper_cv_.notify_all();
+  if (sweeper_.joinable()) sweeper_.join();
+  workers_.reset();  // runs what is queued (the tasks reach into the registry and the store)
+}
+
+int PositioningServiceImpl::ExpireIdleSessions() {
+  if (!(limits_.idle_timeout_s > 0.0) || shutting_down_) return 0;
+  const auto timeout_ns = static_cast<std::int64_t>(limits_.idle_timeout_s * 1e9);
+  auto now_ns = [] {
+    return std::chrono::duration_cast<std::chrono::nanoseconds>(
+               std::chrono::steady_clock::now().time_since_epoch())
+        .count();
+  };
+  std::vector<std::shared_ptr<LiveSession>> idle;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    for (const auto& [id, s] : sessions_) {
+      if (now_ns() - s->last_activity_ns.load(std::memory_order_relaxed) > timeout_ns) {
+        idle.push_back(s);
+      }
+    }
+  }
+  for (const auto& s : idle) {
+    // On the session's worker: after the batches already queued for it (which may find it
+    // busy again), and never while one of them is being processed.
+    workers_->Submit(workers_->WorkerFor(s->id), [this, s, timeout_ns, now_ns] {
+      std::shared_ptr<SessionWriter> writer;
+      std::uint64_t seq = 0;
+      {
+        std::lock_guard<std::mutex> lock(s->mu);
+        if (s->closed || s->expired ||
+            now_ns() - s->last_activity_ns.load(std::memory_order_relaxed) <= timeout_ns) {
+          return;
+        }
+        s->expired = true;
+        CheckpointLocked(store_, s);  // the final one (service.md: at idle timeout)
+        seq = s->applied_seq;
+        writer = s->writer.lock();
+        s->writer.reset();
+      }
+      if (Status st = store_->SetSessionState(s->id, storage::SessionState::kExpired); !st.ok()) {
+        metrics_->DatabaseError();
+        spdlog::error("session {}: marking it expired failed: {}", s->id, st.message());
+      }
+      Forget(s->id);
+      spdlog::info("session {} expired after {} s without a batch (checkpoint at seq {})", s->id,
+                   limits_.idle_timeout_s, seq);
+      if (writer) {
+        writer->SessionExpired(fmt::format(
+            "session '{}' had no batch for {} s (idle timeout): it was checkpointed at seq {} "
+            "and expired; resume it to go on",
+            s->id, limits_.idle_timeout_s, seq));
+      }
+    });
+  }
+  return static_cast<int>(idle.size());
+}
 
 grpc::ServerBidiReactor<v1::GatewayMessage, v1::ServerMessage>* PositioningServiceImpl::Stream(
     grpc::CallbackServerContext* context) {
@@ -601,6 +940,7 @@ Status PositioningServiceImpl::Register(const std::shared_ptr<LiveSession>& s) {
   }
   s->attached = true;
   s->metrics = metrics_;
+  s->Touch();
   sessions_[s->id] = s;
   metrics_->SetSessionsOpen(static_cast<std::int64_t>(sessions_.size()));
   return Status::Ok();
@@ -617,6 +957,7 @@ void PositioningServiceImpl::BeginShutdown() {
 }
 
 void PositioningServiceImpl::CheckpointAll() {
+  workers_->Drain();  // the streams' last batches and detaches, before the final checkpoints
   std::vector<std::shared_ptr<LiveSession>> all;
   {
     std::lock_guard<std::mutex> lock(mu_);
@@ -643,10 +984,11 @@ Result<std::shared_ptr<LiveSession>> PositioningServiceImpl::RestoreSession(cons
   if (!record.ok()) {
     return NotFound(fmt::format("no session '{}' (open a new one)", id));
   }
-  if (record->state != storage::SessionState::kOpen) {
+  if (record->state == storage::SessionState::kClosed) {
     return FailedPrecondition(
         fmt::format("session '{}' is {}", id, storage::SessionStateName(record->state)));
   }
+  const bool was_expired = record->state == storage::SessionState::kExpired;
   auto s = std::make_shared<LiveSession>();
   s->id = id;
   s->sensor_set = record->sensor_set;
@@ -668,8 +1010,15 @@ Result<std::shared_ptr<LiveSession>> PositioningServiceImpl::RestoreSession(cons
     return checkpoint.status();
   }
   ACCELPOS_RETURN_IF_ERROR(Register(s));
+  if (was_expired) {  // an idle-expired session goes on from its final checkpoint
+    if (Status st = store_->SetSessionState(id, storage::SessionState::kOpen); !st.ok()) {
+      Forget(id);
+      return st;
+    }
+  }
   s->attached = false;  // the resuming stream attaches itself
-  spdlog::info("session {} restored at seq {}", id, s->applied_seq);
+  spdlog::info("session {} restored at seq {}{}", id, s->applied_seq,
+               was_expired ? " (it had expired idle)" : "");
   return s;
 }
 

@@ -1,20 +1,26 @@
 #pragma once
 // PositioningService (proto/accelpos/v1/positioning.proto): live sessions. Each Stream call
-// is a ServerBidiReactor with one read and one write outstanding at a time: the next batch is
-// read only after the previous one was processed, so a slow session pushes back on its
-// gateway through HTTP/2 flow control instead of buffering; outbound estimates to a slow
-// reader are coalesced (the newest estimate of an engine replaces a queued older one).
+// is a ServerBidiReactor (callback API) with at most one read and one write outstanding. The
+// gRPC threads only read and write: every message is handed to the worker its session is
+// pinned to (WorkerPool, by session id), which validates, runs the pipeline and queues the
+// replies. A stream keeps at most PositioningLimits::max_queued_batches batches queued; at the
+// limit it stops reading until the worker drains, so a slow session pushes back on its gateway
+// through HTTP/2 flow control instead of buffering; outbound estimates and acks to a slow
+// reader are coalesced (the newest of an engine, the newest ack, replaces a queued older one).
 //
 // Sessions outlive their stream (a gateway that loses its connection resumes with
 // `resume {session_id}`); the registry enforces one live writer per sensor set.
 #include <atomic>
+#include <condition_variable>
 #include <map>
 #include <memory>
 #include <mutex>
 #include <string>
+#include <thread>
 
 #include "accelpos/v1/positioning.grpc.pb.h"
 #include "server/metrics.h"
+#include "server/worker_pool.h"
 #include "storage/store.h"
 
 namespace accelpos::server {
@@ -25,14 +31,25 @@ struct PositioningLimits {
   size_t max_batch_samples = 10000;
   size_t max_sessions = 1000;
   double checkpoint_every_s = 5.0;  // seconds of session data between checkpoints
+  // Session worker threads (`--workers`; 0: std::thread::hardware_concurrency()).
+  int workers = 0;
+  // Batches a stream may have read but not yet processed; at the limit the stream stops
+  // reading until its worker catches up (HTTP/2 flow control then holds the gateway back).
+  size_t max_queued_batches = 8;
+  // A session without a batch for this long is checkpointed and expired (service.md); its
+  // gateway may resume it later from that checkpoint. 0: never (`--idle-timeout`).
+  double idle_timeout_s = 300.0;
+  // Recording bytes one Upload may send; beyond, RESOURCE_EXHAUSTED and nothing is stored
+  // (`--max-upload-bytes`, default 512 MiB).
+  size_t max_upload_bytes = size_t{512} << 20;
 };
 
 class PositioningServiceImpl final : public accelpos::v1::PositioningService::CallbackService {
  public:
   // `metrics`: the server's registry (outlives the service); null: counted privately.
   PositioningServiceImpl(storage::Store* store, PositioningLimits limits,
-                         Metrics* metrics = nullptr)
-      : store_(store), limits_(limits), metrics_(metrics ? metrics : &own_metrics_) {}
+                         Metrics* metrics = nullptr);
+  // Stops the idle sweeper, then runs what the workers have queued and joins them.
   ~PositioningServiceImpl() override;
 
   grpc::ServerBidiReactor<accelpos::v1::GatewayMessage, accelpos::v1::ServerMessage>* Stream(
@@ -64,8 +81,15 @@ class PositioningServiceImpl final : public accelpos::v1::PositioningService::Ca
   Status Register(const std::shared_ptr<LiveSession>& s);
   void Forget(const std::string& id);
   storage::Store* store() { return store_; }
-  // Writes a checkpoint of every live session and waits for the commits (shutdown).
+  // Lets the workers finish what they have queued, then writes a checkpoint of every live
+  // session and waits for the commits (shutdown).
   void CheckpointAll();
+  // The session workers (every stream's messages run on its session's worker).
+  WorkerPool& workers() { return *workers_; }
+  // Checkpoints and expires every session idle for longer than limits().idle_timeout_s (the
+  // sweeper calls it about every timeout / 4; on each session's own worker). Returns how many
+  // were handed to their workers to be expired.
+  int ExpireIdleSessions();
   // From now on every stream ends at its next message with UNAVAILABLE ("resume"), after a
   // checkpoint of its session, so gateways move on at once instead of holding the drain.
   // Watchers end at once with UNAVAILABLE.
@@ -85,6 +109,12 @@ class PositioningServiceImpl final : public accelpos::v1::PositioningService::Ca
   std::atomic<bool> shutting_down_{false};
   std::mutex mu_;
   std::map<std::string, std::shared_ptr<LiveSession>> sessions_;  // by session id
+  std::unique_ptr<WorkerPool> workers_;
+  // The idle sweeper (only with an idle timeout).
+  std::mutex sweeper_mu_;
+  std::condition_variable sweeper_cv_;
+  bool sweeper_stop_ = false;
+  std::thread sweeper_;
 };
 
 }  // namespace accelpos::server

@@ -24,6 +24,7 @@
 #include "core/io/result_json.h"
 #include "core/io/sha256.h"
 #include "core/session/solve_methods.h"
+#include "server/auth.h"
 #include "server/grpc_status.h"
 #include "server/positioning_service.h"
 
@@ -33,7 +34,6 @@ namespace v1 = accelpos::v1;
 
 namespace {
 
-std::atomic<std::size_t> g_max_upload_bytes{kDefaultMaxUploadBytes};
 std::atomic<int> g_uploads_running{0};
 
 constexpr const char* kMethods[] = {"batch-ls", "norm", "rls", "ekf-aug", "ekf", "analytic"};
@@ -91,10 +91,12 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::UploadChunk> {
   void OnReadDone(bool ok) override {
     if (!ok) {  // the client half-closed (or the call ended)
       if (!started_) {
+        service_->metrics().UploadFailed();
         Finish(ToGrpcStatus(InvalidArgument("Upload: the stream ended before a start message")));
         return;
       }
       if (context_->IsCancelled()) {  // a broken or cancelled upload: its bytes are incomplete
+        service_->metrics().UploadFailed();
         Finish(grpc::Status(grpc::StatusCode::CANCELLED, "Upload: cancelled by the client"));
         return;
       }
@@ -104,16 +106,21 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::UploadChunk> {
     ++messages_;
     if (!started_) {
       if (!chunk_.has_start()) {
+        service_->metrics().UploadFailed();
         Finish(ToGrpcStatus(InvalidArgument("message 1: must be start (sensor set, methods)")));
         return;
       }
       Status st;
       try {
-        st = ValidateUploadStart(service_->store(), chunk_.start());
+        // server/auth.h: gateway:<set> (or admin) for the set the upload goes into.
+        st = Authorize(service_->store(), *context_, Rpc::kUpload, chunk_.start().sensor_set())
+                 .status();
+        if (st.ok()) st = ValidateUploadStart(service_->store(), chunk_.start());
       } catch (const std::exception& e) {
         st = Internal(std::string("Upload: ") + e.what());
       }
       if (!st.ok()) {
+        service_->metrics().UploadFailed();
         Finish(ToGrpcStatus(st));
         return;
       }
@@ -121,13 +128,15 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::UploadChunk> {
       started_ = true;
     } else {
       if (chunk_.kind_case() != v1::UploadChunk::kCsv) {
+        service_->metrics().UploadFailed();
         Finish(ToGrpcStatus(
             InvalidArgument(fmt::format("message {}: only csv may follow start", messages_))));
         return;
       }
-      const std::size_t limit = MaxUploadBytes();
+      const std::size_t limit = service_->limits().max_upload_bytes;
       if (job_->csv.size() + chunk_.csv().size() > limit) {
         job_->csv = std::string();  // nothing is kept (nor stored)
+        service_->metrics().UploadFailed();
         Finish(ToGrpcStatus(ResourceExhausted(
             fmt::format("recording: more than {} bytes (the server's upload limit)", limit))));
         return;
@@ -151,17 +160,19 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::UploadChunk> {
   void Launch() {
     if (g_uploads_running.fetch_add(1) >= kMaxConcurrentUploads) {
       g_uploads_running.fetch_sub(1);
+      service_->metrics().UploadFailed();
       Finish(ToGrpcStatus(ResourceExhausted(fmt::format(
           "Upload: {} uploads are being processed already; retry later", kMaxConcurrentUploads))));
       return;
     }
     job_->store = service_->store();
-    std::thread([this, job = job_] {
+    std::thread([this, job = job_, metrics = &service_->metrics()] {
       Status status;
       try {
         auto out = ProcessUpload(job->store, job->start, job->csv,
                                  [this] { return context_->IsCancelled(); });
         if (out.ok()) {
+          metrics->UploadStored(job->csv.size(), out->samples());
           *response_ = std::move(out).value();
         } else {
           status = out.status();
@@ -170,6 +181,7 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::UploadChunk> {
         spdlog::error("PositioningService.Upload: unexpected exception: {}", e.what());
         status = Internal(std::string("Upload: ") + e.what());
       }
+      if (!status.ok()) metrics->UploadFailed();
       // The slot is free before the client hears back, so its next upload is never refused.
       g_uploads_running.fetch_sub(1);
       // The only Finish of a launched upload; `this` may be deleted from here on.
@@ -187,9 +199,6 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::UploadChunk> {
 };
 
 }  // namespace
-
-std::size_t MaxUploadBytes() { return g_max_upload_bytes.load(); }
-void SetMaxUploadBytes(std::size_t bytes) { g_max_upload_bytes.store(bytes); }
 
 Status ValidateUploadStart(storage::Store* store, const v1::UploadStart& start) {
   if (start.sensor_set().empty()) return InvalidArgument("start.sensor_set is required");

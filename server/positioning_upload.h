@@ -1,6 +1,6 @@
 #pragma once
-// PositioningService.Upload (positioning_upload.cc): the byte limit of one uploaded recording
-// and the work an upload does, callable without gRPC plumbing (tests, tools).
+// PositioningService.Upload (positioning_upload.cc): the work an upload does, callable without
+// gRPC plumbing (tests, tools).
 #include <cstddef>
 #include <functional>
 #include <string>
@@ -11,11 +11,8 @@
 
 namespace accelpos::server {
 
-// Recording bytes one Upload may send; beyond, RESOURCE_EXHAUSTED and nothing is stored.
-// Process-wide (PositioningLimits has no field for it yet); default 512 MiB.
-inline constexpr std::size_t kDefaultMaxUploadBytes = std::size_t{512} << 20;
-std::size_t MaxUploadBytes();
-void SetMaxUploadBytes(std::size_t bytes);
+// The byte limit of one uploaded recording is PositioningLimits::max_upload_bytes (the
+// server's --max-upload-bytes).
 
 // Uploads processed at once; one more is refused with RESOURCE_EXHAUSTED (retry later).
 inline constexpr int kMaxConcurrentUploads = 2;

@@ -6,7 +6,7 @@
 
 #include <spdlog/spdlog.h>
 
-#include "server/grpc_status.h"
+#include "server/authorized_unary.h"
 
 namespace accelpos::server {
 
@@ -16,21 +16,6 @@ namespace {
 
 // The longest id a gateway may send as x-accelpos-sensor-set (proto comment).
 constexpr std::size_t kMaxSensorSetIdChars = 128;
-
-template <typename Body>
-grpc::ServerUnaryReactor* Unary(grpc::CallbackServerContext* context, const char* rpc,
-                                Body&& body) {
-  Status status;
-  try {
-    status = body();
-  } catch (const std::exception& e) {
-    spdlog::error("SensorSetService.{}: unexpected exception: {}", rpc, e.what());
-    status = Internal(std::string(rpc) + ": " + e.what());
-  }
-  auto* reactor = context->DefaultReactor();
-  reactor->Finish(ToGrpcStatus(status));
-  return reactor;
-}
 
 v1::Units UnitsToProto(RawUnits u) {
   switch (u) {
@@ -105,20 +90,21 @@ Result<storage::SensorSet> SensorSetFromProto(const v1::SensorSet& set, const st
 grpc::ServerUnaryReactor* SensorSetServiceImpl::Create(grpc::CallbackServerContext* context,
                                                        const v1::CreateSensorSetRequest* request,
                                                        v1::SensorSetResponse* response) {
-  return Unary(context, "Create", [&]() -> Status {
-    ACCELPOS_ASSIGN_OR_RETURN(const storage::SensorSet set,
-                              SensorSetFromProto(request->sensor_set(), "sensor_set"));
-    ACCELPOS_RETURN_IF_ERROR(store_->CreateSensorSet(set));
-    ACCELPOS_ASSIGN_OR_RETURN(const storage::SensorSet stored, store_->GetSensorSet(set.id));
-    *response->mutable_sensor_set() = SensorSetToProto(stored);
-    return Status::Ok();
-  });
+  return AuthorizedUnary(
+      store_, context, Rpc::kSensorSetCreate, request->sensor_set().id(), [&]() -> Status {
+        ACCELPOS_ASSIGN_OR_RETURN(const storage::SensorSet set,
+                                  SensorSetFromProto(request->sensor_set(), "sensor_set"));
+        ACCELPOS_RETURN_IF_ERROR(store_->CreateSensorSet(set));
+        ACCELPOS_ASSIGN_OR_RETURN(const storage::SensorSet stored, store_->GetSensorSet(set.id));
+        *response->mutable_sensor_set() = SensorSetToProto(stored);
+        return Status::Ok();
+      });
 }
 
 grpc::ServerUnaryReactor* SensorSetServiceImpl::Get(grpc::CallbackServerContext* context,
                                                     const v1::GetSensorSetRequest* request,
                                                     v1::SensorSetResponse* response) {
-  return Unary(context, "Get", [&]() -> Status {
+  return AuthorizedUnary(store_, context, Rpc::kSensorSetGet, request->id(), [&]() -> Status {
     if (request->id().empty()) return InvalidArgument("id: required");
     ACCELPOS_ASSIGN_OR_RETURN(const storage::SensorSet set, store_->GetSensorSet(request->id()));
     *response->mutable_sensor_set() = SensorSetToProto(set);
@@ -129,7 +115,7 @@ grpc::ServerUnaryReactor* SensorSetServiceImpl::Get(grpc::CallbackServerContext*
 grpc::ServerUnaryReactor* SensorSetServiceImpl::List(grpc::CallbackServerContext* context,
                                                      const v1::ListSensorSetsRequest*,
                                                      v1::ListSensorSetsResponse* response) {
-  return Unary(context, "List", [&]() -> Status {
+  return AuthorizedUnary(store_, context, Rpc::kSensorSetList, {}, [&]() -> Status {
     ACCELPOS_ASSIGN_OR_RETURN(const std::vector<storage::SensorSet> sets, store_->ListSensorSets());
     for (const auto& s : sets) *response->add_sensor_sets() = SensorSetToProto(s);
     return Status::Ok();
@@ -139,14 +125,15 @@ grpc::ServerUnaryReactor* SensorSetServiceImpl::List(grpc::CallbackServerContext
 grpc::ServerUnaryReactor* SensorSetServiceImpl::Update(grpc::CallbackServerContext* context,
                                                        const v1::UpdateSensorSetRequest* request,
                                                        v1::SensorSetResponse* response) {
-  return Unary(context, "Update", [&]() -> Status {
-    ACCELPOS_ASSIGN_OR_RETURN(const storage::SensorSet set,
-                              SensorSetFromProto(request->sensor_set(), "sensor_set"));
-    ACCELPOS_RETURN_IF_ERROR(store_->UpdateSensorSet(set));
-    ACCELPOS_ASSIGN_OR_RETURN(const storage::SensorSet stored, store_->GetSensorSet(set.id));
-    *response->mutable_sensor_set() = SensorSetToProto(stored);
-    return Status::Ok();
-  });
+  return AuthorizedUnary(
+      store_, context, Rpc::kSensorSetUpdate, request->sensor_set().id(), [&]() -> Status {
+        ACCELPOS_ASSIGN_OR_RETURN(const storage::SensorSet set,
+                                  SensorSetFromProto(request->sensor_set(), "sensor_set"));
+        ACCELPOS_RETURN_IF_ERROR(store_->UpdateSensorSet(set));
+        ACCELPOS_ASSIGN_OR_RETURN(const storage::SensorSet stored, store_->GetSensorSet(set.id));
+        *response->mutable_sensor_set() = SensorSetToProto(stored);
+        return Status::Ok();
+      });
 }
 
 }  // namespace accelpos::server

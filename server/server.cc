@@ -8,42 +8,14 @@
 #include <grpcpp/security/server_credentials.h>
 #include <grpcpp/server_builder.h>
 
-#include "accelpos/v1/admin.grpc.pb.h"
+#include "server/admin_service.h"
 #include "server/calibration_service.h"
 #include "server/positioning_service.h"
 #include "server/sensor_set_service.h"
+#include "server/tls.h"
 #include "storage/sqlite_store.h"
 
 namespace accelpos::server {
-namespace {
-
-constexpr const char* kVersion = "0.1.0";
-
-class AdminServiceImpl final : public accelpos::v1::AdminService::CallbackService {
- public:
-  AdminServiceImpl(const ServerConfig& config, const std::string* bound_address)
-      : config_(config), bound_address_(bound_address), start_(std::chrono::steady_clock::now()) {}
-
-  grpc::ServerUnaryReactor* GetServerStatus(
-      grpc::CallbackServerContext* context, const accelpos::v1::GetServerStatusRequest*,
-      accelpos::v1::GetServerStatusResponse* response) override {
-    response->set_version(kVersion);
-    response->set_uptime_s(
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count());
-    response->set_listen_address(*bound_address_);
-    response->set_database_path(config_.database_path);
-    auto* reactor = context->DefaultReactor();
-    reactor->Finish(grpc::Status::OK);
-    return reactor;
-  }
-
- private:
-  ServerConfig config_;
-  const std::string* bound_address_;
-  std::chrono::steady_clock::time_point start_;
-};
-
-}  // namespace
 
 Result<std::unique_ptr<storage::Store>> OpenStore(const std::string& database_path) {
   const std::filesystem::path path(database_path);
@@ -72,13 +44,21 @@ Result<std::unique_ptr<AccelposServer>> AccelposServer::Start(const ServerConfig
   // The database first: a corrupt, future-versioned or unwritable file refuses start-up
   // with storage's message, and the health service never reports SERVING without it.
   ACCELPOS_ASSIGN_OR_RETURN(self->store_, OpenStore(config.database_path));
+  ACCELPOS_ASSIGN_OR_RETURN(const bool tokens_exist, self->store_->AnyTokenExists());
+  ACCELPOS_RETURN_IF_ERROR(CheckListenerExposure(config, tokens_exist));
+  ACCELPOS_ASSIGN_OR_RETURN(auto credentials, MakeServerCredentials(config));
   self->metrics_ = std::make_unique<Metrics>();
   self->services_ = std::make_unique<Services>();
-  self->services_->admin = std::make_unique<AdminServiceImpl>(config, &self->bound_address_);
+  self->services_->admin =
+      std::make_unique<AdminServiceImpl>(self->store_.get(), config, &self->bound_address_);
   self->services_->positioning = std::make_unique<PositioningServiceImpl>(
       self->store_.get(),
-      PositioningLimits{static_cast<size_t>(config.max_batch_samples),
-                        static_cast<size_t>(config.max_sessions), config.checkpoint_every_s},
+      PositioningLimits{.max_batch_samples = static_cast<size_t>(config.max_batch_samples),
+                        .max_sessions = static_cast<size_t>(config.max_sessions),
+                        .checkpoint_every_s = config.checkpoint_every_s,
+                        .workers = config.workers,
+                        .idle_timeout_s = config.idle_timeout_s,
+                        .max_upload_bytes = static_cast<size_t>(config.max_upload_bytes)},
       self->metrics_.get());
   self->services_->calibration =
       std::make_unique<CalibrationServiceImpl>(self->store_.get(), CalibrationLimits{});
@@ -87,7 +67,7 @@ Result<std::unique_ptr<AccelposServer>> AccelposServer::Start(const ServerConfig
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
-  builder.AddListeningPort(config.listen_address, grpc::InsecureServerCredentials(), &self->port_);
+  builder.AddListeningPort(config.listen_address, credentials, &self->port_);
   builder.RegisterService(self->services_->admin.get());
   builder.RegisterService(self->services_->positioning.get());
   builder.RegisterService(self->services_->calibration.get());

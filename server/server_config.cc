@@ -1,6 +1,7 @@
 #include "server/server_config.h"
 
 #include <cstdlib>
+#include <utility>
 
 namespace accelpos::server {
 
@@ -13,6 +14,31 @@ void ServerConfig::ApplyEnvironment(bool listen_from_flag, bool db_from_flag,
   if (const char* v = std::getenv("ACCELPOS_METRICS"); v && *v && !metrics_from_flag) {
     metrics_address = v;
   }
+  // TLS paths default to empty, so an empty value means the flag was not given.
+  for (auto [name, field] : {std::pair{"ACCELPOS_TLS_CERT", &tls_cert_path},
+                             std::pair{"ACCELPOS_TLS_KEY", &tls_key_path},
+                             std::pair{"ACCELPOS_TLS_CLIENT_CA", &tls_client_ca_path}}) {
+    if (const char* v = std::getenv(name); v && *v && field->empty()) *field = v;
+  }
+}
+
+Status CheckListenerExposure(const ServerConfig& config, bool tokens_exist) {
+  if (config.insecure || IsLoopbackHost(config.listen_address)) return Status::Ok();
+  if (!config.tls_enabled()) {
+    return FailedPrecondition("refusing to listen on non-loopback address " +
+                              config.listen_address +
+                              " without TLS and tokens (--tls-cert/--tls-key, then a token from "
+                              "`accelpos-server --create-token admin`); pass --insecure to do it "
+                              "anyway");
+  }
+  if (!tokens_exist) {
+    return FailedPrecondition("refusing to listen on non-loopback address " +
+                              config.listen_address +
+                              " with TLS but no tokens (every caller would be admin): create one "
+                              "first with `accelpos-server --db FILE --create-token admin`, or "
+                              "pass --insecure");
+  }
+  return Status::Ok();
 }
 
 bool IsLoopbackHost(const std::string& host_port) {
@@ -32,14 +58,21 @@ Status ServerConfig::Validate() const {
   if (colon == std::string::npos || colon + 1 == listen_address.size()) {
     return InvalidArgument("--listen must be HOST:PORT (got '" + listen_address + "')");
   }
-  if (!IsLoopbackHost(listen_address) && !insecure) {
-    return FailedPrecondition("refusing to listen on non-loopback address " + listen_address +
-                              " without TLS and tokens; pass --insecure to do it anyway");
+  if (tls_cert_path.empty() != tls_key_path.empty()) {
+    return InvalidArgument("--tls-cert and --tls-key go together (got only one)");
   }
+  if (!tls_client_ca_path.empty() && !tls_enabled()) {
+    return InvalidArgument("--tls-client-ca needs --tls-cert and --tls-key");
+  }
+  // Tokens are checked once the database is open (AccelposServer::Start).
+  ACCELPOS_RETURN_IF_ERROR(CheckListenerExposure(*this, /*tokens_exist=*/true));
   if (!(drain_deadline_s > 0.0)) return InvalidArgument("--drain-deadline must be positive");
   if (!(checkpoint_every_s > 0.0)) return InvalidArgument("--checkpoint-every must be positive");
   if (max_sessions < 1) return InvalidArgument("--max-sessions must be >= 1");
   if (max_batch_samples < 1) return InvalidArgument("--max-batch-samples must be >= 1");
+  if (workers < 0) return InvalidArgument("--workers must be >= 0 (0: one per core)");
+  if (!(idle_timeout_s >= 0.0)) return InvalidArgument("--idle-timeout must be >= 0 (0: never)");
+  if (max_upload_bytes < 1) return InvalidArgument("--max-upload-bytes must be >= 1");
   if (!metrics_address.empty()) {
     const auto c = metrics_address.rfind(':');
     if (c == std::string::npos || c == 0 || c + 1 == metrics_address.size()) {

@@ -1,5 +1,6 @@
 #pragma once
 // Server configuration: flags, mirrored by ACCELPOS_* environment variables (service.md).
+#include <cstdint>
 #include <string>
 
 #include "core/common/status.h"
@@ -16,10 +17,24 @@ struct ServerConfig {
   double checkpoint_every_s = 5.0;
   int max_sessions = 1000;
   int max_batch_samples = 10000;
+  // Session worker threads (0: one per core, std::thread::hardware_concurrency()).
+  int workers = 0;
+  // Seconds without a batch after which a session is checkpointed and expired (service.md;
+  // a gateway may resume it later). 0: never.
+  double idle_timeout_s = 300.0;
+  // Recording bytes one PositioningService.Upload may send (512 MiB).
+  std::int64_t max_upload_bytes = std::int64_t{512} << 20;
   // HOST:PORT of the Prometheus `/metrics` listener (port 0: any free port); empty: none.
   // Off unless asked for (--metrics or ACCELPOS_METRICS; production uses service.md's
   // 127.0.0.1:9461), so that tests starting many servers never contend for one port.
   std::string metrics_address;
+  // TLS (service.md): PEM files of the server's certificate chain and private key; both or
+  // neither (empty: plaintext). With tls_client_ca_path (PEM CA bundle) the server requires
+  // and verifies client certificates (mutual TLS). Env ACCELPOS_TLS_CERT / _KEY / _CLIENT_CA.
+  std::string tls_cert_path;
+  std::string tls_key_path;
+  std::string tls_client_ca_path;
+  bool tls_enabled() const { return !tls_cert_path.empty(); }
 
   // Fills unset values from ACCELPOS_LISTEN / ACCELPOS_DB / ACCELPOS_METRICS (flags win over
   // the environment).
@@ -29,5 +44,9 @@ struct ServerConfig {
 
 // True for 127.0.0.0/8, localhost and [::1].
 bool IsLoopbackHost(const std::string& host_port);
+
+// The one rule for exposing the listener (service.md): a non-loopback address needs TLS and
+// tokens (at least one token in the database), unless config.insecure.
+Status CheckListenerExposure(const ServerConfig& config, bool tokens_exist);
 
 }  // namespace accelpos::server

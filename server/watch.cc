@@ -11,6 +11,8 @@
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
+#include "server/auth.h"
+#include "server/grpc_status.h"
 #include "server/live_session.h"
 #include "server/positioning_service.h"
 
@@ -171,8 +173,21 @@ void Watcher::WriteNextLocked(std::unique_lock<std::mutex>& lock) {
 }  // namespace
 
 grpc::ServerWriteReactor<v1::ServerMessage>* PositioningServiceImpl::Watch(
-    grpc::CallbackServerContext* /*context*/, const v1::WatchRequest* request) {
+    grpc::CallbackServerContext* context, const v1::WatchRequest* request) {
   auto* reactor = new WatchReactor();
+  // server/auth.h: the sensor set decides (a gateway may watch its own), so authenticate first
+  // and check the scope once the watched session's set is known.
+  auto principal = Authenticate(store_, *context);
+  if (!principal.ok()) {
+    reactor->Refuse(ToGrpcStatus(principal.status()));
+    return reactor;
+  }
+  if (request->target_case() == v1::WatchRequest::kSensorSet) {
+    if (Status st = Permit(*principal, Rpc::kWatch, request->sensor_set()); !st.ok()) {
+      reactor->Refuse(ToGrpcStatus(st));
+      return reactor;
+    }
+  }
   if (shutting_down()) {
     reactor->Refuse({grpc::StatusCode::UNAVAILABLE, "the server is shutting down"});
     return reactor;
@@ -195,6 +210,10 @@ grpc::ServerWriteReactor<v1::ServerMessage>* PositioningServiceImpl::Watch(
   if (!s) {
     reactor->Refuse(
         {grpc::StatusCode::NOT_FOUND, fmt::format("watch: no live {} on this server", what)});
+    return reactor;
+  }
+  if (Status st = Permit(*principal, Rpc::kWatch, s->sensor_set); !st.ok()) {
+    reactor->Refuse(ToGrpcStatus(st));
     return reactor;
   }
   reactor->Attach(std::move(s));

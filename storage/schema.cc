@@ -107,7 +107,23 @@ CREATE INDEX results_by_session ON results (session_id, t_us);
 PRAGMA user_version = 3;
 )sql";
 
-constexpr const char* kMigrations[kSchemaVersion] = {kMigration1, kMigration2, kMigration3};
+// v4: API tokens (service.md "Auth"). Only the SHA-256 of a secret is kept; a revoked token
+// stays (revoked_us set) so that `admin token list` shows the record and auth stays on.
+constexpr const char* kMigration4 = R"sql(
+CREATE TABLE tokens (
+  id TEXT PRIMARY KEY NOT NULL,
+  secret_sha256 TEXT NOT NULL UNIQUE CHECK (length(secret_sha256) = 64),
+  scope TEXT NOT NULL,
+  description TEXT NOT NULL,
+  created_by TEXT NOT NULL,
+  created_us INTEGER NOT NULL,
+  revoked_us INTEGER  -- NULL: active
+) STRICT;
+PRAGMA user_version = 4;
+)sql";
+
+constexpr const char* kMigrations[kSchemaVersion] = {kMigration1, kMigration2, kMigration3,
+                                                     kMigration4};
 
 }  // namespace
 

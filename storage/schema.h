@@ -8,7 +8,7 @@
 
 namespace accelpos::storage::sqlite {
 
-inline constexpr int kSchemaVersion = 3;
+inline constexpr int kSchemaVersion = 4;
 
 // Applies the migrations from the file's user_version up to `target` (tests use a smaller
 // target to build older files). A file from a newer accelpos -> kFailedPrecondition.

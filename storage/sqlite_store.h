@@ -95,6 +95,13 @@ class SqliteStore final : public Store {
                                                         bool final_only) override;
   Result<std::vector<StoredResult>> ResultsForSession(const std::string& session_id) override;
 
+  // sqlite_tokens.cc
+  Status CreateToken(const ApiToken& token) override;
+  Result<std::vector<ApiToken>> ListTokens() override;
+  Result<ApiToken> RevokeToken(const std::string& id) override;
+  Result<ApiToken> FindTokenBySecretSha256(const std::string& secret_sha256) override;
+  Result<bool> AnyTokenExists() override;
+
   Status Backup(const std::string& dest_path) override;
 
  private:

@@ -106,6 +106,22 @@ class Store {
                                                                 bool final_only) = 0;
   virtual Result<std::vector<StoredResult>> ResultsForSession(const std::string& session_id) = 0;
 
+  // ---- API tokens (service.md "Auth"; implemented in the back end's token file)
+  // Files a new token; created_at is set by the store. Empty id/scope or a secret_sha256
+  // that is not 64 hex characters -> kInvalidArgument; a duplicate id or hash ->
+  // kAlreadyExists.
+  virtual Status CreateToken(const ApiToken& token) = 0;
+  // Every token, revoked ones included, by creation time.
+  virtual Result<std::vector<ApiToken>> ListTokens() = 0;
+  // Marks the token revoked (kept for the record) and returns it; revoking a revoked token
+  // keeps its first revocation time. Unknown id -> kNotFound.
+  virtual Result<ApiToken> RevokeToken(const std::string& id) = 0;
+  // The token whose secret hashes to secret_sha256 (revoked or not); none -> kNotFound.
+  virtual Result<ApiToken> FindTokenBySecretSha256(const std::string& secret_sha256) = 0;
+  // True once any token was ever created (revoked ones count: revoking every token must not
+  // turn authentication off).
+  virtual Result<bool> AnyTokenExists() = 0;
+
   // ---- Administration
   // Online backup of a consistent snapshot to dest_path (which must not exist), without
   // stopping writers.

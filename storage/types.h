@@ -123,4 +123,18 @@ struct StoredResult {
   bool operator==(const StoredResult&) const = default;
 };
 
+// An API token (service.md "Auth"). The secret a client presents is never stored: only its
+// SHA-256, so that a copy of the database (or a backup) grants nothing.
+struct ApiToken {
+  std::string id;             // public handle ("tk-" + 16 hex), shown by list, used by revoke
+  std::string scope;          // "admin", "reader" or "gateway:<sensor_set>"
+  std::string description;    // free text from the admin who created it; may be empty
+  std::string secret_sha256;  // 64 lower-case hex characters: SHA-256 of the secret
+  std::string created_by;     // principal that created it (empty: created offline)
+  TimeUs created_at_us = 0;   // set by the store
+  std::optional<TimeUs> revoked_at_us;  // set by RevokeToken; nullopt: active
+  bool revoked() const { return revoked_at_us.has_value(); }
+  bool operator==(const ApiToken&) const = default;
+};
+
 }  // namespace accelpos::storage

@@ -29,9 +29,12 @@ namespace {
 
 namespace v1 = accelpos::v1;
 
-// Samples per good batch, and good batches sent (1 s of data at 1 kHz).
+// Samples per good batch, and good batches sent (3 s of data at 1 kHz: past the 1 s initial
+// static period, so that the engine estimates).
 constexpr size_t kBatch = 50;
-constexpr int kGoodBatches = 20;
+constexpr int kGoodBatches = 60;
+// An estimate every this many samples (the default 500 would give only a few).
+constexpr int kEstimateEvery = 50;
 
 // Metric line name (with labels) → value, from the text format.
 std::map<std::string, double> ParseMetrics(const std::string& text) {
@@ -55,6 +58,10 @@ TEST(MetricsRegistry, RendersCountersLabelsAndACumulativeHistogram) {
   m.CheckpointCommitted(std::chrono::microseconds(700));  // in (0.5 ms, 1 ms]
   m.CheckpointCommitted(std::chrono::seconds(10));        // beyond the last bound: +Inf only
   m.DatabaseError();
+  m.EstimateWritten(0.004);   // in (3 ms, 5 ms]
+  m.EstimateWritten(-0.010);  // before the half window: the first bucket
+  m.UploadStored(1000, 20);
+  m.UploadFailed();
   const auto v = ParseMetrics(m.Render());
   EXPECT_EQ(v.at("accelpos_sessions_open"), 3);
   EXPECT_EQ(v.at("accelpos_samples_processed_total"), 120);
@@ -70,6 +77,21 @@ TEST(MetricsRegistry, RendersCountersLabelsAndACumulativeHistogram) {
   constexpr double kSumToleranceS = 1e-9;
   EXPECT_NEAR(v.at("accelpos_checkpoint_commit_seconds_sum"), 10.0007, kSumToleranceS);
   EXPECT_EQ(v.at("accelpos_database_errors_total"), 1);
+  EXPECT_EQ(v.at("accelpos_estimate_latency_seconds_bucket{le=\"0.00025\"}"), 1);
+  EXPECT_EQ(v.at("accelpos_estimate_latency_seconds_bucket{le=\"0.003\"}"), 1);
+  EXPECT_EQ(v.at("accelpos_estimate_latency_seconds_bucket{le=\"0.005\"}"), 2);
+  EXPECT_EQ(v.at("accelpos_estimate_latency_seconds_count"), 2);
+  EXPECT_NEAR(v.at("accelpos_estimate_latency_seconds_sum"), -0.006, kSumToleranceS);
+  EXPECT_NEAR(m.estimate_latency_max_s(), 0.004, kSumToleranceS);
+  // Both observations' ranks: the median lies in the first bucket, the maximum caps the top.
+  EXPECT_LE(m.EstimateLatencyQuantile(0.5), 0.00025);
+  EXPECT_NEAR(m.EstimateLatencyQuantile(1.0), 0.004, kSumToleranceS);
+  EXPECT_EQ(v.at("accelpos_uploads_total"), 1);
+  EXPECT_EQ(v.at("accelpos_upload_bytes_total"), 1000);
+  EXPECT_EQ(v.at("accelpos_upload_samples_total"), 20);
+  EXPECT_EQ(v.at("accelpos_upload_failures_total"), 1);
+  // Samples added this second show in the gauge only once the second is over.
+  EXPECT_LE(v.at("accelpos_samples_per_second"), 120);
 }
 
 class MetricsEndpointTest : public ::testing::Test {
@@ -133,6 +155,7 @@ TEST_F(MetricsEndpointTest, CountersFollowAStreamedSession) {
   open.mutable_open()->set_nominal_rate_hz(1000.0);
   open.mutable_open()->set_create_sensor_set(true);
   open.mutable_open()->add_engines("rls");
+  open.mutable_open()->set_estimate_every_samples(kEstimateEvery);
   open.mutable_open()->set_calibration_json(CalibrationToJson(sim->true_calibration));
   ASSERT_TRUE(stream->Write(open));
   v1::ServerMessage reply;
@@ -176,6 +199,20 @@ TEST_F(MetricsEndpointTest, CountersFollowAStreamedSession) {
   EXPECT_EQ(during.at("accelpos_samples_processed_total"), kGoodBatches * kBatch);
   EXPECT_EQ(during.at("accelpos_batches_rejected_total{reason=\"INVALID_ARGUMENT\"}"), 2);
   EXPECT_EQ(during.at("accelpos_database_errors_total"), 0);
+  // Estimates were written, each timed (service.md "Measures") into the latency histogram.
+  EXPECT_GT(during.at("accelpos_estimate_latency_seconds_count"), 0);
+  EXPECT_EQ(during.at("accelpos_estimate_latency_seconds_bucket{le=\"+Inf\"}"),
+            during.at("accelpos_estimate_latency_seconds_count"));
+  EXPECT_LE(during.at("accelpos_samples_per_second"), kGoodBatches * kBatch);
+  // One batch at a time (each exchange waits for its ack), but the ack is written before
+  // the worker counts its batch done, so the next batch may be read first: at most two.
+  EXPECT_GE(during.at("accelpos_stream_queue_high_water_batches"), 1);
+  EXPECT_LE(during.at("accelpos_stream_queue_high_water_batches"), 2);
+  EXPECT_GE(during.at("accelpos_stream_outbox_high_water_messages"), 1);
+  EXPECT_EQ(during.at("accelpos_uploads_total"), 0);
+  EXPECT_EQ(during.at("accelpos_upload_bytes_total"), 0);
+  EXPECT_EQ(during.at("accelpos_upload_samples_total"), 0);
+  EXPECT_EQ(during.at("accelpos_upload_failures_total"), 0);
 
   v1::GatewayMessage close;
   close.mutable_close();

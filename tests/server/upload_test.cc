@@ -67,11 +67,16 @@ std::vector<v1::UploadChunk> CsvChunks(const std::string& csv) {
 
 class UploadTest : public ::testing::Test {
  protected:
-  void SetUp() override {
+  void SetUp() override { StartServer(ServerConfig{}.max_upload_bytes); }
+  // (Re)starts the server with this upload byte limit (--max-upload-bytes).
+  void StartServer(std::int64_t max_upload_bytes) {
+    if (server_) server_->Shutdown(std::chrono::milliseconds(2000));
+    server_.reset();
     ServerConfig config;
     config.listen_address = "127.0.0.1:0";
     config.database_path =
         TempDbPath(::testing::UnitTest::GetInstance()->current_test_info()->name());
+    config.max_upload_bytes = max_upload_bytes;
     auto server = AccelposServer::Start(config);
     ASSERT_TRUE(server.ok()) << server.status().ToString();
     server_ = std::move(server).value();
@@ -79,7 +84,6 @@ class UploadTest : public ::testing::Test {
     stub_ = v1::PositioningService::NewStub(channel_);
   }
   void TearDown() override {
-    SetMaxUploadBytes(kDefaultMaxUploadBytes);
     if (server_) server_->Shutdown(std::chrono::milliseconds(2000));
   }
 
@@ -230,10 +234,12 @@ TEST_F(UploadTest, VoltsWithoutAnyCalibrationIsFailedPrecondition) {
 
 TEST_F(UploadTest, OversizedRecordingIsResourceExhaustedAndNothingStored) {
   // A limit below the recording's size stands in for 512 MiB of CSV.
-  SetMaxUploadBytes(ThesisCsv().size() / 2);
+  StartServer(static_cast<std::int64_t>(ThesisCsv().size() / 2));
   const Outcome out = UploadCsv(StartChunk("up-6"), ThesisCsv());
   EXPECT_EQ(out.status.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
   EXPECT_FALSE(server_->store().GetSensorSet("up-6").ok());
+  EXPECT_EQ(server_->metrics().upload_failures(), 1u);
+  EXPECT_EQ(server_->metrics().uploads(), 0u);
 }
 
 }  // namespace
