@@ -218,22 +218,34 @@ class StreamState final : public session::SessionSink,
     MaybeReadLocked();
   }
 
+  // Invariant: `reading_` stays true until this message is queued for the worker, so the next
+  // read (which the worker may start when it drains, on its own thread) can only complete
+  // after this one is in the worker's FIFO: batches reach the worker in the order read. (A
+  // read started by the worker before this Post made batch k+1 overtake batch k, which the
+  // session rejected as a gap, under load.)
   void OnReadDone(bool ok) {
     std::shared_ptr<v1::GatewayMessage> m;
     {
       std::lock_guard<std::mutex> lock(mu_);
-      reading_ = false;
       m = std::move(in_);
-      if (ended_) return;  // finished already: what is still read is dropped (never acked)
+      if (ended_) {  // finished already: what is still read is dropped (never acked)
+        reading_ = false;
+        return;
+      }
     }
     if (!ok) {  // the gateway half-closed or the connection broke: the session stays
       if (worker_ < 0) {
+        {
+          std::lock_guard<std::mutex> lock(mu_);
+          reading_ = false;
+        }
         FinishWhenDrained(grpc::Status::OK);
         return;
       }
       {
         std::lock_guard<std::mutex> lock(mu_);
         input_ended_ = true;
+        reading_ = false;
       }
       Post([](StreamState* self) { self->EndOfInput(); });
       return;
@@ -242,11 +254,16 @@ class StreamState final : public session::SessionSink,
     if (worker_ < 0) {  // the first message: open or resume, here (it decides the worker)
       const grpc::Status st = First(*m);
       if (!st.ok()) {
+        {
+          std::lock_guard<std::mutex> lock(mu_);
+          reading_ = false;
+        }
         End(st);
         return;
       }
       worker_ = service_->workers().WorkerFor(session_->id);
       std::lock_guard<std::mutex> lock(mu_);
+      reading_ = false;
       Recycle(std::move(m));
       MaybeReadLocked();
       return;
@@ -259,6 +276,7 @@ class StreamState final : public session::SessionSink,
     }
     Post([m, received](StreamState* self) { self->Process(m, received); });
     std::lock_guard<std::mutex> lock(mu_);
+    reading_ = false;
     MaybeReadLocked();
   }
 

@@ -320,7 +320,9 @@ TEST_F(StreamWorkersTest, APausedReaderNeitherGrowsTheOutboxNorStallsProcessing)
 // checkpoint to the result of an uninterrupted run.
 TEST_F(StreamWorkersTest, AnIdleSessionIsCheckpointedExpiredAndResumable) {
   PositioningLimits limits;
-  limits.idle_timeout_s = 0.3;  // the sweeper looks every 75 ms
+  // Long enough that a loaded machine never pauses the gateway's own writes that long (0.3 s
+  // expired sessions mid-stream under a load average of 15); the sweeper looks every 0.5 s.
+  limits.idle_timeout_s = 2.0;
   Start(limits);
   std::vector<v1::GatewayMessage> reference_in = {OpenMessage("steady")};
   for (std::uint64_t b = 1; b <= Batches(); ++b) reference_in.push_back(BatchMessage(b));
