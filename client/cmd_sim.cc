@@ -31,8 +31,28 @@ struct SimCliOptions {
   int accelerometers = 2;
   bool mirror_a2 = false;
   std::optional<double> peak_rate_deg_s;
+  std::string slip;  // "SENSOR:AT_S:DX:DY", empty: none
   bool list = false;
 };
+
+// --slip a2:20:0.03:-0.05 moves a2 by (0.03, -0.05) m (a1 axes) at t = 20 s. Relative to the
+// drawn position, which the user does not know before the run.
+Status ApplySlip(const std::string& text, sim::ScenarioOptions* o) {
+  int sensor = 0;
+  double at_s = 0.0, dx = 0.0, dy = 0.0;
+  char tail = 0;
+  if (std::sscanf(text.c_str(), "a%d:%lf:%lf:%lf%c", &sensor, &at_s, &dx, &dy, &tail) != 4) {
+    return InvalidArgument("--slip: expected SENSOR:AT_S:DX_M:DY_M, e.g. a2:20:0.03:-0.05 (got '" +
+                           text + "')");
+  }
+  ACCELPOS_ASSIGN_OR_RETURN(const sim::ScenarioSpec drawn, sim::BuildScenario(*o));
+  if (sensor < 1 || sensor > static_cast<int>(drawn.placements.size())) {
+    return InvalidArgument("--slip: sensor a" + std::to_string(sensor) + " is not in the scenario");
+  }
+  o->slip = sim::SensorSlip{sensor - 1, at_s,
+                            drawn.placements[sensor - 1].p_from_joint_in_a1 + Vec2(dx, dy)};
+  return Status::Ok();
+}
 
 int Fail(const std::string& what, const Status& status) {
   std::fprintf(stderr, "accelpos sim: %s: %s\n", what.c_str(), status.message().c_str());
@@ -62,6 +82,12 @@ int RunSim(const SimCliOptions& cli) {
   if (cli.peak_rate_deg_s) o.peak_rate_rad_s = *cli.peak_rate_deg_s * sim::kDegToRad;
   o.units = cli.units == "si" ? RawUnits::kSi : RawUnits::kVolts;
   o.sensor_set = "sim-" + cli.scenario;
+  if (!cli.slip.empty()) {
+    if (Status v = ApplySlip(cli.slip, &o); !v.ok()) {
+      std::fprintf(stderr, "accelpos sim: %s\n", v.message().c_str());
+      return kExitUsage;
+    }
+  }
   if (Status v = o.Validate(); !v.ok()) {
     std::fprintf(stderr, "accelpos sim: %s\n", v.message().c_str());
     return kExitUsage;
@@ -133,6 +159,9 @@ ACCELPOS_REGISTER_COMMAND(sim, [](CLI::App& app) -> std::function<int()> {
   cmd->add_option("--peak-rate", options->peak_rate_deg_s,
                   "positioning scenarios: peak rate limit in deg/s (gyro saturates at 75)");
   cmd->add_flag("--mirror-a2", options->mirror_a2, "mount a2 face down relative to a1");
+  cmd->add_option("--slip", options->slip,
+                  "SENSOR:AT_S:DX:DY: the sensor slips by (DX, DY) m (a1 axes) at AT_S s "
+                  "(truth.json \"slip\" holds the geometry after it)");
   cmd->add_flag("--list", options->list, "list the scenarios, one line each");
   return [options] { return RunSim(*options); };
 });

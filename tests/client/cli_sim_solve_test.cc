@@ -2,6 +2,7 @@
 // the usage/input errors of solve.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <array>
 #include <cstdio>
 #include <cstdlib>
@@ -74,6 +75,36 @@ TEST_F(CliSimSolve, SimWritesIdenticalBytesForTheSameSeed) {
     EXPECT_EQ(ReadFile(dir_ / "a" / f), ReadFile(dir_ / "b" / f)) << f;
   }
   EXPECT_NE(ReadFile(dir_ / "a" / "recording.csv"), ReadFile(dir_ / "c" / "recording.csv"));
+}
+
+TEST_F(CliSimSolve, SimSlipMovesTheSensorRelativeToItsDrawnPlace) {
+  const fs::path plain = dir_ / "plain", slipped = dir_ / "slipped";
+  ASSERT_EQ(
+      RunCli("sim --scenario thesis --seed 2 --duration 12 --out " + plain.string()).exit_code, 0);
+  CliRun sim = RunCli("sim --scenario thesis --seed 2 --duration 12 --slip a2:8:0.03:-0.05 --out " +
+                      slipped.string());
+  ASSERT_EQ(sim.exit_code, 0) << sim.out;
+  const auto before = nlohmann::json::parse(ReadFile(plain / "truth.json"));
+  const auto truth = nlohmann::json::parse(ReadFile(slipped / "truth.json"));
+  const auto& slip = truth.at("slip");
+  EXPECT_EQ(slip.at("accel"), "a2");
+  EXPECT_EQ(slip.at("at_s").get<double>(), 8.0);
+  const auto& p0 = before.at("accelerometers")[1].at("p_from_joint_in_a1");
+  const auto& p1 = slip.at("p_from_joint_in_a1");
+  // Exact: the CLI adds the offset to the drawn position in double arithmetic.
+  EXPECT_EQ(p1[0].get<double>(), p0[0].get<double>() + 0.03);
+  EXPECT_EQ(p1[1].get<double>(), p0[1].get<double>() - 0.05);
+  // The recording before the slip is the unslipped one, byte for byte (first 8 s = 8000 rows
+  // after the header lines): compare the file prefixes up to the first differing byte.
+  const std::string a = ReadFile(plain / "recording.csv"), b = ReadFile(slipped / "recording.csv");
+  const std::size_t differ =
+      std::mismatch(a.begin(), a.end(), b.begin(), b.end()).first - a.begin();
+  const std::string prefix = a.substr(0, differ);
+  EXPECT_GE(std::count(prefix.begin(), prefix.end(), '\n'), 8000);
+
+  CliRun bad = RunCli("sim --scenario thesis --slip a2:8:0.03 --out " + (dir_ / "bad").string());
+  EXPECT_EQ(bad.exit_code, 2) << bad.out;
+  EXPECT_NE(bad.out.find("--slip: expected SENSOR:AT_S:DX_M:DY_M"), std::string::npos) << bad.out;
 }
 
 TEST_F(CliSimSolve, SolveReportsBadInputWithLineNumbersAndExitCodes) {
