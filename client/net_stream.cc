@@ -80,7 +80,9 @@ int RunStream(const StreamOptions& options) {
     std::fprintf(stderr, "accelpos stream: --batch must be in [1, 10000]\n");
     return kExitUsage;
   }
-  auto reader = RecordingCsvReader::Open(options.recording);
+  // "-": a gateway process pipes its CSV in; read as it arrives (the reader never seeks).
+  auto reader =
+      RecordingCsvReader::Open(options.recording == "-" ? "/dev/stdin" : options.recording);
   if (!reader.ok()) {
     std::fprintf(stderr, "accelpos stream: %s\n", reader.status().message().c_str());
     return kExitFailed;
@@ -310,8 +312,11 @@ ACCELPOS_REGISTER_COMMAND(stream, [](CLI::App& app) -> std::function<int()> {
       "stream", "Stream a recording into a server session like a sensor gateway, paced in time");
   cmd->footer(
       "Example: accelpos stream out/thesis/recording.csv --sensor-set demo --speed 20 "
-      "--calibration out/thesis/calibration_perturbed.json --create-sensor-set");
-  cmd->add_option("recording", options->recording, "recording CSV (formats.md)")->required();
+      "--calibration out/thesis/calibration_perturbed.json --create-sensor-set\n"
+      "         my-gateway | accelpos stream - --sensor-set rig-7 --speed max");
+  cmd->add_option("recording", options->recording,
+                  "recording CSV (formats.md); - reads it from stdin as a gateway pipes it in")
+      ->required();
   cmd->add_option("--sensor-set", options->sensor_set, "sensor set id")->required();
   AddConnectionFlags(cmd, &options->server);
   cmd->add_option("--calibration", options->calibration,

@@ -99,6 +99,29 @@ TEST_F(CliStream, StreamsASimulatedRecordingAndPrintsTheResultLast) {
   EXPECT_EQ(RunCli("sessions show s-unknown --server " + address_).exit_code, 4);
 }
 
+// `stream -`: a gateway process pipes its CSV in. Through a pipe (not seekable) the session
+// gets the same batches, so the result equals the one streamed from the file.
+TEST_F(CliStream, ReadsTheRecordingFromAPipeWithTheSameResultAsFromTheFile) {
+  const std::string sim = (dir_ / "sim").string();
+  ASSERT_EQ(RunCli("sim --scenario thesis --seed 5 --duration 20 --out " + sim).exit_code, 0);
+  const std::string common = " --server " + address_ +
+                             " --speed max --create-sensor-set --json --calibration " + sim +
+                             "/calibration.json";
+  const CliRun from_file =
+      RunCli("stream " + sim + "/recording.csv --sensor-set cli-file" + common);
+  ASSERT_EQ(from_file.exit_code, 0) << from_file.out;
+  const std::string cmd = "cat " + sim + "/recording.csv | " + accelpos::cli_testing::CliPath() +
+                          " stream - --sensor-set cli-pipe" + common + " 2>&1";
+  std::string out;
+  FILE* pipe = popen(cmd.c_str(), "r");
+  ASSERT_NE(pipe, nullptr);
+  std::array<char, 4096> buf{};
+  while (std::fgets(buf.data(), buf.size(), pipe) != nullptr) out += buf.data();
+  const int status = pclose(pipe);
+  ASSERT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << out;
+  EXPECT_EQ(nlohmann::json::parse(LastLine(out)), nlohmann::json::parse(LastLine(from_file.out)));
+}
+
 TEST_F(CliStream, UnknownSensorSetIsRefusedWithExitCodeFour) {
   const std::string sim = (dir_ / "sim").string();
   ASSERT_EQ(RunCli("sim --scenario thesis --seed 4 --duration 10 --out " + sim).exit_code, 0);
