@@ -344,6 +344,7 @@ Result<v1::ComputeCalibrationResponse> ComputeAndPropose(storage::Store* store,
   }
 
   v1::ComputeCalibrationResponse response;
+  std::vector<CalibrationVersion> versions;
   for (const auto& c : produced) {
     CalibrationVersion v;
     v.sensor_set = start.sensor_set();
@@ -353,9 +354,13 @@ Result<v1::ComputeCalibrationResponse> ComputeAndPropose(storage::Store* store,
     v.provenance = c.provenance;
     v.recording_file = start.recording_file();
     v.created_by = created_by;
-    ACCELPOS_ASSIGN_OR_RETURN(const CalibrationVersion stored, store->ProposeCalibration(v));
-    *response.add_proposed() = VersionToProto(stored);
+    versions.push_back(std::move(v));
   }
+  // One transaction: a procedure's components (e.g. dual-position's biases and sensitivities)
+  // are proposed together or not at all.
+  ACCELPOS_ASSIGN_OR_RETURN(const std::vector<CalibrationVersion> stored,
+                            store->ProposeCalibrations(versions));
+  for (const CalibrationVersion& v : stored) *response.add_proposed() = VersionToProto(v);
   response.set_report_json(outcome->report.dump());
   // The Allan curve when the procedure computed one (formats.md "Noise analysis" shape).
   const nlohmann::json* allan = nullptr;

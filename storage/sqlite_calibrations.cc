@@ -217,6 +217,23 @@ Result<CalibrationVersion> SqliteStore::ProposeCalibration(const CalibrationVers
   return FileVersion(v, /*accept=*/false);
 }
 
+Result<std::vector<CalibrationVersion>> SqliteStore::ProposeCalibrations(
+    const std::vector<CalibrationVersion>& inputs) {
+  ACCELPOS_RETURN_IF_ERROR(CheckWritable("store a calibration"));
+  if (inputs.empty()) return InvalidArgument("calibration: no components to propose");
+  for (const CalibrationVersion& v : inputs) ACCELPOS_RETURN_IF_ERROR(ValidateVersionInput(v));
+  std::vector<CalibrationVersion> out;
+  const TimeUs now = Now();
+  ACCELPOS_RETURN_IF_ERROR(writer_->Run([&](Connection& c) -> Status {
+    out = inputs;  // the writer may re-run a job whose group failed
+    for (CalibrationVersion& v : out) {
+      ACCELPOS_RETURN_IF_ERROR(InsertVersion(c, v, /*accept=*/false, now));
+    }
+    return Status::Ok();
+  }));
+  return out;
+}
+
 Result<CalibrationVersion> SqliteStore::PutCalibration(const CalibrationVersion& v) {
   return FileVersion(v, /*accept=*/true);
 }

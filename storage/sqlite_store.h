@@ -62,6 +62,8 @@ class SqliteStore final : public Store {
   Result<std::vector<SensorSet>> ListSensorSets() override;
 
   Result<CalibrationVersion> ProposeCalibration(const CalibrationVersion& v) override;
+  Result<std::vector<CalibrationVersion>> ProposeCalibrations(
+      const std::vector<CalibrationVersion>& versions) override;
   Result<CalibrationVersion> PutCalibration(const CalibrationVersion& v) override;
   Result<std::vector<CalibrationVersion>> StoreCalibration(
       const Calibration& calibration, const CalibrationWriteOptions& options) override;

@@ -44,6 +44,10 @@ class Store {
   // Files a new proposed version of v.component; id, version, status and times are set by
   // the store and returned.
   virtual Result<CalibrationVersion> ProposeCalibration(const CalibrationVersion& v) = 0;
+  // Files a new proposed version of each component in `versions`, all in one transaction:
+  // either every one is stored or none (what one procedure computed belongs together).
+  virtual Result<std::vector<CalibrationVersion>> ProposeCalibrations(
+      const std::vector<CalibrationVersion>& versions) = 0;
   // Files a new version that is accepted at once (CalibrationService.Put).
   virtual Result<CalibrationVersion> PutCalibration(const CalibrationVersion& v) = 0;
   // Splits a whole calibration into components and files one new version of each, all in

@@ -80,6 +80,35 @@ TEST_F(SqliteStoreTest, SensorSetRoundTrips) {
   EXPECT_EQ(all->size(), 1u);
 }
 
+TEST_F(SqliteStoreTest, ProposeCalibrationsStoresAllComponentsOrNone) {
+  CalibrationVersion sensitivity;
+  sensitivity.sensor_set = "rig";
+  sensitivity.component = "gyro.sensitivity";
+  sensitivity.value = {{"sensitivity_per_rad_s", 1.43}};
+  const auto both = store_->ProposeCalibrations({OffsetVersion(2.4), sensitivity});
+  ASSERT_TRUE(both.ok()) << both.status().ToString();
+  ASSERT_EQ(both->size(), 2u);
+  EXPECT_EQ((*both)[0].version, 1);
+  EXPECT_EQ((*both)[1].version, 1);
+  EXPECT_EQ((*both)[1].status, CalibrationStatus::kProposed);
+
+  // The second component is invalid: the first must not be stored either.
+  CalibrationVersion bad = sensitivity;
+  bad.value = {{"sensitivity_per_rad_s", 0.0}};
+  const auto refused = store_->ProposeCalibrations({OffsetVersion(2.5), bad});
+  EXPECT_EQ(refused.status().code(), StatusCode::kInvalidArgument);
+  const auto history = store_->CalibrationHistory("rig", "gyro.offset");
+  ASSERT_TRUE(history.ok()) << history.status().ToString();
+  EXPECT_EQ(history->size(), 1u);
+  // A sensor set that does not exist fails inside the transaction: nothing is stored.
+  CalibrationVersion elsewhere = OffsetVersion(2.6);
+  elsewhere.sensor_set = "nope";
+  EXPECT_EQ(store_->ProposeCalibrations({OffsetVersion(2.6), elsewhere}).status().code(),
+            StatusCode::kNotFound);
+  EXPECT_EQ(store_->CalibrationHistory("rig", "gyro.offset")->size(), 1u);
+  EXPECT_EQ(store_->ProposeCalibrations({}).status().code(), StatusCode::kInvalidArgument);
+}
+
 TEST_F(SqliteStoreTest, CalibrationVersionRoundTripsWithProvenance) {
   CalibrationVersion v = OffsetVersion(2.40733);
   v.sigma = {{"offset", 0.0004}};
