@@ -2,6 +2,13 @@
 // exactly the points it reports (the browser test in tests/client relies on that contract).
 #include "core/report/svg_plot.h"
 
+// GCC 12 with -fsanitize=address,undefined -O2 reports a false -Wmaybe-uninitialized inside
+// libstdc++'s <regex> (the std::function of its automaton states); the ASan tier builds with
+// -Werror. The warning is about the library's code, not ours.
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
+
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
