@@ -1,6 +1,12 @@
 // `accelpos report` as a subprocess: sim → report, the summary's point counts against what the
 // data implies, and the HTML opened in headless Chromium (scripts/check_report_render.py):
 // every plot drawn with its points, its tick labels and non-blank pixels.
+// GCC 12 with -fsanitize=address,undefined -O2 reports a false -Wmaybe-uninitialized inside
+// libstdc++'s <regex> (the std::function of its automaton states); the ASan tier builds with
+// -Werror. The warning is about the library's code, not ours.
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
 #include <gtest/gtest.h>
 
 #include <cstdio>
