@@ -23,6 +23,7 @@
 #include "client/net_common.h"
 #include "client/net_print.h"
 #include "core/io/recording_csv.h"
+#include "server/sample_batch.h"
 
 namespace accelpos::cli {
 namespace {
@@ -154,14 +155,7 @@ int RunStream(const StreamOptions& options) {
   auto next_batch = [&](v1::GatewayMessage* msg) -> bool {
     v1::SampleBatch* b = msg->mutable_batch();
     b->Clear();
-    auto add = [&](const Sample& s) {
-      b->add_t_s(s.t_s);
-      b->add_gyro(s.gyro);
-      b->add_a1x(s.accel[0].x());
-      b->add_a1y(s.accel[0].y());
-      b->add_a2x(s.accel[1].x());
-      b->add_a2y(s.accel[1].y());
-    };
+    auto add = [&](const Sample& s) { server::AppendSample(s, b); };
     for (int i = 0; i < pending_n; ++i) add(pending[i]);
     pending_n = 0;
     while (more && b->t_s_size() < options.batch_samples) {

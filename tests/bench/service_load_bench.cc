@@ -43,6 +43,7 @@
 #include "core/io/calibration_json.h"
 #include "core/session/session_pipeline.h"
 #include "core/sim/simulator.h"
+#include "server/sample_batch.h"
 #include "server/server.h"
 
 namespace accelpos::server {
@@ -87,15 +88,7 @@ std::vector<v1::GatewayMessage> MakeBatches(double seconds) {
     v1::GatewayMessage m;
     v1::SampleBatch* b = m.mutable_batch();
     b->set_seq(out.size() + 1);
-    for (size_t i = begin; i < begin + kBatch; ++i) {
-      const Sample& s = samples[i];
-      b->add_t_s(s.t_s);
-      b->add_gyro(s.gyro);
-      b->add_a1x(s.accel[0].x());
-      b->add_a1y(s.accel[0].y());
-      b->add_a2x(s.accel[1].x());
-      b->add_a2y(s.accel[1].y());
-    }
+    for (size_t i = begin; i < begin + kBatch; ++i) server::AppendSample(samples[i], b);
     out.push_back(std::move(m));
   }
   return out;

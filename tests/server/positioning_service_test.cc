@@ -16,7 +16,6 @@
 #include <grpcpp/grpcpp.h>
 
 #include "accelpos/v1/positioning.grpc.pb.h"
-#include "core/io/calibration_json.h"
 #include "core/io/result_json.h"
 #include "core/sim/simulator.h"
 #include "server/server.h"
@@ -32,39 +31,15 @@ namespace v1 = accelpos::v1;
 const sim::SimulationOutput& Thesis() { return server_testing::CachedThesis(2, 40.0); }
 
 v1::GatewayMessage OpenMessage(const std::string& sensor_set, bool inline_calibration = true) {
-  v1::GatewayMessage m;
-  v1::SessionOpen* o = m.mutable_open();
-  o->set_sensor_set(sensor_set);
-  o->set_units(v1::UNITS_VOLTS);
-  o->set_nominal_rate_hz(1000.0);
-  o->set_create_sensor_set(true);
-  o->add_engines("rls");
-  if (inline_calibration) o->set_calibration_json(CalibrationToJson(Thesis().true_calibration));
-  return m;
+  return server_testing::GatewayOpen(sensor_set,
+                                     inline_calibration ? &Thesis().true_calibration : nullptr);
 }
 
 v1::GatewayMessage BatchMessage(std::uint64_t seq, size_t begin, size_t n) {
-  const auto& samples = Thesis().recording.samples;
-  v1::GatewayMessage m;
-  v1::SampleBatch* b = m.mutable_batch();
-  b->set_seq(seq);
-  for (size_t i = begin; i < begin + n && i < samples.size(); ++i) {
-    const Sample& s = samples[i];
-    b->add_t_s(s.t_s);
-    b->add_gyro(s.gyro);
-    b->add_a1x(s.accel[0].x());
-    b->add_a1y(s.accel[0].y());
-    b->add_a2x(s.accel[1].x());
-    b->add_a2y(s.accel[1].y());
-  }
-  return m;
+  return server_testing::GatewayBatch(Thesis().recording.samples, seq, begin, n);
 }
 
-v1::GatewayMessage CloseMessage() {
-  v1::GatewayMessage m;
-  m.mutable_close();
-  return m;
-}
+using server_testing::GatewayClose;
 
 class PositioningServiceTest : public ::testing::Test {
  protected:
@@ -124,7 +99,7 @@ std::vector<v1::GatewayMessage> WholeRecording(const std::string& sensor_set, si
   const size_t n = Thesis().recording.samples.size();
   std::uint64_t seq = 0;
   for (size_t i = 0; i < n; i += batch) in.push_back(BatchMessage(++seq, i, batch));
-  in.push_back(CloseMessage());
+  in.push_back(GatewayClose());
   return in;
 }
 
@@ -201,7 +176,7 @@ TEST_F(PositioningServiceTest, BadBatchesAreRejectedInTheStream) {
   in.push_back(empty);
   in.push_back(BatchMessage(2, 50, 50));  // now fine
   in.push_back(BatchMessage(2, 50, 50));  // duplicate: acknowledged, not applied twice
-  in.push_back(CloseMessage());
+  in.push_back(GatewayClose());
   const Exchange ex = Run(in);
   ASSERT_TRUE(ex.status.ok()) << ex.status.error_message();
   std::vector<std::string> reasons;
@@ -226,7 +201,7 @@ TEST_F(PositioningServiceTest, SecondLiveWriterForASensorSetIsRefused) {
   ASSERT_TRUE(m.has_opened());
   const Exchange second = Run({OpenMessage("shared")});
   EXPECT_EQ(second.status.error_code(), grpc::StatusCode::ALREADY_EXISTS);
-  s1->Write(CloseMessage());
+  s1->Write(GatewayClose());
   s1->WritesDone();
   while (s1->Read(&m)) {
   }
@@ -264,7 +239,7 @@ TEST_F(PositioningServiceTest, ResumeAfterDisconnectGivesTheSameResult) {
     std::vector<v1::GatewayMessage> in = {resume};
     // durable_seq is 0 (no checkpoints yet): resend from the start; applied ones are dropped.
     for (std::uint64_t b = 0; b < batches; ++b) in.push_back(BatchMessage(b + 1, b * 50, 50));
-    in.push_back(CloseMessage());
+    in.push_back(GatewayClose());
     const Exchange ex = Run(in);
     if (ex.status.error_code() == grpc::StatusCode::FAILED_PRECONDITION) {
       std::this_thread::sleep_for(std::chrono::milliseconds(20));
@@ -367,7 +342,7 @@ TEST(PositioningServiceRestart, ResumeAfterRestartGivesTheSameResult) {
   std::vector<v1::GatewayMessage> in = {resume};
   // Resend from the start: the server drops what its checkpoint already covers.
   for (std::uint64_t b = 0; b < batches; ++b) in.push_back(BatchMessage(b + 1, b * 50, 50));
-  in.push_back(CloseMessage());
+  in.push_back(GatewayClose());
   const auto out = run_all(stub.get(), in);
   ASSERT_FALSE(out.empty());
   ASSERT_TRUE(out.front().has_opened());

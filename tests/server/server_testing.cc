@@ -9,6 +9,9 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include "core/io/calibration_json.h"
+#include "server/sample_batch.h"
+
 namespace accelpos::server_testing {
 
 std::string TempDbPath(const std::string& name) {
@@ -36,6 +39,37 @@ const sim::SimulationOutput& CachedThesis(std::uint64_t seed, double duration_s)
                                                             : sim::SimulationOutput{});
   }
   return *slot;
+}
+
+v1::GatewayMessage GatewayOpen(const std::string& sensor_set, const Calibration* calibration,
+                               std::uint32_t estimate_every) {
+  v1::GatewayMessage m;
+  v1::SessionOpen* o = m.mutable_open();
+  o->set_sensor_set(sensor_set);
+  o->set_units(v1::UNITS_VOLTS);
+  o->set_nominal_rate_hz(1000.0);
+  o->set_create_sensor_set(true);
+  o->add_engines("rls");
+  if (estimate_every > 0) o->set_estimate_every_samples(estimate_every);
+  if (calibration != nullptr) o->set_calibration_json(CalibrationToJson(*calibration));
+  return m;
+}
+
+v1::GatewayMessage GatewayBatch(const std::vector<Sample>& samples, std::uint64_t seq,
+                                std::size_t begin, std::size_t n) {
+  v1::GatewayMessage m;
+  v1::SampleBatch* b = m.mutable_batch();
+  b->set_seq(seq);
+  for (std::size_t i = begin; i < begin + n && i < samples.size(); ++i) {
+    server::AppendSample(samples[i], b);
+  }
+  return m;
+}
+
+v1::GatewayMessage GatewayClose() {
+  v1::GatewayMessage m;
+  m.mutable_close();
+  return m;
 }
 
 }  // namespace accelpos::server_testing

@@ -19,7 +19,6 @@
 #include <grpcpp/grpcpp.h>
 
 #include "accelpos/v1/positioning.grpc.pb.h"
-#include "core/io/calibration_json.h"
 #include "server/live_session.h"
 #include "server/server.h"
 #include "server/worker_pool.h"
@@ -37,16 +36,8 @@ const sim::SimulationOutput& Thesis() { return server_testing::CachedThesis(2, 4
 size_t Batches() { return Thesis().recording.samples.size() / kBatch; }
 
 v1::GatewayMessage OpenMessage(const std::string& sensor_set, int estimate_every = 0) {
-  v1::GatewayMessage m;
-  v1::SessionOpen* o = m.mutable_open();
-  o->set_sensor_set(sensor_set);
-  o->set_units(v1::UNITS_VOLTS);
-  o->set_nominal_rate_hz(1000.0);
-  o->set_create_sensor_set(true);
-  o->add_engines("rls");
-  if (estimate_every > 0) o->set_estimate_every_samples(estimate_every);
-  o->set_calibration_json(CalibrationToJson(Thesis().true_calibration));
-  return m;
+  return server_testing::GatewayOpen(sensor_set, &Thesis().true_calibration,
+                                     static_cast<std::uint32_t>(estimate_every));
 }
 
 v1::GatewayMessage ResumeMessage(const std::string& id) {
@@ -57,28 +48,10 @@ v1::GatewayMessage ResumeMessage(const std::string& id) {
 
 // Batch `seq` (1-based) of the recording.
 v1::GatewayMessage BatchMessage(std::uint64_t seq) {
-  const auto& samples = Thesis().recording.samples;
-  v1::GatewayMessage m;
-  v1::SampleBatch* b = m.mutable_batch();
-  b->set_seq(seq);
-  const size_t begin = (seq - 1) * kBatch;
-  for (size_t i = begin; i < begin + kBatch && i < samples.size(); ++i) {
-    const Sample& s = samples[i];
-    b->add_t_s(s.t_s);
-    b->add_gyro(s.gyro);
-    b->add_a1x(s.accel[0].x());
-    b->add_a1y(s.accel[0].y());
-    b->add_a2x(s.accel[1].x());
-    b->add_a2y(s.accel[1].y());
-  }
-  return m;
+  return server_testing::GatewayBatch(Thesis().recording.samples, seq, (seq - 1) * kBatch, kBatch);
 }
 
-v1::GatewayMessage CloseMessage() {
-  v1::GatewayMessage m;
-  m.mutable_close();
-  return m;
-}
+using server_testing::GatewayClose;
 
 // The positioning service alone on a loopback port, so that a test reaches its registry and
 // its workers.
@@ -235,7 +208,7 @@ TEST_F(StreamWorkersTest, ASlowWorkerBoundsTheQueueAndStopsReading) {
   Start(limits);
   std::vector<v1::GatewayMessage> reference_in = {OpenMessage("unhindered")};
   for (std::uint64_t b = 1; b <= Batches(); ++b) reference_in.push_back(BatchMessage(b));
-  reference_in.push_back(CloseMessage());
+  reference_in.push_back(GatewayClose());
   const std::string reference = FinalResult(Run(reference_in).first);
   ASSERT_FALSE(reference.empty());
 
@@ -257,7 +230,7 @@ TEST_F(StreamWorkersTest, ASlowWorkerBoundsTheQueueAndStopsReading) {
       if (!stream->Write(BatchMessage(b))) return;
       ++written;
     }
-    stream->Write(CloseMessage());
+    stream->Write(GatewayClose());
     stream->WritesDone();
   });
   // Let the writer run into the bound: the batches it wrote beyond the queue sit in the
@@ -302,7 +275,7 @@ TEST_F(StreamWorkersTest, APausedReaderNeitherGrowsTheOutboxNorStallsProcessing)
   // with room for the few convergence changes of one engine.
   constexpr std::uint64_t kOutboxBound = 48;
   EXPECT_LE(metrics_.stream_outbox_high_water(), kOutboxBound);
-  ASSERT_TRUE(stream->Write(CloseMessage()));
+  ASSERT_TRUE(stream->Write(GatewayClose()));
   stream->WritesDone();
   std::uint64_t last_ack = 0;
   bool closed = false;
@@ -326,7 +299,7 @@ TEST_F(StreamWorkersTest, AnIdleSessionIsCheckpointedExpiredAndResumable) {
   Start(limits);
   std::vector<v1::GatewayMessage> reference_in = {OpenMessage("steady")};
   for (std::uint64_t b = 1; b <= Batches(); ++b) reference_in.push_back(BatchMessage(b));
-  reference_in.push_back(CloseMessage());
+  reference_in.push_back(GatewayClose());
   const std::string reference = FinalResult(Run(reference_in).first);
   ASSERT_FALSE(reference.empty());
 
@@ -361,7 +334,7 @@ TEST_F(StreamWorkersTest, AnIdleSessionIsCheckpointedExpiredAndResumable) {
 
   std::vector<v1::GatewayMessage> in = {ResumeMessage(id)};
   for (std::uint64_t b = 1; b <= Batches(); ++b) in.push_back(BatchMessage(b));  // resend all
-  in.push_back(CloseMessage());
+  in.push_back(GatewayClose());
   auto [out, resumed] = Run(in);
   ASSERT_TRUE(resumed.ok()) << resumed.error_message();
   ASSERT_TRUE(out.front().has_opened());

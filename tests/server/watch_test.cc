@@ -15,7 +15,6 @@
 #include <grpcpp/grpcpp.h>
 
 #include "accelpos/v1/positioning.grpc.pb.h"
-#include "core/io/calibration_json.h"
 #include "core/sim/simulator.h"
 #include "server/server.h"
 #include "tests/server/server_testing.h"
@@ -35,16 +34,7 @@ constexpr auto kGatewayDeadline = std::chrono::seconds(120);
 const sim::SimulationOutput& Thesis() { return server_testing::CachedThesis(2, 40.0); }
 
 v1::GatewayMessage OpenMessage(const std::string& sensor_set, std::uint32_t estimate_every) {
-  v1::GatewayMessage m;
-  v1::SessionOpen* o = m.mutable_open();
-  o->set_sensor_set(sensor_set);
-  o->set_units(v1::UNITS_VOLTS);
-  o->set_nominal_rate_hz(1000.0);
-  o->set_create_sensor_set(true);
-  o->add_engines("rls");
-  o->set_estimate_every_samples(estimate_every);
-  o->set_calibration_json(CalibrationToJson(Thesis().true_calibration));
-  return m;
+  return server_testing::GatewayOpen(sensor_set, &Thesis().true_calibration, estimate_every);
 }
 
 // Batches 1.. of 50 samples covering [begin, end) of the thesis recording.
@@ -53,30 +43,14 @@ std::vector<v1::GatewayMessage> Batches(size_t begin, size_t end) {
   end = std::min(end, samples.size());
   std::vector<v1::GatewayMessage> out;
   constexpr size_t kBatch = 50;
-  std::uint64_t seq = 0;
   for (size_t i = begin; i < end; i += kBatch) {
-    v1::GatewayMessage m;
-    v1::SampleBatch* b = m.mutable_batch();
-    b->set_seq(++seq);
-    for (size_t k = i; k < std::min(i + kBatch, end); ++k) {
-      const Sample& s = samples[k];
-      b->add_t_s(s.t_s);
-      b->add_gyro(s.gyro);
-      b->add_a1x(s.accel[0].x());
-      b->add_a1y(s.accel[0].y());
-      b->add_a2x(s.accel[1].x());
-      b->add_a2y(s.accel[1].y());
-    }
-    out.push_back(std::move(m));
+    out.push_back(
+        server_testing::GatewayBatch(samples, out.size() + 1, i, std::min(kBatch, end - i)));
   }
   return out;
 }
 
-v1::GatewayMessage CloseMessage() {
-  v1::GatewayMessage m;
-  m.mutable_close();
-  return m;
-}
+using server_testing::GatewayClose;
 
 struct Received {
   std::vector<v1::ServerMessage> messages;
@@ -160,7 +134,7 @@ TEST_F(WatchTest, WatcherAttachedAfterOpenFollowsTheSessionToItsClose) {
   });
 
   std::vector<v1::GatewayMessage> in = Batches(0, Thesis().recording.samples.size());
-  in.push_back(CloseMessage());
+  in.push_back(GatewayClose());
   const Received fed = Finish(&gateway, in);
   reader.join();
   ASSERT_TRUE(fed.status.ok()) << fed.status.error_message();
@@ -212,7 +186,7 @@ TEST_F(WatchTest, WatcherThatNeverReadsDoesNotBlockTheGateway) {
   ASSERT_TRUE(first.has_opened());
 
   std::vector<v1::GatewayMessage> in = Batches(0, Thesis().recording.samples.size());
-  in.push_back(CloseMessage());
+  in.push_back(GatewayClose());
   const Received fed = Finish(&gateway, in);
   ASSERT_TRUE(fed.status.ok()) << fed.status.error_message();
   const auto closed = fed.Of(v1::ServerMessage::kClosed);
