@@ -23,24 +23,9 @@ using accelpos::cli_testing::CliRun;
 using accelpos::cli_testing::LastLine;
 using accelpos::cli_testing::RunCli;
 
-class CliAdmin : public ::testing::Test {
+class CliAdmin : public accelpos::cli_testing::CliServerTest {
  protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() /
-           ("accelpos_cli_admin_" + std::to_string(::getpid()) + "_" +
-            ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-  }
-  void TearDown() override {
-    server_.Stop();
-    fs::remove_all(dir_);
-  }
-  void StartServer(const std::vector<std::string>& extra = {}) {
-    std::string error;
-    ASSERT_TRUE(server_.Start("127.0.0.1:0", (dir_ / "server.sqlite").string(), extra, &error))
-        << error;
-  }
+  CliAdmin() : CliServerTest("accelpos_cli_admin") {}
   CliRun Admin(const std::string& args, const std::string& token = "") {
     return RunCli("admin " + args + " --server " + server_.address() +
                   (token.empty() ? "" : " --token " + token));
@@ -61,13 +46,10 @@ class CliAdmin : public ::testing::Test {
   static nlohmann::json Parse(const CliRun& run) {
     return nlohmann::json::parse(LastLine(run.out), nullptr, /*allow_exceptions=*/false);
   }
-
-  fs::path dir_;
-  accelpos::cli_testing::ServerProcess server_;
 };
 
 TEST_F(CliAdmin, TokenLifecycleFromBootstrapToRevocation) {
-  StartServer();
+  ASSERT_NO_FATAL_FAILURE(StartServer());
   // Bootstrap: no tokens yet, so the first admin token needs none.
   const CliRun created = Admin("token create --scope admin --description 'ops laptop' --json");
   ASSERT_EQ(created.exit_code, 0) << created.out;
@@ -125,7 +107,7 @@ TEST_F(CliAdmin, TokenLifecycleFromBootstrapToRevocation) {
 }
 
 TEST_F(CliAdmin, BackupWritesAnIntactDatabaseOnTheServer) {
-  StartServer();
+  ASSERT_NO_FATAL_FAILURE(StartServer());
   ASSERT_EQ(RunCli("sensor-set create kept --units si --server " + server_.address()).exit_code, 0);
   const std::string backup = (dir_ / "backup.sqlite").string();
   const CliRun run = Admin("backup " + backup + " --json");
@@ -148,8 +130,9 @@ TEST_F(CliAdmin, BackupWritesAnIntactDatabaseOnTheServer) {
 TEST_F(CliAdmin, TlsAndMutualTlsFlags) {
   const auto& certs = accelpos::tls_testing::Certificates();
   ASSERT_TRUE(certs.error.empty()) << certs.error;
-  StartServer({"--tls-cert", certs.Path("server.pem"), "--tls-key", certs.Path("server.key"),
-               "--tls-client-ca", certs.Path("ca.pem")});
+  ASSERT_NO_FATAL_FAILURE(
+      StartServer({"--tls-cert", certs.Path("server.pem"), "--tls-key", certs.Path("server.key"),
+                   "--tls-client-ca", certs.Path("ca.pem")}));
   const std::string base = "health --timeout 5 --server " + server_.address();
   const std::string client =
       " --cert " + certs.Path("client.pem") + " --key " + certs.Path("client.key");

@@ -43,22 +43,12 @@ bool EveryLineIsAJsonObject(const std::string& out, std::string* bad) {
   return true;
 }
 
-class CliCalibNet : public ::testing::Test {
+class CliCalibNet : public accelpos::cli_testing::CliServerTest {
  protected:
+  CliCalibNet() : CliServerTest("accelpos_cli_calib") {}
   void SetUp() override {
-    dir_ = fs::temp_directory_path() /
-           ("accelpos_cli_calib_" + std::to_string(::getpid()) + "_" +
-            ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-    std::string error;
-    ASSERT_TRUE(server_.Start("127.0.0.1:0", (dir_ / "server.sqlite").string(), {}, &error))
-        << error;
-    address_ = server_.address();
-  }
-  void TearDown() override {
-    server_.Stop();
-    fs::remove_all(dir_);
+    CliServerTest::SetUp();
+    ASSERT_NO_FATAL_FAILURE(StartServer());
   }
   // `accelpos ARGS --server ADDRESS`.
   CliRun Run(const std::string& args) { return RunCli(args + " --server " + address_); }
@@ -69,10 +59,6 @@ class CliCalibNet : public ::testing::Test {
               0);
     return sim + "/recording.csv";
   }
-
-  fs::path dir_;
-  accelpos::cli_testing::ServerProcess server_;
-  std::string address_;
 };
 
 TEST_F(CliCalibNet, SensorSetCreateGetList) {

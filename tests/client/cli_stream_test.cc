@@ -26,31 +26,17 @@ using accelpos::cli_testing::CliRun;
 using accelpos::cli_testing::LastLine;
 using accelpos::cli_testing::RunCli;
 
-class CliStream : public ::testing::Test {
+class CliStream : public accelpos::cli_testing::CliServerTest {
  protected:
+  CliStream() : CliServerTest("accelpos_cli_stream") {}
   void SetUp() override {
-    dir_ = fs::temp_directory_path() /
-           ("accelpos_cli_stream_" + std::to_string(::getpid()) + "_" +
-            ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-    StartServer("127.0.0.1:0");
+    CliServerTest::SetUp();
+    ASSERT_NO_FATAL_FAILURE(StartCheckpointingServer("127.0.0.1:0"));
   }
-  void StartServer(const std::string& listen) {
-    std::string error;
-    ASSERT_TRUE(server_.Start(listen, (dir_ / "server.sqlite").string(),
-                              {"--checkpoint-every", "1"}, &error))
-        << error;
-    address_ = server_.address();
+  // Checkpoints after every batch, so that a restart resumes exactly where a stream stopped.
+  void StartCheckpointingServer(const std::string& listen) {
+    StartServer({"--checkpoint-every", "1"}, listen);
   }
-  void StopServer() { server_.Stop(); }
-  void TearDown() override {
-    StopServer();
-    fs::remove_all(dir_);
-  }
-  fs::path dir_;
-  accelpos::cli_testing::ServerProcess server_;
-  std::string address_;
 };
 
 TEST_F(CliStream, StreamsASimulatedRecordingAndPrintsTheResultLast) {
@@ -155,7 +141,7 @@ TEST_F(CliStream, ResumesAfterAServerRestartWithTheSameResult) {
   std::this_thread::sleep_for(std::chrono::milliseconds(1000));
   const std::string address = address_;
   StopServer();  // SIGTERM: drains, checkpoints every session
-  StartServer(address);
+  ASSERT_NO_FATAL_FAILURE(StartCheckpointingServer(address));
   int status = 0;
   waitpid(cli, &status, 0);
   const std::string out = accelpos::cli_testing::ReadFileBytes(log);

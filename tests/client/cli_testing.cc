@@ -103,4 +103,25 @@ void ServerProcess::Stop() {
   out_ = nullptr;
 }
 
+void CliServerTest::SetUp() {
+  dir_ = std::filesystem::temp_directory_path() /
+         (prefix_ + "_" + std::to_string(::getpid()) + "_" +
+          ::testing::UnitTest::GetInstance()->current_test_info()->name());
+  std::filesystem::remove_all(dir_);
+  std::filesystem::create_directories(dir_);
+}
+
+void CliServerTest::TearDown() {
+  server_.Stop();
+  std::filesystem::remove_all(dir_);
+}
+
+void CliServerTest::StartServer(const std::vector<std::string>& extra_args,
+                                const std::string& listen) {
+  std::string error;
+  ASSERT_TRUE(server_.Start(listen, (dir_ / "server.sqlite").string(), extra_args, &error))
+      << error;
+  address_ = server_.address();
+}
+
 }  // namespace accelpos::cli_testing

@@ -1,8 +1,11 @@
 #pragma once
 // Running the real `accelpos` binary as a subprocess in the client integration tests.
 #include <cstdio>
+#include <filesystem>
 #include <string>
 #include <vector>
+
+#include <gtest/gtest.h>
 
 namespace accelpos::cli_testing {
 
@@ -44,6 +47,28 @@ class ServerProcess {
   int pid_ = -1;
   std::FILE* out_ = nullptr;
   std::string address_;
+};
+
+// Fixture of the tests that drive the CLI against a real server: a fresh folder per test
+// (dir_, under the temp folder, named after the suite prefix, the process and the test; removed
+// at the end) and a server on it (its SQLite file dir_/server.sqlite), which a subclass starts
+// in its SetUp or a test starts itself.
+class CliServerTest : public ::testing::Test {
+ protected:
+  explicit CliServerTest(std::string folder_prefix) : prefix_(std::move(folder_prefix)) {}
+  void SetUp() override;
+  void TearDown() override;
+  // Fatal failure (ASSERT) when the server does not come up: wrap in ASSERT_NO_FATAL_FAILURE.
+  void StartServer(const std::vector<std::string>& extra_args = {},
+                   const std::string& listen = "127.0.0.1:0");
+  void StopServer() { server_.Stop(); }
+
+  std::filesystem::path dir_;
+  ServerProcess server_;
+  std::string address_;  // of the running server, once started
+
+ private:
+  std::string prefix_;
 };
 
 }  // namespace accelpos::cli_testing

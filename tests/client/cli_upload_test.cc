@@ -23,28 +23,15 @@ using accelpos::cli_testing::CliRun;
 using accelpos::cli_testing::LastLine;
 using accelpos::cli_testing::RunCli;
 
-class CliUpload : public ::testing::Test {
+class CliUpload : public accelpos::cli_testing::CliServerTest {
  protected:
+  CliUpload() : CliServerTest("accelpos_cli_upload") {}
   void SetUp() override {
-    dir_ = fs::temp_directory_path() /
-           ("accelpos_cli_upload_" + std::to_string(::getpid()) + "_" +
-            ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-    std::string error;
-    ASSERT_TRUE(server_.Start("127.0.0.1:0", (dir_ / "server.sqlite").string(), {}, &error))
-        << error;
-    address_ = server_.address();
+    CliServerTest::SetUp();
+    ASSERT_NO_FATAL_FAILURE(StartServer());
     sim_ = (dir_ / "sim").string();
     ASSERT_EQ(RunCli("sim --scenario thesis --seed 5 --duration 30 --out " + sim_).exit_code, 0);
   }
-  void TearDown() override {
-    server_.Stop();
-    fs::remove_all(dir_);
-  }
-  fs::path dir_;
-  accelpos::cli_testing::ServerProcess server_;
-  std::string address_;
   std::string sim_;
 };
 

@@ -21,26 +21,13 @@ using accelpos::cli_testing::CliRun;
 using accelpos::cli_testing::LastLine;
 using accelpos::cli_testing::RunCli;
 
-class CliWatch : public ::testing::Test {
+class CliWatch : public accelpos::cli_testing::CliServerTest {
  protected:
+  CliWatch() : CliServerTest("accelpos_cli_watch") {}
   void SetUp() override {
-    dir_ = fs::temp_directory_path() /
-           ("accelpos_cli_watch_" + std::to_string(::getpid()) + "_" +
-            ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-    std::string error;
-    ASSERT_TRUE(server_.Start("127.0.0.1:0", (dir_ / "server.sqlite").string(), {}, &error))
-        << error;
-    address_ = server_.address();
+    CliServerTest::SetUp();
+    ASSERT_NO_FATAL_FAILURE(StartServer());
   }
-  void TearDown() override {
-    server_.Stop();
-    fs::remove_all(dir_);
-  }
-  fs::path dir_;
-  accelpos::cli_testing::ServerProcess server_;
-  std::string address_;
 };
 
 TEST_F(CliWatch, FollowsAStreamedSessionToItsResult) {
