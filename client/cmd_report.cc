@@ -30,7 +30,7 @@ struct ReportCliOptions {
   std::string calibration;
   std::string out;
   std::string session;
-  SessionReportArgs server;
+  SessionReportArgs fetch;  // --session
   int estimate_every = 500;
   bool json = false;
 };
@@ -62,7 +62,7 @@ int RunReport(const ReportCliOptions& cli) {
                    "(ACCELPOS_BUILD_SERVICE=ON)\n");
       return kExitFailed;
     }
-    SessionReportArgs args = cli.server;
+    SessionReportArgs args = cli.fetch;
     args.session_id = cli.session;
     if (const int rc = SessionFetcher()(args, &doc); rc != kExitOk) return rc;
   } else {
@@ -126,16 +126,7 @@ ACCELPOS_REGISTER_COMMAND(report, [](CLI::App& app) -> std::function<int()> {
   cmd->add_option("--session", options->session,
                   "a stored session of the server instead of a recording: its results over "
                   "time and the final geometry");
-  if (const char* env = std::getenv("ACCELPOS_SERVER"); env && *env) options->server.server = env;
-  if (const char* env = std::getenv("ACCELPOS_TOKEN"); env && *env) options->server.token = env;
-  if (options->server.server.empty()) options->server.server = "127.0.0.1:50061";
-  cmd->add_option("--server", options->server.server,
-                  "--session: HOST:PORT of the server (env ACCELPOS_SERVER)")
-      ->capture_default_str();
-  cmd->add_option("--token", options->server.token, "--session: bearer token (env ACCELPOS_TOKEN)");
-  cmd->add_option("--timeout", options->server.timeout_s, "--session: seconds to wait")
-      ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+  AddServerFlags(cmd, &options->fetch.server);  // --session: the server and its TLS
   cmd->add_option("--estimate-every", options->estimate_every,
                   "streaming engines: an estimate every N samples (convergence plots)")
       ->capture_default_str()

@@ -26,10 +26,7 @@ namespace v1 = accelpos::v1;
 using report::ReportItem;
 
 int FetchSessionReport(const SessionReportArgs& args, report::ReportDocument* doc) {
-  ServerFlags flags;
-  flags.server = args.server;
-  flags.token = args.token;
-  flags.timeout_s = args.timeout_s;
+  const ServerFlags& flags = args.server;
   auto stub = v1::PositioningService::NewStub(MakeChannel(flags));
   v1::SessionInfo info;
   {

@@ -4,15 +4,14 @@
 // cmd_report.cc builds without the service.
 #include <string>
 
+#include "client/server_flags.h"
 #include "core/report/html_report.h"
 
 namespace accelpos::cli {
 
 struct SessionReportArgs {
   std::string session_id;
-  std::string server;
-  std::string token;
-  double timeout_s = 30.0;
+  ServerFlags server;
 };
 
 // Fills *doc with what the server stores for the session; returns an exit code (0 ok, 3
