@@ -36,6 +36,8 @@ struct UploadOptions {
   std::string recording;
   std::string sensor_set;
   std::string calibration;  // a calibration file sent inline instead of the stored one
+  std::vector<std::string> calibration_versions;  // "COMPONENT=VERSION", checked at parse time
+  std::string calibration_as_of;                  // RFC 3339 UTC; the server checks it
   std::vector<std::string> methods;
   bool no_refine = false;
   bool create_sensor_set = false;
@@ -161,6 +163,13 @@ int RunUpload(const UploadOptions& options) {
   v1::UploadStart* start = chunk.mutable_start();
   start->set_sensor_set(options.sensor_set);
   start->set_calibration_json(calibration_text);
+  for (const auto& cv : options.calibration_versions) {
+    const auto eq = cv.find('=');
+    v1::CalibrationVersionRef* ref = start->add_calibration_versions();
+    ref->set_component(cv.substr(0, eq));
+    ref->set_version(std::stoi(cv.substr(eq + 1)));
+  }
+  start->set_calibration_as_of(options.calibration_as_of);
   for (const auto& m : options.methods) start->add_methods(m);
   start->set_no_refine(options.no_refine);
   start->set_create_sensor_set(options.create_sensor_set);
@@ -196,6 +205,13 @@ int RunUpload(const UploadOptions& options) {
     std::printf("session %s: %llu samples, sha256 %s\n", result.session_id().c_str(),
                 static_cast<unsigned long long>(result.samples()),
                 result.recording_sha256().c_str());
+    if (result.calibration_versions_size() > 0) {
+      std::string used;
+      for (const auto& v : result.calibration_versions()) {
+        used += fmt::format("{}{} v{}", used.empty() ? "" : ", ", v.component(), v.version());
+      }
+      std::printf("stored calibration used: %s\n", used.c_str());
+    }
   }
   if (!result.refinement_json().empty()) {
     if (options.json) {
@@ -241,7 +257,8 @@ ACCELPOS_REGISTER_COMMAND(upload, [](CLI::App& app) -> std::function<int()> {
       "upload", "Send a whole recording to the server's batch engines; results are stored");
   cmd->footer(
       "Example: accelpos upload out/thesis/recording.csv --sensor-set demo --calibration "
-      "out/thesis/calibration_perturbed.json --create-sensor-set --json");
+      "out/thesis/calibration_perturbed.json --create-sensor-set --json\n"
+      "         accelpos upload rec.csv --sensor-set arm-3 --calibration-version gyro.offset=2");
   cmd->add_option("recording", options->recording, "recording CSV (formats.md)")
       ->required()
       ->check(CLI::ExistingFile);
@@ -249,6 +266,31 @@ ACCELPOS_REGISTER_COMMAND(upload, [](CLI::App& app) -> std::function<int()> {
   cmd->add_option("--calibration", options->calibration,
                   "calibration JSON to use instead of the sensor set's stored one")
       ->check(CLI::ExistingFile);
+  // Calibration versions are per component (formats.md, storage): a version number alone would
+  // not say which component it belongs to.
+  auto* versions =
+      cmd->add_option("--calibration-version", options->calibration_versions,
+                      "COMPONENT=VERSION: start from that stored version of the component "
+                      "(any status; repeatable) and the versions in force for the others")
+          ->check(
+              [](const std::string& v) -> std::string {
+                const auto eq = v.find('=');
+                if (eq == std::string::npos || eq == 0 || eq + 1 == v.size()) {
+                  return "expected COMPONENT=VERSION, e.g. gyro.offset=3";
+                }
+                const std::string n = v.substr(eq + 1);
+                if (n.size() > 6 || n.find_first_not_of("0123456789") != std::string::npos ||
+                    std::stoi(n) < 1) {
+                  return "VERSION must be an integer ≥ 1: '" + n + "'";
+                }
+                return "";
+              },
+              "COMPONENT=VERSION");
+  auto* as_of = cmd->add_option("--calibration-as-of", options->calibration_as_of,
+                                "use the calibration that was in force at this RFC 3339 UTC time");
+  auto* inline_cal = cmd->get_option("--calibration");
+  inline_cal->excludes(versions);
+  inline_cal->excludes(as_of);
   cmd->add_option("--method", options->methods,
                   "engine (repeatable; the first is printed last): batch-ls | norm | rls | "
                   "ekf-aug | ekf | analytic (default: batch-ls, norm for one accelerometer)")

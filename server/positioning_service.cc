@@ -323,6 +323,9 @@ class StreamState final : public session::SessionSink,
   // a new ack the queued ack: what a reader that stopped reading can cost (an ack plus one
   // estimate per engine, and the few convergence changes and rejections).
   static constexpr size_t kCoalesceAbove = 32;
+  // Applied batches per ack while more are queued (AckApplied): 8 × 50 samples = 0.4 s of
+  // data at 1 kHz, as many batches as a stream may queue by default.
+  static constexpr std::uint64_t kAckEvery = 8;
   // Batches whose receipt times are kept for the latency measure: the half SG window (150 ms
   // at 1 kHz) spans 3 batches of 50; 64 covers it for batches down to 3 samples.
   static constexpr size_t kReceipts = 64;
@@ -627,9 +630,27 @@ class StreamState final : public session::SessionSink,
 
   void SendAck() {
     v1::ServerMessage m;
+    acked_durable_seq_ = session_->durable_seq.load();
     m.mutable_ack()->set_applied_seq(session_->applied_seq);
-    m.mutable_ack()->set_durable_seq(session_->durable_seq.load());
+    m.mutable_ack()->set_durable_seq(acked_durable_seq_);
     Enqueue(std::move(m), false);
+  }
+
+  // After an applied batch: an ack when the gateway has nothing more queued here (a gateway
+  // that waits for its ack gets it at once), when durable_seq moved (only then may it free
+  // buffers, service.md), and every kAckEvery batches otherwise. A gateway streaming ahead
+  // thus sees applied_seq at most kAckEvery − 1 batches late, for kAckEvery times fewer acks
+  // (one ack per batch was a third of the messages the server wrote with one engine).
+  void AckApplied(std::uint64_t seq) {
+    bool more_queued = false;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      more_queued = queued_ > 1;  // this batch is still counted
+    }
+    if (!more_queued || seq % kAckEvery == 0 ||
+        session_->durable_seq.load() != acked_durable_seq_) {
+      SendAck();
+    }
   }
 
   void Batch(const v1::SampleBatch& b) {
@@ -666,7 +687,7 @@ class StreamState final : public session::SessionSink,
         service_->limits().checkpoint_every_s) {
       CheckpointLocked(service_->store(), session_);
     }
-    SendAck();
+    AckApplied(b.seq());
   }
 
   void Close() {
@@ -774,6 +795,7 @@ class StreamState final : public session::SessionSink,
   std::chrono::steady_clock::time_point received_{};
   std::array<Receipt, kReceipts> receipts_{};
   size_t receipts_n_ = 0;
+  std::uint64_t acked_durable_seq_ = 0;  // in the last ack sent
 
   std::mutex mu_;  // guards everything below (reactions and tasks run on different threads)
   grpc::ServerBidiReactor<v1::GatewayMessage, v1::ServerMessage>* reactor_;  // null after OnDone

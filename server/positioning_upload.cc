@@ -49,17 +49,46 @@ std::string NewUploadSessionId() {
   return fmt::format("s-{:016x}", rng());
 }
 
-// The calibration of an upload: inline, else the sensor set's in force, else the SI identity
-// for SI data (as a live session's open does); `versions` lists the stored versions used.
+// The calibration of an upload: inline, else stored versions chosen by the client, else the
+// sensor set's in force, else the SI identity for SI data (as a live session's open does);
+// `versions` lists the stored versions used.
 Result<Calibration> ResolveCalibration(storage::Store* store, const v1::UploadStart& start,
                                        const storage::SensorSet& set, const Recording& recording,
                                        std::vector<storage::ComponentVersion>* versions) {
+  const bool chosen = start.calibration_versions_size() > 0 || !start.calibration_as_of().empty();
   if (!start.calibration_json().empty()) {
+    if (chosen) {
+      return InvalidArgument(
+          "start: calibration_json and calibration_versions/calibration_as_of exclude each other");
+    }
     auto parsed = ParseCalibrationJson(start.calibration_json());
     if (!parsed.ok()) {
       return InvalidArgument("start.calibration_json: " + parsed.status().message());
     }
     return std::move(parsed).value();
+  }
+  if (chosen) {
+    storage::TimeUs at_us = storage::kEndOfTime;
+    if (!start.calibration_as_of().empty()) {
+      auto t = storage::ParseTimeUtc(start.calibration_as_of());
+      if (!t.ok()) return InvalidArgument("start.calibration_as_of: " + t.status().message());
+      at_us = *t;
+    }
+    std::vector<storage::ComponentVersion> picks;
+    for (int i = 0; i < start.calibration_versions_size(); ++i) {
+      const v1::CalibrationVersionRef& ref = start.calibration_versions(i);
+      if (ref.component().empty() || ref.version() <= 0) {
+        return InvalidArgument(
+            fmt::format("start.calibration_versions[{}]: needs a component and a version ≥ 1", i));
+      }
+      picks.push_back({ref.component(), ref.version()});
+    }
+    std::vector<storage::CalibrationVersion> used;
+    ACCELPOS_ASSIGN_OR_RETURN(
+        Calibration calibration,
+        store->CalibrationWithVersions(start.sensor_set(), at_us, picks, &used));
+    for (const auto& v : used) versions->push_back({v.component, v.version});
+    return calibration;
   }
   auto current = store->CurrentCalibration(start.sensor_set());
   if (current.ok()) {
@@ -267,6 +296,11 @@ Result<v1::UploadResult> ProcessUpload(storage::Store* store, const v1::UploadSt
   v1::UploadResult out;
   out.set_samples(recording.samples.size());
   out.set_recording_sha256(Sha256Hex(csv));
+  for (const auto& v : versions) {
+    v1::CalibrationVersionRef* ref = out.add_calibration_versions();
+    ref->set_component(v.component);
+    ref->set_version(v.version);
+  }
   session::SolveMethodOptions options;
   options.refine = !start.no_refine();
   std::vector<session::MethodOutcome> outcomes(methods.size());

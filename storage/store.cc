@@ -1,5 +1,6 @@
 #include "storage/store.h"
 
+#include <algorithm>
 #include <memory>
 
 #include "storage/calibration_components.h"
@@ -15,6 +16,38 @@ Result<Calibration> Store::CalibrationAsOf(const std::string& sensor_set, TimeUs
   ACCELPOS_ASSIGN_OR_RETURN(const std::vector<CalibrationVersion> versions,
                             VersionsInForce(sensor_set, at_us));
   return AssembleCalibration(set.id, set.raw_units, set.gravity_mps2, versions, at_us);
+}
+
+Result<Calibration> Store::CalibrationWithVersions(const std::string& sensor_set, TimeUs at_us,
+                                                   const std::vector<ComponentVersion>& chosen,
+                                                   std::vector<CalibrationVersion>* used) {
+  ACCELPOS_ASSIGN_OR_RETURN(const SensorSet set, GetSensorSet(sensor_set));
+  ACCELPOS_ASSIGN_OR_RETURN(std::vector<CalibrationVersion> versions,
+                            VersionsInForce(sensor_set, at_us));
+  for (std::size_t i = 0; i < chosen.size(); ++i) {
+    const ComponentVersion& c = chosen[i];
+    for (std::size_t j = 0; j < i; ++j) {
+      if (chosen[j].component == c.component) {
+        return InvalidArgument("calibration version: component '" + c.component +
+                               "' is chosen twice");
+      }
+    }
+    ACCELPOS_ASSIGN_OR_RETURN(CalibrationVersion v,
+                              GetCalibrationVersion(sensor_set, c.component, c.version));
+    auto in_force =
+        std::find_if(versions.begin(), versions.end(),
+                     [&](const CalibrationVersion& f) { return f.component == c.component; });
+    if (in_force != versions.end()) {
+      *in_force = std::move(v);
+    } else {
+      versions.push_back(std::move(v));
+    }
+  }
+  ACCELPOS_ASSIGN_OR_RETURN(
+      Calibration calibration,
+      AssembleCalibration(set.id, set.raw_units, set.gravity_mps2, versions, at_us));
+  if (used != nullptr) *used = std::move(versions);
+  return calibration;
 }
 
 Result<Calibration> Store::AssembleCalibration(const std::string& sensor_set, RawUnits raw_units,

@@ -80,6 +80,14 @@ class Store {
   // The default reads the sensor set and VersionsInForce separately; a back end may do both
   // in one snapshot.
   virtual Result<Calibration> CalibrationAsOf(const std::string& sensor_set, TimeUs at_us);
+  // What was in force at `at_us` (kEndOfTime: now) with each of `chosen` replaced by that
+  // stored version of its component, whatever its status (a deliberate choice: re-running a
+  // recording against a past or a still-proposed version). *used gets every version the
+  // calibration was assembled from. kNotFound names an unknown component version; a component
+  // named twice is kInvalidArgument.
+  Result<Calibration> CalibrationWithVersions(const std::string& sensor_set, TimeUs at_us,
+                                              const std::vector<ComponentVersion>& chosen,
+                                              std::vector<CalibrationVersion>* used);
 
   // ---- Sessions and checkpoints
   // state must be open; applied/durable seq start at 0.

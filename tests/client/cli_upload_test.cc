@@ -9,6 +9,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <string>
+#include <vector>
 
 #include <sys/wait.h>
 #include <unistd.h>
@@ -115,3 +116,68 @@ TEST(CliUploadNoServer, UnreachableServerExitsWithThree) {
 }
 
 }  // namespace
+
+// Two stored calibrations (v1 every component the truth, v2 the perturbed one): the upload
+// starts from the versions in force (v2) by default and from the versions it names with
+// --calibration-version, and says which it used; the results equal `solve` with the matching
+// file (both --no-refine, so the starting calibration alone decides them). The simulator's
+// calibration files name their sensor set "sim-thesis", which Put checks.
+TEST_F(CliUpload, CalibrationVersionChoosesTheStoredVersions) {
+  const std::string server = " --server " + address_;
+  ASSERT_EQ(RunCli("sensor-set create sim-thesis --units volts" + server).exit_code, 0);
+  ASSERT_EQ(
+      RunCli("calib put " + sim_ + "/calibration.json --sensor-set sim-thesis" + server).exit_code,
+      0);
+  ASSERT_EQ(
+      RunCli("calib put " + sim_ + "/calibration_perturbed.json --sensor-set sim-thesis" + server)
+          .exit_code,
+      0);
+  const CliRun listed = RunCli("calib list --sensor-set sim-thesis --json" + server);
+  ASSERT_EQ(listed.exit_code, 0) << listed.out;
+  std::string all_v1;
+  const nlohmann::json list = nlohmann::json::parse(LastLine(listed.out));
+  for (const auto& v : list.at("in_force")) {
+    EXPECT_EQ(v.at("version"), 2) << v.dump();
+    all_v1 += " --calibration-version " + v.at("component").get<std::string>() + "=1";
+  }
+  ASSERT_FALSE(all_v1.empty()) << listed.out;
+
+  auto distances = [](const CliRun& run) {
+    const auto j = nlohmann::json::parse(LastLine(run.out));
+    return std::vector<double>{j.at("distance_a1_a2_m").get<double>(),
+                               j.at("distance_joint_a1_m").get<double>(),
+                               j.at("distance_joint_a2_m").get<double>()};
+  };
+  const std::string rec = sim_ + "/recording.csv --no-refine --method batch-ls";
+  const CliRun solve_true =
+      RunCli("solve " + rec + " --json --calibration " + sim_ + "/calibration.json");
+  const CliRun solve_perturbed =
+      RunCli("solve " + rec + " --json --calibration " + sim_ + "/calibration_perturbed.json");
+  ASSERT_EQ(solve_true.exit_code, 0) << solve_true.out;
+  ASSERT_EQ(solve_perturbed.exit_code, 0) << solve_perturbed.out;
+  ASSERT_NE(distances(solve_true), distances(solve_perturbed));  // the choice matters
+
+  const CliRun in_force = RunCli("upload " + rec + " --sensor-set sim-thesis --json" + server);
+  ASSERT_EQ(in_force.exit_code, 0) << in_force.out;
+  EXPECT_EQ(distances(in_force), distances(solve_perturbed)) << in_force.out;
+
+  const CliRun chosen = RunCli("upload " + rec + " --sensor-set sim-thesis" + all_v1 + server);
+  ASSERT_EQ(chosen.exit_code, 0) << chosen.out;
+  EXPECT_NE(chosen.out.find("stored calibration used: "), std::string::npos) << chosen.out;
+  EXPECT_EQ(chosen.out.find(" v2"), std::string::npos) << chosen.out;
+  EXPECT_EQ(distances(chosen), distances(solve_true)) << chosen.out;
+
+  const CliRun unknown = RunCli(
+      "upload " + rec + " --sensor-set sim-thesis --calibration-version gyro.offset=9" + server);
+  EXPECT_EQ(unknown.exit_code, 4) << unknown.out;
+  EXPECT_NE(unknown.out.find("gyro.offset"), std::string::npos) << unknown.out;
+  EXPECT_EQ(RunCli("upload " + rec + " --sensor-set sim-thesis --calibration-version gyro.offset" +
+                   server)
+                .exit_code,
+            2);
+  EXPECT_EQ(
+      RunCli("upload " + rec + " --sensor-set sim-thesis --calibration-version gyro.offset=1 " +
+             "--calibration " + sim_ + "/calibration.json" + server)
+          .exit_code,
+      2);
+}

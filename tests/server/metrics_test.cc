@@ -17,9 +17,9 @@
 #include <grpcpp/grpcpp.h>
 
 #include "accelpos/v1/positioning.grpc.pb.h"
-#include "core/io/calibration_json.h"
 #include "core/sim/simulator.h"
 #include "server/server.h"
+#include "tests/server/server_testing.h"
 
 // Last: it pulls in <resolv.h>, whose `_res` macro breaks Eigen headers included after it.
 #include <httplib.h>
@@ -149,32 +149,15 @@ TEST_F(MetricsEndpointTest, CountersFollowAStreamedSession) {
   grpc::ClientContext context;
   context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
   auto stream = stub->Stream(&context);
-  v1::GatewayMessage open;
-  open.mutable_open()->set_sensor_set("metered");
-  open.mutable_open()->set_units(v1::UNITS_VOLTS);
-  open.mutable_open()->set_nominal_rate_hz(1000.0);
-  open.mutable_open()->set_create_sensor_set(true);
-  open.mutable_open()->add_engines("rls");
-  open.mutable_open()->set_estimate_every_samples(kEstimateEvery);
-  open.mutable_open()->set_calibration_json(CalibrationToJson(sim->true_calibration));
+  const v1::GatewayMessage open =
+      server_testing::GatewayOpen("metered", &sim->true_calibration, kEstimateEvery);
   ASSERT_TRUE(stream->Write(open));
   v1::ServerMessage reply;
   ASSERT_TRUE(stream->Read(&reply));
   ASSERT_TRUE(reply.has_opened());
 
   auto batch = [&](std::uint64_t seq, size_t begin) {
-    v1::GatewayMessage m;
-    v1::SampleBatch* b = m.mutable_batch();
-    b->set_seq(seq);
-    for (size_t k = begin; k < begin + kBatch; ++k) {
-      b->add_t_s(samples[k].t_s);
-      b->add_gyro(samples[k].gyro);
-      b->add_a1x(samples[k].accel[0].x());
-      b->add_a1y(samples[k].accel[0].y());
-      b->add_a2x(samples[k].accel[1].x());
-      b->add_a2y(samples[k].accel[1].y());
-    }
-    return m;
+    return server_testing::GatewayBatch(samples, seq, begin, kBatch);
   };
   // Sends one batch and reads up to its ack or rejection (estimates are skipped).
   auto exchange = [&](const v1::GatewayMessage& m) {

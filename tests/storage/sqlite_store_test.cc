@@ -5,6 +5,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <future>
 
 #include "storage/schema.h"
@@ -243,6 +244,51 @@ TEST_F(SqliteStoreTest, HistoryAsOfAndPinning) {
             StatusCode::kFailedPrecondition);
   EXPECT_EQ(store_->PinCalibration("rig", "gyro.offset", 9).code(), StatusCode::kNotFound);
   EXPECT_EQ(store_->UnpinCalibration("rig", "gyro.offset").code(), StatusCode::kFailedPrecondition);
+}
+
+TEST_F(SqliteStoreTest, CalibrationWithVersionsReplacesTheChosenComponents) {
+  const TimeUs t0 = FakeClock::kStart;
+  clock_.Set(t0 + 1000);
+  CalibrationWriteOptions write;
+  write.accept = true;
+  ASSERT_TRUE(store_->StoreCalibration(ExampleCalibration("rig"), write).ok());
+  clock_.Set(t0 + 2000);
+  ASSERT_TRUE(store_->PutCalibration(OffsetVersion(1.0)).ok());      // gyro.offset v2
+  ASSERT_TRUE(store_->ProposeCalibration(OffsetVersion(7.0)).ok());  // v3, proposed only
+
+  std::vector<CalibrationVersion> used;
+  const auto now = store_->CalibrationWithVersions("rig", kEndOfTime, {}, &used);
+  ASSERT_TRUE(now.ok()) << now.status().ToString();
+  EXPECT_EQ(now->gyro->offset, 1.0);  // nothing chosen: what is in force
+  const auto proposed =
+      store_->CalibrationWithVersions("rig", kEndOfTime, {{"gyro.offset", 3}}, &used);
+  ASSERT_TRUE(proposed.ok()) << proposed.status().ToString();
+  EXPECT_EQ(proposed->gyro->offset, 7.0);  // a proposed version is a deliberate choice
+  const auto offset = std::find_if(used.begin(), used.end(), [](const CalibrationVersion& v) {
+    return v.component == "gyro.offset";
+  });
+  ASSERT_NE(offset, used.end());
+  EXPECT_EQ(offset->version, 3);
+  // Every other component as in force: the chosen one only replaced.
+  ASSERT_TRUE(proposed->accelerometers[1].has_value());
+  EXPECT_EQ(proposed->accelerometers[1]->bias, now->accelerometers[1]->bias);
+  // As of before the second put: v1 of everything.
+  const auto before = store_->CalibrationWithVersions("rig", t0 + 1500, {}, &used);
+  ASSERT_TRUE(before.ok());
+  EXPECT_EQ(before->gyro->offset, ExampleCalibration("rig").gyro->offset);
+
+  EXPECT_EQ(store_->CalibrationWithVersions("rig", kEndOfTime, {{"gyro.offset", 9}}, &used)
+                .status()
+                .code(),
+            StatusCode::kNotFound);
+  EXPECT_EQ(store_
+                ->CalibrationWithVersions("rig", kEndOfTime,
+                                          {{"gyro.offset", 1}, {"gyro.offset", 2}}, &used)
+                .status()
+                .code(),
+            StatusCode::kInvalidArgument);
+  EXPECT_EQ(store_->CalibrationWithVersions("nobody", kEndOfTime, {}, &used).status().code(),
+            StatusCode::kNotFound);
 }
 
 TEST_F(SqliteStoreTest, SessionCheckpointAndResultRoundTrip) {
