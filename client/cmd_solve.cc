@@ -26,6 +26,7 @@ struct SolveOptions {
   std::string truth;   // a simulator truth.json: print relative errors against it
   bool json = false;
   bool no_refine = false;  // batch-ls: use the stored calibration as it is
+  bool slip_test = false;
 };
 
 int RunSolve(const SolveOptions& options) {
@@ -43,6 +44,7 @@ int RunSolve(const SolveOptions& options) {
   auto run = [&](const std::string& method, PositioningResult* r, std::string* message) {
     session::SolveMethodOptions so;
     so.refine = !options.no_refine;
+    so.slip_test = options.slip_test;
     auto solved = session::SolveWithMethod(*recording, calibration, method, so);
     if (!solved.ok()) return solved.status();
     if (solved->refinement_attempted) {
@@ -75,7 +77,7 @@ int RunSolve(const SolveOptions& options) {
   const std::string chosen =
       options.method.empty() || options.method == "all" ? trusted : options.method;
   if (options.method == "all") {
-    for (const char* m : {"analytic", "ekf", "ekf-aug", "rls", "norm", "batch-ls"}) {
+    for (const char* m : {"analytic", "ekf", "ekf-aug", "rls", "norm", "rts", "batch-ls"}) {
       if (m == chosen) continue;  // printed last, once
       PositioningResult r;
       std::string message;
@@ -140,17 +142,23 @@ ACCELPOS_REGISTER_COMMAND(solve, [](CLI::App& app) -> std::function<int()> {
                   "calibration JSON (required for volts/counts recordings)")
       ->check(CLI::ExistingFile);
   cmd->add_option("--method", options->method,
-                  "engine: analytic | ekf | ekf-aug | rls | norm | batch-ls | all (default: "
+                  "engine: analytic | ekf | ekf-aug | rls | norm | rts | batch-ls | all (default: "
                   "batch-ls with refinement, norm for a single accelerometer; all: one JSON "
                   "line per engine, the default one last)")
-      ->check(CLI::IsMember({"analytic", "ekf", "ekf-aug", "rls", "norm", "batch-ls", "all"}));
+      ->check(
+          CLI::IsMember({"analytic", "ekf", "ekf-aug", "rls", "norm", "rts", "batch-ls", "all"}));
   cmd->add_option("--truth", options->truth,
                   "simulator truth.json: also print the relative errors against it")
       ->check(CLI::ExistingFile);
   cmd->add_flag("--json", options->json,
                 "print JSON lines only: the refinement report (batch-ls) and, last, the result");
-  cmd->add_flag("--no-refine", options->no_refine,
-                "batch-ls: do not refine the calibration from the recording's static holds");
+  cmd->add_flag(
+      "--no-refine", options->no_refine,
+      "batch-ls, norm, rts: do not refine the calibration from the recording's static holds");
+  cmd->add_flag(
+      "--slip-test", options->slip_test,
+      "ekf, ekf-aug: detect a sensor that slips on the link (a jump of l) and re-converge; "
+      "off by default: with a poorly calibrated sensor set it raises false alarms");
   return [options] { return RunSolve(*options); };
 });
 

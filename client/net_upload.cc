@@ -292,9 +292,9 @@ ACCELPOS_REGISTER_COMMAND(upload, [](CLI::App& app) -> std::function<int()> {
   inline_cal->excludes(versions);
   inline_cal->excludes(as_of);
   cmd->add_option("--method", options->methods,
-                  "engine (repeatable; the first is printed last): batch-ls | norm | rls | "
+                  "engine (repeatable; the first is printed last): batch-ls | norm | rts | rls | "
                   "ekf-aug | ekf | analytic (default: batch-ls, norm for one accelerometer)")
-      ->check(CLI::IsMember({"analytic", "ekf", "ekf-aug", "rls", "norm", "batch-ls"}));
+      ->check(CLI::IsMember({"analytic", "ekf", "ekf-aug", "rls", "norm", "rts", "batch-ls"}));
   cmd->add_flag("--no-refine", options->no_refine,
                 "do not refine the calibration from the recording's static holds");
   cmd->add_flag("--create-sensor-set", options->create_sensor_set,

@@ -36,7 +36,7 @@ namespace {
 
 std::atomic<int> g_uploads_running{0};
 
-constexpr const char* kMethods[] = {"batch-ls", "norm", "rls", "ekf-aug", "ekf", "analytic"};
+constexpr const char* kMethods[] = {"batch-ls", "norm", "rts", "rls", "ekf-aug", "ekf", "analytic"};
 
 bool KnownMethod(const std::string& m) {
   return std::find(std::begin(kMethods), std::end(kMethods), m) != std::end(kMethods);

@@ -48,8 +48,12 @@ void EkfAugmented::Reset() {
   last_t_s_ = 0.0;
 }
 
-void EkfAugmented::ReopenDistances() {
-  const double v = options_.initial_sigma_m * options_.initial_sigma_m;
+void EkfAugmented::ReopenDistances() { ReopenDistances(options_.initial_sigma_m); }
+
+void EkfAugmented::ReopenDistances(double sigma_m) {
+  warm_ = EkfWarmStart(options_.warm_start);  // as EkfSeed::ReopenDistances
+  warm_done_ = !options_.warm_start.enabled;
+  const double v = sigma_m * sigma_m;
   for (int i = 2; i < 6; ++i) {
     p_.row(i).setZero();
     p_.col(i).setZero();
@@ -86,12 +90,45 @@ Vec5 EkfAugmented::Observe(const EngineSample& s) {
   return y;
 }
 
-EkfStepInfo EkfAugmented::Push(const EngineSample& s) {
+EkfStepInfo EkfAugmented::Push(const EngineSample& s) { return PushImpl(s, nullptr); }
+
+EkfStepInfo EkfAugmented::PushWithPrior(const EngineSample& s, EkfAugmentedPrior* prior) {
+  return PushImpl(s, prior);
+}
+
+Mat8 EkfAugmented::Transition(double dt) {
+  Mat8 f = Mat8::Identity();
+  f(0, 1) = dt;
+  f(6, 0) = dt;
+  f(6, 1) = 0.5 * dt * dt;
+  return f;
+}
+
+Mat8 EkfAugmented::ProcessNoise(double dt, const EkfAugmentedOptions& o) {
+  // The same terms Push() adds (white jerk on (psi, omega, alpha) = states (6, 0, 1)).
+  const double q = o.q_jerk;
+  const double dt2 = dt * dt, dt3 = dt2 * dt, dt4 = dt3 * dt, dt5 = dt4 * dt;
+  Mat8 m = Mat8::Zero();
+  m(6, 6) = q * dt5 / 20.0;
+  m(6, 0) = m(0, 6) = q * dt4 / 8.0;
+  m(6, 1) = m(1, 6) = q * dt3 / 6.0;
+  m(0, 0) = q * dt3 / 3.0;
+  m(0, 1) = m(1, 0) = q * dt2 / 2.0;
+  m(1, 1) = q * dt;
+  for (int i = 2; i < 6; ++i) m(i, i) = o.q_distance * dt;
+  m(7, 7) = o.q_bias * dt;
+  return m;
+}
+
+EkfStepInfo EkfAugmented::PushImpl(const EngineSample& s, EkfAugmentedPrior* prior) {
+  if (prior) *prior = EkfAugmentedPrior{};
   if (samples_ == 0) {
     x_[0] = s.omega_gyro_rad_s;
     x_[6] = s.psi_rad;
+    if (prior) prior->first = true;
   } else {
     const double dt = s.t_s - last_t_s_;
+    if (prior) prior->dt_s = dt;
     Mat8 f = Mat8::Identity();
     f(0, 1) = dt;
     f(6, 0) = dt;
@@ -118,6 +155,7 @@ EkfStepInfo EkfAugmented::Push(const EngineSample& s) {
       if (warm_.ready()) {
         ApplyWarmStart<8>(warm_, options_.warm_start.sigma_m, &x_, &p_);
         warm_done_ = true;
+        if (prior) prior->warm_start_applied = true;
       }
     }
   }
@@ -135,6 +173,11 @@ EkfStepInfo EkfAugmented::Push(const EngineSample& s) {
     p_.col(6).setZero();
     p_(6, 6) = options_.warmup_psi_sigma_rad * options_.warmup_psi_sigma_rad;
   }
+  if (prior) {
+    prior->x = x_;
+    prior->p = p_;
+    prior->psi_input = warm;
+  }
   Mat58 h = MeasurementJacobian(x_, g);
   if (warm) h.col(6).setZero();
   EkfStepInfo info;
@@ -145,6 +188,12 @@ EkfStepInfo EkfAugmented::Push(const EngineSample& s) {
   const Eigen::LDLT<Mat5> ldlt(sm);
   const Mat85 k = ldlt.solve(pht.transpose()).transpose();
   info.nis = info.innovation.dot(ldlt.solve(info.innovation));
+  {  // ekf_seed.h EkfStepInfo::score_l
+    const Mat2 h_dl = h.block<2, 2>(0, 4);
+    const Mat2 s_inv_h = sm.block<2, 2>(0, 0).ldlt().solve(h_dl);
+    info.score_l.noalias() = s_inv_h.transpose() * info.innovation.head<2>();
+    info.information_l.noalias() = h_dl.transpose() * s_inv_h;
+  }
   x_.noalias() += k * info.innovation;
   const Mat8 ikh = Mat8::Identity() - k * h;
   p_ = ikh * p_ * ikh.transpose() + k * r_ * k.transpose();

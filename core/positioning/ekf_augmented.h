@@ -19,6 +19,15 @@
 // thesis) by a psi change of ≈ 0.3 rad, far outside the linearisation of sin psi: measured on exact
 // inputs, it never recovered (96 % error). After the warm-up psi is free and static holds correct
 // it (and the bias).
+//
+// Consistency (§12 NEES; tests/core/positioning/ekf_augmented_nees_test.cc, disabled because
+// it fails): the covariance of the distance states is far too small. Over 50 thesis runs of
+// 30 s with the true calibration the average NEES of [rx, ry, lx, ly] was ≈ 1.8e3 at 29 s with
+// white sensor noise only and ≈ 1.3e6 with the full sensor model (95 % interval [3.25, 4.82]).
+// The errors are biases of 1–4 cm (geometry too short) with a reported sd < 1 mm, decaying
+// slowly over the recording: the errors-in-variables / linearisation bias of the bilinear
+// d = (alpha J − omega² I) l, not coloured noise. So the sd this filter reports is a lower
+// bound, and the §12 sigma test alone does not mean the estimate is within 1 %.
 
 #include "core/common/eigen_types.h"
 #include "core/common/status.h"
@@ -45,6 +54,17 @@ struct EkfAugmentedOptions {
   Status Validate() const;
 };
 
+// What one update started from (for smoothers, rts_smoother.h): the prior after the prediction,
+// the warm start and the warm-up's psi input, i.e. exactly the (x, P) the update corrected.
+struct EkfAugmentedPrior {
+  Vec8 x = Vec8::Zero();
+  Mat8 p = Mat8::Zero();
+  double dt_s = 0.0;                // 0 on the first sample (no prediction)
+  bool first = false;               // the first sample: x, P are the initial prior
+  bool warm_start_applied = false;  // ApplyWarmStart replaced r, l and their rows/columns of P
+  bool psi_input = false;           // warm-up: psi set from the input, uncorrelated (header)
+};
+
 class EkfAugmented {
  public:
   static Result<EkfAugmented> Create(const EkfAugmentedOptions& options);
@@ -52,10 +72,18 @@ class EkfAugmented {
   // The first call takes psi from sample.psi_rad (the driver's initial-static value) and
   // omega from the gyro; later psi_rad inputs are ignored (psi is a state).
   EkfStepInfo Push(const EngineSample& sample);
+  // Push() that also returns the prior its update used (identical arithmetic and results).
+  EkfStepInfo PushWithPrior(const EngineSample& sample, EkfAugmentedPrior* prior);
+  const EkfAugmentedOptions& options() const { return options_; }
+  // The prediction's transition Jacobian over dt (the model is linear in the prediction:
+  // psi += omega dt + alpha dt²/2, omega += alpha dt) and its process noise Q(dt), as Push uses.
+  static Mat8 Transition(double dt_s);
+  static Mat8 ProcessNoise(double dt_s, const EkfAugmentedOptions& options);
   EngineEstimate Estimate() const;
   const Vec8& state() const { return x_; }
   const Mat8& covariance() const { return p_; }
   void ReopenDistances();
+  void ReopenDistances(double sigma_m);  // with this sd (m) instead of initial_sigma_m
   void Save(ArchiveWriter* w) const;
   Status Load(ArchiveReader* r);
   void Reset();
@@ -67,6 +95,7 @@ class EkfAugmented {
 
  private:
   EkfAugmented() = default;
+  EkfStepInfo PushImpl(const EngineSample& sample, EkfAugmentedPrior* prior);
   EkfAugmentedOptions options_;
   Vec8 x_ = Vec8::Zero();
   Mat8 p_ = Mat8::Zero();

@@ -37,6 +37,7 @@ Status EngineRunOptions::Validate() const {
   if (!(initial_static_s > 0.0)) return InvalidArgument("engine: initial_static_s must be > 0");
   if (!(static_omega_rad_s > 0.0)) return InvalidArgument("engine: static_omega_rad_s > 0");
   if (estimate_every < 1) return InvalidArgument("engine: estimate_every must be >= 1");
+  if (!(reopen_sigma_m > 0.0)) return InvalidArgument("engine: reopen_sigma_m must be > 0");
   if (!(hold_min_s > 0.0) || !(hold_strict_rad_s > 0.0) || !(offset_memory_s > 0.0) ||
       !(hold_edge_s >= 0.0)) {
     return InvalidArgument("engine: hold_min_s, hold_strict_rad_s, offset_memory_s must be > 0");
@@ -343,21 +344,29 @@ void EngineRunner::ProcessAligned(const EngineSample& s) {
     last_t_s_ = s.t_s;
     return;
   }
-  double nis = -1.0;
+  if (observer_) observer_(s);
+  EkfStepInfo step;
+  step.nis = -1.0;
+  bool has_score = false;
   if (analytic_) {
     analytic_->Push(s);
   } else if (ekf_) {
-    nis = ekf_->Push(s).nis;
+    step = ekf_->Push(s);
+    has_score = true;
   } else if (ekf_aug_) {
-    nis = ekf_aug_->Push(s).nis;
+    step = ekf_aug_->Push(s);
+    has_score = true;
   }
   last_sample_ = s;
   const double dt = s.t_s - last_t_s_;
   last_t_s_ = s.t_s;
-  const bool fired = monitor_->PushSample(s, dt, options_.detect_slips ? nis : -1.0);
+  const bool use = options_.detect_slips && has_score;
+  const bool fired =
+      monitor_->PushSample(s, dt, use ? step.nis : -1.0, use ? &step.score_l : nullptr,
+                           use ? &step.information_l : nullptr);
   if (fired && options_.detect_slips) {
-    if (ekf_) ekf_->ReopenDistances();
-    if (ekf_aug_) ekf_aug_->ReopenDistances();
+    if (ekf_) ekf_->ReopenDistances(options_.reopen_sigma_m);
+    if (ekf_aug_) ekf_aug_->ReopenDistances(options_.reopen_sigma_m);
   }
   ++engine_samples_;
   if (engine_samples_ % options_.estimate_every == 0) {
@@ -415,8 +424,10 @@ Result<EngineRunResult> EngineRunner::Finish() {
       fmt::format("{} samples, {} estimates, state {}, E = {:.1f}, motion {:.1f} s", m.samples,
                   m.estimates, ConvergenceStateName(m.state), m.excitation, m.motion_time_s);
   if (ekf_ || ekf_aug_) {
-    m.message += fmt::format(", NIS mean {:.2f} (threshold {:.2f}), slips {}", m.last_nis_mean,
-                             monitor_->nis_threshold(), m.slips_detected);
+    m.message += fmt::format(
+        ", NIS mean {:.2f} (threshold {:.2f}), jump T {:.1f} (threshold {:.1f}), slips {}",
+        m.last_nis_mean, monitor_->nis_threshold(), monitor_->last_jump_statistic(),
+        monitor_->jump_threshold(), m.slips_detected);
   }
   if (analytic_) {
     const auto& a = analytic_->summary();

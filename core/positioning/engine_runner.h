@@ -12,6 +12,7 @@
 // so the result never depends on how the samples are batched into PushSamples() calls.
 // No allocation per sample.
 
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string>
@@ -50,6 +51,12 @@ struct EngineRunOptions {
   RlsEngineOptions rls;         // noise variances are replaced by the static period's
   ConvergenceOptions convergence;
   bool detect_slips = true;  // run the innovation test; re-open the EKF's distances on a hit
+  // sd (m) the distances are re-opened to on a detection. A strap that slides moves a sensor
+  // by centimetres (a larger move is a re-mount: a new session); re-opened to the prior's 1 m
+  // instead, the EKF linearises far from the geometry and re-converges short by the
+  // errors-in-variables ratio, as at a cold start (ekf_seed.h, warm start): measured on the
+  // thesis with the perturbed calibration, |A1A2| ended at 0.27 m for 0.44 m.
+  double reopen_sigma_m = 0.1;
   // Static-hold re-anchoring of the smoothed path (EngineSample::psi_rad and the gyro
   // offset the smoother sees; the rls front end keeps its own open-loop angle): the angle
   // integrated from an offset measured over initial_static_s drifts by (offset error)·t, on
@@ -106,6 +113,8 @@ class EngineRunner {
   // The current result (formats.md) with convergence and sigmas.
   Result<EngineRunResult> Finish();
   ConvergenceState state() const { return monitor_->state(); }
+  // The convergence monitor (its innovation statistics, for tests and reports).
+  const ConvergenceMonitor& monitor() const { return *monitor_; }
   EngineEstimate CurrentEstimate() const { return last_estimate_; }
   // Estimates taken so far (one every options.estimate_every engine samples).
   long long estimates() const { return estimates_; }
@@ -114,6 +123,15 @@ class EngineRunner {
   EngineKind kind() const { return kind_; }
   // The analytic engine itself (its density, for reports); null for the other kinds.
   const AnalyticEngine* analytic_engine() const { return analytic_ ? &*analytic_ : nullptr; }
+  // The augmented EKF (its options with R and the warm start's alpha noise filled in); null for
+  // the other kinds and before the initial static period has ended.
+  const EkfAugmented* ekf_augmented_engine() const { return ekf_aug_ ? &*ekf_aug_ : nullptr; }
+  // Called with every time-aligned sample the engine consumes (after the initial static
+  // period), just before the engine's update: batch engines that need the whole stream (rts,
+  // rts_smoother.h) collect it here. Observing changes nothing in the runner's results; the
+  // observer is not part of the checkpoint.
+  using SampleObserver = std::function<void(const EngineSample&)>;
+  void set_sample_observer(SampleObserver observer) { observer_ = std::move(observer); }
   // Checkpoint: the whole streaming state. Load() needs a runner created with the same
   // calibration, units, channels, dt and options; continuing after Load() gives bit-identical
   // estimates to never having stopped.
@@ -138,6 +156,7 @@ class EngineRunner {
   void ProcessRls(const RlsSample& s);
 
   EngineKind kind_ = EngineKind::kEkf;
+  SampleObserver observer_;
   EngineRunOptions options_;
   double dt_s_ = 0.0;
   double gravity_mps2_ = 9.80665;

@@ -5,6 +5,7 @@
 #include "core/positioning/engine_runner.h"
 #include "core/positioning/norm_constraint.h"
 #include "core/positioning/refined_solve.h"
+#include "core/positioning/rts_smoother.h"
 #include "core/session/session_pipeline.h"
 
 namespace accelpos::session {
@@ -51,9 +52,27 @@ Result<MethodOutcome> SolveWithMethod(const Recording& recording, const Calibrat
     out.message = solved.summary.BriefReport() + note;
     return out;
   }
+  if (method == "rts") {
+    // A batch engine has the whole recording, and the stored calibration is never good enough
+    // (positioning-math.md §10, §11): start from the in-session refined one, as norm does.
+    Calibration used = calibration;
+    std::string note;
+    if (options.refine) {
+      auto refined = calibration::RefineCalibrationFromRecording(recording, calibration);
+      if (refined.ok() && refined->refinement.summary.accepted) {
+        used = refined->refinement.calibration;
+        note = " (calibration refined in-session)";
+      }
+    }
+    ACCELPOS_ASSIGN_OR_RETURN(auto solved, positioning::SolveRts(recording, used));
+    out.result = std::move(solved.result);
+    out.message = solved.message + note;
+    return out;
+  }
   ACCELPOS_ASSIGN_OR_RETURN(const EngineKind kind, ParseEngineKind(std::string(method)));
   SessionOptions so;
   so.engines = {kind};
+  so.engine.convergence.jump_test = options.slip_test;
   ACCELPOS_ASSIGN_OR_RETURN(auto outcomes,
                             RunSessionOnRecording(recording, calibration, so, nullptr));
   if (outcomes.empty()) return Internal("the session pipeline returned no engine outcome");

@@ -18,7 +18,10 @@
 namespace accelpos::session {
 
 struct SolveMethodOptions {
-  bool refine = true;  // batch-ls and norm: refine the calibration from the recording's holds
+  bool refine = true;  // batch-ls, norm, rts: refine the calibration from the recording's holds
+  // ekf, ekf-aug: also run the jump test for a slipped sensor (ConvergenceOptions::jump_test;
+  // off by default, convergence.h says why).
+  bool slip_test = false;
   Status Validate() const { return Status::Ok(); }
 };
 
@@ -32,7 +35,8 @@ struct MethodOutcome {
   Status refinement_status;
 };
 
-// "analytic", "ekf", "ekf-aug", "rls", "norm", "batch-ls". InvalidArgument for another name.
+// "analytic", "ekf", "ekf-aug", "rls", "norm", "batch-ls", "rts" (rts_smoother.h; like norm it
+// starts from the refined calibration). InvalidArgument for another name.
 Result<MethodOutcome> SolveWithMethod(const Recording& recording, const Calibration& calibration,
                                       std::string_view method,
                                       const SolveMethodOptions& options = {});

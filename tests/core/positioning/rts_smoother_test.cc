@@ -1,0 +1,344 @@
+// rts: the RTS smoother over the augmented EKF (rts_smoother.h).
+#include "core/positioning/rts_smoother.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <random>
+#include <utility>
+
+#include <Eigen/Cholesky>
+#include <Eigen/Dense>
+
+#include "core/positioning/ekf_augmented.h"
+#include "core/session/solve_methods.h"
+#include "core/sim/simulator.h"
+#include "tests/core/positioning/engines_testing.h"
+
+namespace accelpos::positioning {
+namespace {
+
+using testing::ExactInputOptions;
+using testing::MakeExactInputs;
+
+double RelativeError(const Vec2& estimate, const Vec2& truth) {
+  return (estimate - truth).norm() / truth.norm();
+}
+
+// Noise-free inputs: the filter's R is tiny and every sample fits the model exactly, so what is
+// left is the filter's convergence and rounding (measured 1.9e-10 with the plain pass, 3.8e-11
+// after one Gauss–Newton pass, 40 s of thesis); 1e-6 relative is the bound engines_test.cc
+// holds the streaming EKFs to on the same inputs.
+constexpr double kExactRelativeTolerance = 1e-6;
+
+TEST(RtsSmoother, RecoversTheGeometryFromNoiseFreeInputs) {
+  ExactInputOptions o;
+  o.duration_s = 40.0;
+  const auto in = MakeExactInputs(o);
+  EkfAugmentedOptions eo;
+  eo.r = testing::WhiteNoiseR(1e-4, 1e-5);
+  for (int iterations : {0, 1, 2}) {
+    SCOPED_TRACE(iterations);
+    RtsSmootherOptions so;
+    so.gauss_newton_iterations = iterations;
+    auto res = SmoothEngineSamples(in.samples, eo, so);
+    ASSERT_TRUE(res.ok()) << res.status().ToString();
+    EXPECT_EQ(res->summary.passes, 1 + iterations);
+    EXPECT_LT(RelativeError(res->estimate.l_in_a1, in.l_true), kExactRelativeTolerance);
+    EXPECT_LT(RelativeError(res->estimate.r_in_a1, in.r_true), kExactRelativeTolerance);
+  }
+}
+
+struct Rms {
+  double omega = 0.0, alpha = 0.0, psi = 0.0;
+};
+Rms RmsError(const std::vector<Vec8>& x, const std::vector<EngineSample>& truth) {
+  Rms r;
+  for (size_t k = 0; k < x.size(); ++k) {
+    r.omega += std::pow(x[k][0] - truth[k].omega_rad_s, 2);
+    r.alpha += std::pow(x[k][1] - truth[k].alpha_rad_s2, 2);
+    r.psi += std::pow(x[k][6] - truth[k].psi_rad, 2);
+  }
+  const double n = static_cast<double>(x.size());
+  return {std::sqrt(r.omega / n), std::sqrt(r.alpha / n), std::sqrt(r.psi / n)};
+}
+
+// Fixed noise seed 7, 40 s of thesis, accelerometers 0.02 m/s² and gyro 0.005 rad/s white.
+// Measured RMS errors against the simulator's kinematics (omega rad/s, alpha rad/s², psi rad):
+//   forward EKF (pass 1, filtered)     0.0322  3.07    0.0085
+//   plain RTS (pass 1, smoothed)       0.0114  2.09    0.0070
+//   + 1 Gauss–Newton pass, smoothed    0.00071 0.0205  0.00013
+// (the forward EKF's error is dominated by its warm-up, where |r| ≈ 0 and psi is an input; the
+// relinearised pass has no warm-up). NIS mean 70.9 → 3.95. r, l: l 6.5e-4 → 4.5e-4 relative,
+// r 1.8e-4 both: on r, l the iteration is within the noise (the constants' estimate is the
+// final filtered one in both passes, rts_smoother.h).
+TEST(RtsSmoother, SmoothedKinematicsBeatTheForwardFilterOnNoisyInputs) {
+  ExactInputOptions o;
+  o.duration_s = 40.0;
+  o.sigma_accel_mps2 = 0.02;
+  o.sigma_gyro_rad_s = 0.005;
+  o.noise_seed = 7;
+  const auto in = MakeExactInputs(o);
+  EkfAugmentedOptions eo;
+  eo.r = testing::WhiteNoiseR(o.sigma_accel_mps2, o.sigma_gyro_rad_s);
+  Rms smoothed[2];
+  for (int iterations : {0, 1}) {
+    SCOPED_TRACE(iterations);
+    RtsSmootherOptions so;
+    so.keep_trajectory = true;
+    so.gauss_newton_iterations = iterations;
+    auto res = SmoothEngineSamples(in.samples, eo, so);
+    ASSERT_TRUE(res.ok()) << res.status().ToString();
+    ASSERT_EQ(res->trajectory.smoothed.size(), in.samples.size());
+    const Rms f = RmsError(res->trajectory.ekf_filtered, in.samples);
+    const Rms s = RmsError(res->trajectory.smoothed, in.samples);
+    std::printf(
+        "gauss-newton %d: RMS filtered omega %.4g alpha %.4g psi %.4g; smoothed %.4g "
+        "%.4g %.4g\n",
+        iterations, f.omega, f.alpha, f.psi, s.omega, s.alpha, s.psi);
+    EXPECT_LT(s.omega, f.omega);
+    EXPECT_LT(s.alpha, f.alpha);
+    EXPECT_LT(s.psi, f.psi);
+    smoothed[iterations] = s;
+  }
+  // The iteration is kept because it helps: every kinematic error drops.
+  EXPECT_LT(smoothed[1].omega, smoothed[0].omega);
+  EXPECT_LT(smoothed[1].alpha, smoothed[0].alpha);
+  EXPECT_LT(smoothed[1].psi, smoothed[0].psi);
+}
+
+// --- The backward recursion against a dense linear-Gaussian smoother ---
+
+void PackUpper(const Mat8& p, double* out) {  // RtsStep's layout: upper triangle, row-major
+  int k = 0;
+  for (int i = 0; i < 8; ++i) {
+    for (int j = i; j < 8; ++j) out[k++] = p(i, j);
+  }
+}
+Mat8 UnpackUpper(const double* in) {
+  Mat8 p;
+  int k = 0;
+  for (int i = 0; i < 8; ++i) {
+    for (int j = i; j < 8; ++j) p(i, j) = p(j, i) = in[k++];
+  }
+  return p;
+}
+
+// The smoothed means and covariances of a linear-Gaussian model are those of the joint
+// Gaussian of all states given all observations: with ≈ 50 unknowns of order 1 and a
+// well-conditioned 18×18 innovation covariance, the two computations differ by rounding
+// (≈ 1e-14 measured); 1e-9 leaves room for other compilers' contraction choices.
+constexpr double kDenseAgreement = 1e-9;
+
+TEST(RtsBackwardPass, MatchesTheDenseJointGaussianOnALinearModel) {
+  constexpr int kSteps = 6;
+  EkfAugmentedOptions o;
+  o.q_jerk = 50.0;
+  o.q_distance = 1e-3;  // every state noisy: the joint covariance is well conditioned
+  o.q_bias = 1e-3;
+  std::mt19937_64 rng(3);
+  std::normal_distribution<double> normal;  // test data only (not the simulator's noise)
+  Eigen::Matrix<double, 3, 8> h;
+  for (int i = 0; i < h.size(); ++i) h.data()[i] = normal(rng);
+  const Eigen::Matrix3d r = Eigen::Vector3d(0.1, 0.2, 0.05).asDiagonal();
+  const double dts[kSteps] = {0.0, 0.1, 0.05, 0.2, 0.1, 0.15};
+  Vec8 m0;
+  for (int i = 0; i < 8; ++i) m0[i] = normal(rng);
+  Mat8 p0 = Mat8::Identity() * 0.5;
+  p0(0, 1) = p0(1, 0) = 0.1;
+  std::vector<Eigen::Vector3d> ys(kSteps);
+  for (auto& y : ys) y = Eigen::Vector3d(normal(rng), normal(rng), normal(rng));
+
+  // Forward Kalman filter into RtsSteps.
+  std::vector<RtsStep> steps(kSteps);
+  Vec8 x = m0;
+  Mat8 p = p0;
+  for (int k = 0; k < kSteps; ++k) {
+    if (k > 0) {
+      const Mat8 f = EkfAugmented::Transition(dts[k]);
+      x = f * x;
+      p = f * p * f.transpose() + EkfAugmented::ProcessNoise(dts[k], o);
+    }
+    steps[k].dt_s = dts[k];
+    for (int i = 0; i < 8; ++i) steps[k].x_prior[i] = x[i];
+    PackUpper(p, steps[k].p_prior);
+    const Eigen::Matrix3d sm = h * p * h.transpose() + r;
+    const Eigen::Matrix<double, 8, 3> gain = p * h.transpose() * sm.inverse();
+    x += gain * (ys[k] - h * x);
+    p = (Mat8::Identity() - gain * h) * p;
+    p = 0.5 * (p + p.transpose());
+    for (int i = 0; i < 8; ++i) steps[k].x_post[i] = x[i];
+    PackUpper(p, steps[k].p_post);
+  }
+  ASSERT_TRUE(RtsBackwardPass(&steps).ok());
+
+  // Dense: the prior of the stacked states, then one conditioning on all observations.
+  constexpr int n = 8 * kSteps;
+  Eigen::VectorXd mu(n);
+  Eigen::MatrixXd sigma = Eigen::MatrixXd::Zero(n, n);
+  mu.segment<8>(0) = m0;
+  sigma.block<8, 8>(0, 0) = p0;
+  for (int k = 1; k < kSteps; ++k) {
+    const Mat8 f = EkfAugmented::Transition(dts[k]);
+    mu.segment<8>(8 * k) = f * mu.segment<8>(8 * (k - 1));
+    for (int j = 0; j < k; ++j) {
+      sigma.block<8, 8>(8 * j, 8 * k) = sigma.block<8, 8>(8 * j, 8 * (k - 1)) * f.transpose();
+      sigma.block<8, 8>(8 * k, 8 * j) = sigma.block<8, 8>(8 * j, 8 * k).transpose();
+    }
+    sigma.block<8, 8>(8 * k, 8 * k) =
+        f * sigma.block<8, 8>(8 * (k - 1), 8 * (k - 1)) * f.transpose() +
+        EkfAugmented::ProcessNoise(dts[k], o);
+  }
+  Eigen::MatrixXd hb = Eigen::MatrixXd::Zero(3 * kSteps, n);
+  Eigen::MatrixXd rb = Eigen::MatrixXd::Zero(3 * kSteps, 3 * kSteps);
+  Eigen::VectorXd y(3 * kSteps);
+  for (int k = 0; k < kSteps; ++k) {
+    hb.block<3, 8>(3 * k, 8 * k) = h;
+    rb.block<3, 3>(3 * k, 3 * k) = r;
+    y.segment<3>(3 * k) = ys[k];
+  }
+  const Eigen::MatrixXd s = hb * sigma * hb.transpose() + rb;
+  const Eigen::MatrixXd gain = sigma * hb.transpose() * s.inverse();
+  const Eigen::VectorXd mean = mu + gain * (y - hb * mu);
+  const Eigen::MatrixXd cov = sigma - gain * hb * sigma;
+  for (int k = 0; k < kSteps; ++k) {
+    SCOPED_TRACE(k);
+    for (int i = 0; i < 8; ++i) EXPECT_NEAR(steps[k].x_post[i], mean[8 * k + i], kDenseAgreement);
+    const Mat8 ps = UnpackUpper(steps[k].p_post);
+    EXPECT_LT((ps - cov.block<8, 8>(8 * k, 8 * k)).cwiseAbs().maxCoeff(), kDenseAgreement);
+  }
+}
+
+// PushWithPrior is Push plus a copy: the same arithmetic, so bit-identical states; its prior
+// is F P Fᵀ + Q of the previous posterior up to the order of the additions (rounding ≈ 1e-16
+// relative; 1e-12 relative to the largest entry is far below any real difference).
+constexpr double kPriorRelativeAgreement = 1e-12;
+
+TEST(EkfAugmented, PushWithPriorChangesNothingAndReturnsTheModelsPrediction) {
+  ExactInputOptions o;
+  o.duration_s = 20.0;
+  o.sigma_accel_mps2 = 0.02;
+  o.sigma_gyro_rad_s = 0.005;
+  const auto in = MakeExactInputs(o);
+  EkfAugmentedOptions eo;
+  eo.r = testing::WhiteNoiseR(o.sigma_accel_mps2, o.sigma_gyro_rad_s);
+  auto a = EkfAugmented::Create(eo);
+  auto b = EkfAugmented::Create(eo);
+  ASSERT_TRUE(a.ok() && b.ok());
+  int checked = 0;
+  bool saw_warm_start = false, saw_psi_input = false;
+  for (const EngineSample& s : in.samples) {
+    const Vec8 x_prev = b->state();
+    const Mat8 p_prev = b->covariance();
+    const EkfStepInfo ia = a->Push(s);
+    EkfAugmentedPrior prior;
+    const EkfStepInfo ib = b->PushWithPrior(s, &prior);
+    ASSERT_TRUE((a->state().array() == b->state().array()).all());
+    ASSERT_TRUE((a->covariance().array() == b->covariance().array()).all());
+    ASSERT_EQ(ia.nis, ib.nis);
+    saw_warm_start |= prior.warm_start_applied;
+    saw_psi_input |= prior.psi_input;
+    if (prior.first || prior.warm_start_applied || prior.psi_input) continue;
+    const Mat8 f = EkfAugmented::Transition(prior.dt_s);
+    const Mat8 p_pred = f * p_prev * f.transpose() + EkfAugmented::ProcessNoise(prior.dt_s, eo);
+    const double scale = p_pred.cwiseAbs().maxCoeff();
+    ASSERT_LT((prior.p - p_pred).cwiseAbs().maxCoeff(), kPriorRelativeAgreement * scale);
+    ASSERT_LT((prior.x - f * x_prev).cwiseAbs().maxCoeff(),
+              kPriorRelativeAgreement * (1.0 + x_prev.cwiseAbs().maxCoeff()));
+    ++checked;
+  }
+  EXPECT_TRUE(saw_warm_start);
+  EXPECT_TRUE(saw_psi_input);
+  EXPECT_GT(checked, 1000);
+}
+
+// --- Covariance and errors ---
+
+TEST(RtsSmoother, CovariancesAreSymmetricPositiveDefinite) {
+  ExactInputOptions o;
+  o.duration_s = 30.0;
+  o.sigma_accel_mps2 = 0.02;
+  o.sigma_gyro_rad_s = 0.005;
+  const auto in = MakeExactInputs(o);
+  EkfAugmentedOptions eo;
+  eo.r = testing::WhiteNoiseR(o.sigma_accel_mps2, o.sigma_gyro_rad_s);
+  for (int iterations : {0, 1}) {
+    SCOPED_TRACE(iterations);
+    RtsSmootherOptions so;
+    so.gauss_newton_iterations = iterations;
+    auto res = SmoothEngineSamples(in.samples, eo, so);
+    ASSERT_TRUE(res.ok()) << res.status().ToString();
+    for (const Mat8* p : {&res->p_final, &res->p_first_smoothed}) {
+      EXPECT_TRUE((p->array() == p->transpose().array()).all());
+      const Eigen::SelfAdjointEigenSolver<Mat8> eig(*p);
+      EXPECT_GT(eig.eigenvalues().minCoeff(), 0.0);
+    }
+    const Eigen::SelfAdjointEigenSolver<Mat4> eig4(res->estimate.cov_rl);
+    EXPECT_GT(eig4.eigenvalues().minCoeff(), 0.0);
+  }
+}
+
+TEST(RtsSmoother, TooLittleDataIsAClearError) {
+  ExactInputOptions o;
+  o.duration_s = 10.0;  // the simulator's shortest positioning recording
+  auto in = MakeExactInputs(o);
+  in.samples.resize(10);
+  EkfAugmentedOptions eo;
+  eo.r = testing::WhiteNoiseR(1e-4, 1e-5);
+  auto res = SmoothEngineSamples(in.samples, eo);
+  ASSERT_FALSE(res.ok());
+  EXPECT_EQ(res.status().code(), StatusCode::kFailedPrecondition);
+  EXPECT_NE(res.status().message().find("10 engine samples"), std::string::npos)
+      << res.status().message();
+
+  // A recording that ends inside its initial static period (thesis: 2.5–4 s of it): the front
+  // end's error, named as rts's.
+  sim::ScenarioOptions so;
+  so.name = "thesis";
+  so.duration_s = 10.0;
+  auto sim = sim::Simulate(so);
+  ASSERT_TRUE(sim.ok()) << sim.status().ToString();
+  sim->recording.samples.resize(1500);  // 1.5 s at 1 kHz
+  auto solved = SolveRts(sim->recording, sim->true_calibration);
+  ASSERT_FALSE(solved.ok());
+  EXPECT_EQ(solved.status().message().rfind("rts: ", 0), 0u) << solved.status().message();
+}
+
+// The whole chain as `accelpos solve --method rts` runs it (sensor model, front end, in-session
+// refined calibration), thesis seed 1 (85 s). Measured worst relative errors: 1.32 % with the
+// true and 1.35 % with the perturbed calibration (batch-ls: 0.18 %, 0.17 %); the streaming
+// ekf-aug's model has the same ≈ +0.7 % scale bias on this recording (rts without refinement,
+// true calibration: +0.74 %), so 2 % guards against regressions of the smoother, not the
+// issue's 0.5 % target, which rts does not meet.
+constexpr double kThesisRegressionBound = 0.02;
+
+TEST(RtsSmoother, SolvesTheSimulatedThesisThroughTheSessionDispatch) {
+  sim::ScenarioOptions so;
+  so.name = "thesis";
+  so.seed = 1;
+  auto sim = sim::Simulate(so);
+  ASSERT_TRUE(sim.ok()) << sim.status().ToString();
+  for (const Calibration* cal : {&sim->true_calibration, &sim->perturbed_calibration}) {
+    auto solved = session::SolveWithMethod(sim->recording, *cal, "rts");
+    ASSERT_TRUE(solved.ok()) << solved.status().ToString();
+    const PositioningResult& r = solved->result;
+    EXPECT_EQ(r.method, "rts");
+    double worst = 0.0;
+    for (const auto& [key, estimate] : {std::pair{"distance_a1_a2_m", r.distance_a1_a2_m},
+                                        std::pair{"distance_joint_a1_m", r.distance_joint_a1_m},
+                                        std::pair{"distance_joint_a2_m", r.distance_joint_a2_m}}) {
+      const double t = sim->truth[key].get<double>();
+      worst = std::max(worst, std::abs(estimate - t) / t);
+    }
+    std::printf("rts thesis seed 1: worst %.4f; %s\n", worst, solved->message.c_str());
+    EXPECT_LT(worst, kThesisRegressionBound);
+    ASSERT_TRUE(r.sigma.distance_a1_a2_m.has_value());
+    EXPECT_GT(*r.sigma.distance_a1_a2_m, 0.0);
+    EXPECT_EQ(r.extra["bytes_per_sample"].get<std::size_t>(),
+              sizeof(RtsStep) + sizeof(EngineSample));
+  }
+}
+
+}  // namespace
+}  // namespace accelpos::positioning
