@@ -3,6 +3,10 @@
 #include <algorithm>
 #include <cmath>
 
+#include <Eigen/Cholesky>
+
+#include "core/noise/chi2.h"
+
 namespace accelpos::positioning {
 
 const char* ConvergenceStateName(ConvergenceState s) {
@@ -23,22 +27,7 @@ const char* ConvergenceStateName(ConvergenceState s) {
   return "unknown";
 }
 
-double ChiSquareUpperQuantile(double k, double p) {
-  // Standard normal upper quantile by Acklam-free bisection on erfc (p is a design constant).
-  double lo = 0.0, hi = 40.0;
-  for (int i = 0; i < 200; ++i) {
-    const double mid = 0.5 * (lo + hi);
-    if (0.5 * std::erfc(mid / std::sqrt(2.0)) > p) {
-      lo = mid;
-    } else {
-      hi = mid;
-    }
-  }
-  const double z = 0.5 * (lo + hi);
-  const double a = 2.0 / (9.0 * k);
-  const double c = 1.0 - a + z * std::sqrt(a);
-  return k * c * c * c;
-}
+double ChiSquareUpperQuantile(double k, double p) { return noise::Chi2Quantile(1.0 - p, k); }
 
 Status ConvergenceOptions::Validate() const {
   if (!(stability_window_s > 0.0)) return InvalidArgument("convergence: stability_window_s > 0");
@@ -57,6 +46,9 @@ Status ConvergenceOptions::Validate() const {
   if (!(nis_model_factor >= 1.0)) return InvalidArgument("convergence: nis_model_factor >= 1");
   if (nis_holdoff_samples < 0) return InvalidArgument("convergence: nis_holdoff_samples >= 0");
   if (history_capacity < 16) return InvalidArgument("convergence: history_capacity >= 16");
+  if (jump_block_samples < 1) return InvalidArgument("convergence: jump_block_samples >= 1");
+  if (!(jump_noise_factor >= 1.0)) return InvalidArgument("convergence: jump_noise_factor >= 1");
+  if (jump_persist_blocks < 1) return InvalidArgument("convergence: jump_persist_blocks >= 1");
   return Status::Ok();
 }
 
@@ -70,7 +62,73 @@ Result<ConvergenceMonitor> ConvergenceMonitor::Create(const ConvergenceOptions& 
   // Mean of `draws` χ²(5) values, upper quantile, scaled back to a per-sample mean.
   m.nis_threshold_ = options.nis_model_factor *
                      ChiSquareUpperQuantile(5.0 * draws, options.nis_false_alarm) / draws;
+  // The window in whole blocks (at least one).
+  const int blocks = std::max(1, options.nis_window / options.jump_block_samples);
+  m.ring_score_.assign(blocks, Vec2::Zero());
+  m.ring_information_.assign(blocks, Mat2::Zero());
+  // χ²(2) is the exponential distribution with mean 2: its upper p quantile is −2 ln p.
+  m.jump_threshold_ = options.jump_noise_factor * -2.0 * std::log(options.nis_false_alarm);
   return m;
+}
+
+void ConvergenceMonitor::ClearInnovationWindows() {
+  nis_count_ = nis_write_ = 0;
+  nis_sum_ = 0.0;
+  block_score_.setZero();
+  block_information_.setZero();
+  block_n_ = ring_write_ = ring_count_ = jump_run_ = 0;
+}
+
+bool ConvergenceMonitor::Fire() {
+  ++slips_;
+  diverged_pending_ = true;
+  holdoff_ = options_.nis_holdoff_samples;
+  ClearInnovationWindows();
+  history_count_ = history_write_ = 0;
+  state_ = ConvergenceState::kDiverged;
+  converged_since_s_ = -1.0;
+  return true;
+}
+
+bool ConvergenceMonitor::PushSample(const EngineSample& s, double dt_s, double nis,
+                                    const Vec2* score_l, const Mat2* information_l) {
+  const bool have_score = options_.jump_test && score_l && information_l && nis >= 0.0 &&
+                          holdoff_ == 0;  // holdoff_ is counted down by PushSample below
+  if (PushSample(s, dt_s, nis)) return true;
+  if (!have_score) return false;
+  block_score_ += *score_l;
+  block_information_ += *information_l;
+  if (++block_n_ < options_.jump_block_samples) return false;
+  const int blocks = static_cast<int>(ring_score_.size());
+  ring_score_[ring_write_] = block_score_;
+  ring_information_[ring_write_] = block_information_;
+  ring_write_ = (ring_write_ + 1) % blocks;
+  ring_count_ = std::min(ring_count_ + 1, blocks);
+  block_score_.setZero();
+  block_information_.setZero();
+  block_n_ = 0;
+  if (ring_count_ < blocks) return false;
+  Vec2 b = Vec2::Zero();
+  Mat2 f = Mat2::Zero();
+  for (int i = 0; i < blocks; ++i) {
+    b += ring_score_[i];
+    f += ring_information_[i];
+  }
+  // F is singular without motion (H_dl ∝ omega², alpha): no information, no test.
+  const Eigen::LDLT<Mat2> ldlt(f);
+  if (ldlt.info() != Eigen::Success || !(ldlt.vectorD().minCoeff() > 0.0)) {
+    jump_run_ = 0;
+    return false;
+  }
+  const Vec2 jump = ldlt.solve(b);
+  last_jump_statistic_ = b.dot(jump);
+  last_jump_m_ = jump.norm();
+  if (state_ != ConvergenceState::kConverged || !(last_jump_statistic_ > jump_threshold_)) {
+    jump_run_ = 0;
+    return false;
+  }
+  if (++jump_run_ < options_.jump_persist_blocks) return false;
+  return Fire();
 }
 
 bool ConvergenceMonitor::PushSample(const EngineSample& s, double dt_s, double nis) {
@@ -99,15 +157,7 @@ bool ConvergenceMonitor::PushSample(const EngineSample& s, double dt_s, double n
   // innovations by construction.
   if (state_ != ConvergenceState::kConverged) return false;
   if (last_nis_mean_ <= nis_threshold_) return false;
-  ++slips_;
-  diverged_pending_ = true;
-  holdoff_ = options_.nis_holdoff_samples;
-  nis_count_ = nis_write_ = 0;
-  nis_sum_ = 0.0;
-  history_count_ = history_write_ = 0;
-  state_ = ConvergenceState::kDiverged;
-  converged_since_s_ = -1.0;
-  return true;
+  return Fire();
 }
 
 ConvergenceState ConvergenceMonitor::Update(double t_s, const EngineEstimate& e) {
@@ -168,7 +218,7 @@ ConvergenceState ConvergenceMonitor::Update(double t_s, const EngineEstimate& e)
 }
 
 void ConvergenceMonitor::Save(ArchiveWriter* w) const {
-  w->Tag(0x434f4e01);  // "CON" v1
+  w->Tag(0x434f4e02);  // "CON" v2: + the jump test
   w->I64(static_cast<std::int64_t>(state_));
   w->F64(excitation_);
   w->F64(motion_time_s_);
@@ -206,10 +256,25 @@ void ConvergenceMonitor::Save(ArchiveWriter* w) const {
   w->I64(slips_);
   w->Bool(diverged_pending_);
   w->F64(converged_since_s_);
+  // The jump test's blocks in use, oldest first.
+  const int blocks = static_cast<int>(ring_score_.size());
+  w->I64(ring_count_);
+  for (int i = 0; i < ring_count_; ++i) {
+    const int j = (ring_write_ - ring_count_ + i + blocks) % blocks;
+    w->Matrix(ring_score_[j]);
+    w->Matrix(ring_information_[j]);
+  }
+  w->I64(block_n_);
+  w->Matrix(block_score_);
+  w->Matrix(block_information_);
+  w->F64(jump_threshold_);
+  w->F64(last_jump_statistic_);
+  w->F64(last_jump_m_);
+  w->I64(jump_run_);
 }
 
 Status ConvergenceMonitor::Load(ArchiveReader* r) {
-  ACCELPOS_RETURN_IF_ERROR(r->Tag(0x434f4e01, "convergence"));
+  ACCELPOS_RETURN_IF_ERROR(r->Tag(0x434f4e02, "convergence"));
   std::int64_t state = 0, hc = 0, nc = 0, holdoff = 0, slips = 0;
   ACCELPOS_RETURN_IF_ERROR(r->I64(&state, "convergence state"));
   if (state < 0 || state > static_cast<std::int64_t>(ConvergenceState::kDiverged)) {
@@ -244,7 +309,31 @@ Status ConvergenceMonitor::Load(ArchiveReader* r) {
   holdoff_ = static_cast<int>(holdoff);
   slips_ = static_cast<int>(slips);
   ACCELPOS_RETURN_IF_ERROR(r->Bool(&diverged_pending_, "convergence pending"));
-  return r->F64(&converged_since_s_, "convergence since");
+  ACCELPOS_RETURN_IF_ERROR(r->F64(&converged_since_s_, "convergence since"));
+  std::int64_t rc = 0, bn = 0;
+  ACCELPOS_RETURN_IF_ERROR(r->I64(&rc, "convergence jump blocks"));
+  const int blocks = static_cast<int>(ring_score_.size());
+  if (rc < 0 || rc > blocks) return DataLoss("checkpoint: convergence jump ring too long");
+  ring_count_ = static_cast<int>(rc);
+  ring_write_ = ring_count_ % blocks;
+  for (int i = 0; i < ring_count_; ++i) {
+    ACCELPOS_RETURN_IF_ERROR(r->Matrix(&ring_score_[i], "convergence jump score"));
+    ACCELPOS_RETURN_IF_ERROR(r->Matrix(&ring_information_[i], "convergence jump information"));
+  }
+  ACCELPOS_RETURN_IF_ERROR(r->I64(&bn, "convergence jump block"));
+  if (bn < 0 || bn >= options_.jump_block_samples) {
+    return DataLoss("checkpoint: convergence jump block too long");
+  }
+  block_n_ = static_cast<int>(bn);
+  ACCELPOS_RETURN_IF_ERROR(r->Matrix(&block_score_, "convergence jump block"));
+  ACCELPOS_RETURN_IF_ERROR(r->Matrix(&block_information_, "convergence jump block"));
+  ACCELPOS_RETURN_IF_ERROR(r->F64(&jump_threshold_, "convergence jump threshold"));
+  ACCELPOS_RETURN_IF_ERROR(r->F64(&last_jump_statistic_, "convergence jump statistic"));
+  ACCELPOS_RETURN_IF_ERROR(r->F64(&last_jump_m_, "convergence jump size"));
+  std::int64_t run = 0;
+  ACCELPOS_RETURN_IF_ERROR(r->I64(&run, "convergence jump run"));
+  jump_run_ = static_cast<int>(run);
+  return Status::Ok();
 }
 
 }  // namespace accelpos::positioning

@@ -18,6 +18,18 @@
 //   which absorbs the steady model error of real data (calibration residue) that makes the
 //   NIS exceed 5 even without a slip. A detection asks the engine to re-open its distance
 //   covariance and restarts the stability window.
+// - sensor moved, the jump test (ConvergenceOptions::jump_test, engines that give
+//   EkfStepInfo::score_l): the
+//   NIS mean above dilutes a slip among five channels and every static sample (measured on
+//   the thesis: a 5 cm slip of a2 moved the NIS mean from 5.9 to 6.3 against a threshold of
+//   20, undetected). A jump Δ of l = A2 − A1 (whichever sensor slips) instead adds H_dl Δ to
+//   each difference innovation, coherently, so the generalised likelihood ratio of a jump
+//   (Willsky & Jones 1976) over the last nis_window samples, T = bᵀ F⁻¹ b with
+//   b = Σ H_dlᵀ S_dd⁻¹ ν_d and F = Σ H_dlᵀ S_dd⁻¹ H_dl (ekf_seed.h), grows as Δᵀ F Δ; it is
+//   χ²(2) for white innovations and no jump. The sums are kept per block of
+//   jump_block_samples (a ring of blocks, no drift from subtraction); the test runs at the end
+//   of each block. Threshold: jump_noise_factor × the χ²(2) (1 − nis_false_alarm) quantile
+//   (exactly −2 ln p); see the option for the factor's reason.
 // Memory: a fixed ring of estimates (preallocated) and a ring of NIS values.
 
 #include <string>
@@ -50,7 +62,26 @@ struct ConvergenceOptions {
   double nis_false_alarm = 1e-6;
   double nis_model_factor = 3.0;
   int nis_holdoff_samples = 5000;  // after a detection (the re-opened filter's transient)
-  int history_capacity = 8192;     // estimates kept for the stability window
+  // OFF by default: with the PERTURBED calibration it raised false alarms late in
+  // recordings (measured, ekf-aug, seeds 23/37/41 × thesis/tilted/noisy/short_arm: 6 of 12
+  // perturbed runs, 0 of 12 with the true calibration), and a re-opening with too little
+  // motion left ruins the result (thesis 37: |A1A2| 0.24 m instead of 0.44 m). Enable it where
+  // the calibration is good (slip_detection_test.cc) until the re-opening keeps a fallback.
+  bool jump_test = false;
+  int jump_block_samples = 100;  // the window is nis_window / this many whole blocks
+  // Innovations are not white: the accelerometers' low-pass and the filter's own kinematic
+  // errors correlate neighbouring samples, which inflates T's scale by the sum of the
+  // autocorrelation, and the calibration residue adds a slowly varying mismatch that a 2 s
+  // window sees as a small jump. MEASURED, not derived: without a slip T reached 130–380
+  // on the thesis (seeds 17, 29, 41, 23, 37; true and perturbed calibration) while a 5 cm
+  // slip of a2 gave 900–5000; 20 × 27.6 = 553 lies between.
+  double jump_noise_factor = 20.0;
+  // A slip persists (every later window holds the jump until the filter adapts), a model
+  // mismatch of one stretch of motion does not: the test fires only after this many
+  // consecutive block tests above the threshold (10 blocks of 100 samples = 1 s at 1 kHz,
+  // half the window: the jump then fills at least half of it).
+  int jump_persist_blocks = 10;
+  int history_capacity = 8192;  // estimates kept for the stability window
   Status Validate() const;
 };
 
@@ -61,6 +92,10 @@ class ConvergenceMonitor {
   // Per sample (after alignment): accumulates E and motion time; `nis` < 0 when the engine
   // has none. Returns true when the innovation test fires (the caller re-opens the engine).
   bool PushSample(const EngineSample& s, double dt_s, double nis);
+  // The same with the innovation's projection on the distance states (EkfStepInfo, the jump
+  // test); null score/information: the NIS test alone.
+  bool PushSample(const EngineSample& s, double dt_s, double nis, const Vec2* score_l,
+                  const Mat2* information_l);
   // Marks the phases before the engine runs.
   void SetPhase(ConvergenceState s) { state_ = s; }
   // At each estimate (every K samples): updates the state.
@@ -74,6 +109,11 @@ class ConvergenceMonitor {
   double converged_since_s() const { return converged_since_s_; }
   double nis_threshold() const { return nis_threshold_; }
   double last_nis_mean() const { return last_nis_mean_; }
+  // The jump test's threshold and its latest statistic T (0 before a full window).
+  double jump_threshold() const { return jump_threshold_; }
+  double last_jump_statistic() const { return last_jump_statistic_; }
+  // The latest window's jump estimate |F⁻¹ b| (m): how far the window's data would move l.
+  double last_jump_m() const { return last_jump_m_; }
   void Save(ArchiveWriter* w) const;
   Status Load(ArchiveReader* r);
 
@@ -94,13 +134,28 @@ class ConvergenceMonitor {
   double nis_sum_ = 0.0;
   double nis_threshold_ = 0.0;
   double last_nis_mean_ = 0.0;
+  // Jump test: the running block's sums, then a ring of finished blocks.
+  Vec2 block_score_ = Vec2::Zero();
+  Mat2 block_information_ = Mat2::Zero();
+  int block_n_ = 0;
+  std::vector<Vec2> ring_score_;
+  std::vector<Mat2> ring_information_;
+  int ring_write_ = 0, ring_count_ = 0;
+  double jump_threshold_ = 0.0;
+  double last_jump_statistic_ = 0.0;
+  double last_jump_m_ = 0.0;
+  int jump_run_ = 0;  // consecutive block tests above the threshold
+  void ClearInnovationWindows();
+  bool Fire();
   int holdoff_ = 0;
   int slips_ = 0;
   bool diverged_pending_ = false;
   double converged_since_s_ = -1.0;
 };
 
-// Upper (1 − p) quantile of χ²(k) by Wilson–Hilferty (relative error < 1e-3 for k ≥ 10).
+// The χ²(k) value exceeded with probability p (any 0 < p < 1; core/noise/chi2.h's exact
+// quantile: the Wilson–Hilferty form used before clamped its normal quantile at 0 and so
+// was wrong for p > 1/2, e.g. 3.99 instead of 3.25 for χ²(200)/200's 95 % lower bound).
 double ChiSquareUpperQuantile(double k, double p);
 
 }  // namespace accelpos::positioning

@@ -85,10 +85,16 @@ void EkfSeed::Reset() {
   last_t_s_ = 0.0;
 }
 
-void EkfSeed::ReopenDistances() {
+void EkfSeed::ReopenDistances() { ReopenDistances(options_.initial_sigma_m); }
+
+void EkfSeed::ReopenDistances(double sigma_m) {
+  // The warm start again (ekf_seed.h): a filter re-opened to a wide sd linearises far from
+  // the new geometry and settles short by the errors-in-variables ratio, as at a cold start.
+  warm_ = EkfWarmStart(options_.warm_start);
+  warm_done_ = !options_.warm_start.enabled;
   p_.block<4, 2>(2, 0).setZero();
   p_.block<2, 4>(0, 2).setZero();
-  p_.block<4, 4>(2, 2) = options_.initial_sigma_m * options_.initial_sigma_m * Mat4::Identity();
+  p_.block<4, 4>(2, 2) = sigma_m * sigma_m * Mat4::Identity();
 }
 
 Vec5 EkfSeed::Measurement(const Vec6& x) {
@@ -173,6 +179,12 @@ EkfStepInfo EkfSeed::Push(const EngineSample& s) {
   const Eigen::LDLT<Mat5> ldlt(sm);
   const Mat65 k = ldlt.solve(pht.transpose()).transpose();
   info.nis = info.innovation.dot(ldlt.solve(info.innovation));
+  {  // ekf_seed.h EkfStepInfo::score_l
+    const Mat2 h_dl = h.block<2, 2>(0, 4);
+    const Mat2 s_inv_h = sm.block<2, 2>(0, 0).ldlt().solve(h_dl);
+    info.score_l.noalias() = s_inv_h.transpose() * info.innovation.head<2>();
+    info.information_l.noalias() = h_dl.transpose() * s_inv_h;
+  }
   x_.noalias() += k * info.innovation;
   // Joseph form: P = (I − KH) P (I − KH)ᵀ + K R Kᵀ (stays positive semi-definite).
   const Mat6 ikh = Mat6::Identity() - k * h;

@@ -81,6 +81,14 @@ struct EkfSeedOptions {
 struct EkfStepInfo {
   Vec5 innovation = Vec5::Zero();
   double nis = 0.0;  // innovationᵀ S⁻¹ innovation, χ²(5) when the filter is consistent
+  // The difference channels' innovation ν_d = ν[0:2] projected on l: score_l = H_dlᵀ S_dd⁻¹ ν_d
+  // and information_l = H_dlᵀ S_dd⁻¹ H_dl, with H_dl = ∂d/∂l = alpha J − omega² I and S_dd
+  // the d block of S. Summed over a window they give the generalised likelihood ratio test
+  // of a jump of l (any one sensor that slips moves l = A2 − A1; convergence.h): a jump Δ adds
+  // H_dl Δ to every ν_d, coherently over the window. Only d: it holds no gravity, so the
+  // gravity angle's errors (the seed EKF's integrated psi between holds) do not enter.
+  Vec2 score_l = Vec2::Zero();
+  Mat2 information_l = Mat2::Zero();
 };
 
 class EkfSeed {
@@ -94,8 +102,11 @@ class EkfSeed {
   const Vec6& state() const { return x_; }
   const Mat6& covariance() const { return p_; }
   // Re-opens the distance states' covariance (a slipped sensor): P's distance block is set to
-  // initial_sigma_m² and the cross terms cleared; the mean is kept.
+  // initial_sigma_m² and the cross terms cleared; the mean is kept, and the warm start runs
+  // again (its least squares over the next samples then sets the distances).
   void ReopenDistances();
+  // The same with a given sd (m) instead of initial_sigma_m.
+  void ReopenDistances(double sigma_m);
   void Reset();
   void Save(ArchiveWriter* w) const;
   Status Load(ArchiveReader* r);

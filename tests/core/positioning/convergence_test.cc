@@ -2,17 +2,21 @@
 
 #include <gtest/gtest.h>
 
+#include <random>
+
 namespace accelpos::positioning {
 namespace {
 
-// Wilson–Hilferty is accurate to < 0.1 % of the quantile for k ≥ 10 (Johnson, Kotz &
-// Balakrishnan); reference values from scipy.stats.chi2.ppf: 124.342 (k = 100, 95 %) and
-// 1308.79 (k = 1000, 0.1 % upper tail... 1 − 1e-3).
-constexpr double kWilsonHilfertyRelativeTolerance = 1e-3;
+// Reference values from scipy.stats.chi2.ppf, printed to 3 decimals: the tolerance is their
+// rounding (the quantile itself is exact to ~1e-12, core/noise/chi2.h).
+constexpr double kScipyRounding = 5e-4;
 
-TEST(ChiSquareUpperQuantile, MatchesScipyValues) {
-  EXPECT_NEAR(ChiSquareUpperQuantile(100, 0.05), 124.342,
-              kWilsonHilfertyRelativeTolerance * 124.342);
+TEST(ChiSquareUpperQuantile, MatchesScipyValuesInBothTails) {
+  EXPECT_NEAR(ChiSquareUpperQuantile(100, 0.05), 124.342, kScipyRounding);  // ppf(0.95, 100)
+  EXPECT_NEAR(ChiSquareUpperQuantile(200, 0.025), 241.058, kScipyRounding);
+  // p > 1/2: the lower bound of a two-sided 95 % NEES interval (the earlier approximation
+  // clamped its normal quantile at 0 here and returned 3.99·200 instead of 3.25·200).
+  EXPECT_NEAR(ChiSquareUpperQuantile(200, 0.975), 162.728, kScipyRounding);
 }
 
 EngineEstimate Estimate(double scale, double sigma) {
@@ -76,6 +80,50 @@ TEST(ConvergenceMonitor, InconsistentInnovationsMarkDivergedOnlyWhenConverged) {
   EXPECT_EQ(m->state(), ConvergenceState::kDiverged);
   EXPECT_EQ(m->slips_detected(), 1);
   EXPECT_EQ(m->Update(t + 1.0, Estimate(1.0, 1e-4)), ConvergenceState::kDiverged);
+}
+
+// The jump test (convergence.h) on synthetic innovations of a converged filter: with
+// H_dl = −omega² I (omega = 1 rad/s, alpha = 0) and S_dd = sigma² I, white innovations give
+// T ~ χ²(2) (threshold 20 × 27.6: never reached by 20 s of them, a 1e-6 tail per test),
+// while a jump of l by 5 cm adds H_dl Δ to every innovation: T ≈ |Δ|² · 2000 / sigma² = 2000
+// over a full window, so it fires within the window plus the 1 s persistence.
+TEST(ConvergenceMonitor, JumpTestFiresOnACoherentJumpOfLNotOnWhiteInnovations) {
+  ConvergenceOptions o;
+  o.jump_test = true;
+  auto m = ConvergenceMonitor::Create(o);
+  ASSERT_TRUE(m.ok());
+  EngineSample s;
+  s.omega_rad_s = 1.0;
+  const double sigma = 0.05;  // m/s², the thesis accelerometers' difference noise
+  const Mat2 h = -Mat2::Identity();
+  const Mat2 s_inv = Mat2::Identity() / (sigma * sigma);
+  const Mat2 info = h.transpose() * s_inv * h;
+  std::mt19937_64 rng(7);
+  std::normal_distribution<double> noise(0.0, sigma);
+  auto push = [&](const Vec2& jump) {
+    const Vec2 nu = h * jump + Vec2(noise(rng), noise(rng));
+    const Vec2 score = h.transpose() * s_inv * nu;
+    return m->PushSample(s, 1e-3, 5.0, &score, &info);
+  };
+  bool fired = false;
+  double t = 0.0;
+  for (int k = 0; k < 20; ++k) {
+    for (int i = 0; i < 1000; ++i) fired |= push(Vec2::Zero());
+    m->Update(t += 1.0, Estimate(1.0, 1e-4));
+  }
+  EXPECT_FALSE(fired);
+  ASSERT_EQ(m->state(), ConvergenceState::kConverged);
+  EXPECT_GT(m->last_jump_statistic(), 0.0);
+  EXPECT_LT(m->last_jump_statistic(), m->jump_threshold());
+  int samples = 0;
+  while (!fired && samples < 5000) {
+    fired = push(Vec2(0.03, -0.04));
+    ++samples;
+  }
+  EXPECT_TRUE(fired);
+  EXPECT_LE(samples, 2000 + 1000);  // the window, then the persistence
+  EXPECT_EQ(m->state(), ConvergenceState::kDiverged);
+  EXPECT_EQ(m->slips_detected(), 1);
 }
 
 }  // namespace

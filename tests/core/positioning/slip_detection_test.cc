@@ -1,0 +1,106 @@
+// Slip detection end to end (issue 5: "a sensor that slipped is detected and the estimate
+// re-converges"): the simulator moves a2 on the link mid-recording; the streaming EKFs must
+// flag it through the innovation jump test (convergence.h), re-open their distances (and the
+// warm start, ekf_seed.h) and end on the post-slip geometry; the same recording without the
+// slip must raise no alarm.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+
+#include "core/positioning/engine_runner.h"
+#include "core/sim/simulator.h"
+
+namespace accelpos::positioning {
+namespace {
+
+// A strap sliding along the link by a few centimetres (a1 axes, m): |Δl| = 5 cm, ≈ 11 % of
+// |A1A2| on the thesis, so the post-slip geometry is far outside the tolerance below.
+const Vec2 kSlip_m(0.03, -0.04);
+// The detection must come within this much recording time after the slip: the test window
+// is 2 s and needs 1 s of persistence (ConvergenceOptions), plus motion to carry the jump
+// (holds of the thesis last up to a few seconds).
+constexpr double kMaxDetectionDelay_s = 10.0;
+// The re-converged estimate against the post-slip truth: the EKFs' own accuracy on the
+// thesis with the true calibration is ≈ 0.2–1.5 % (engine_runner_test), and after the
+// re-opening only the ≈ 40 s after the slip inform the distances, so 2.5 %.
+constexpr double kPostSlipRelativeTolerance = 0.025;
+
+struct SlipRun {
+  EngineRunResult result;
+  double first_diverged_s = -1.0;  // recording time of the first kDiverged, −1: never
+  nlohmann::json truth;            // geometry at the end of the recording
+  double slip_at_s = 0.0;
+};
+
+SlipRun Run(std::uint64_t seed, bool slip, EngineKind kind) {
+  SlipRun out;
+  sim::ScenarioOptions o;
+  o.name = "thesis";
+  o.seed = seed;
+  auto spec = sim::BuildScenario(o);
+  EXPECT_TRUE(spec.ok()) << spec.status().ToString();
+  out.slip_at_s = 0.5 * spec->duration_s;  // mid-recording: converged before, time after
+  if (slip) {
+    o.slip = sim::SensorSlip{1, out.slip_at_s, spec->placements[1].p_from_joint_in_a1 + kSlip_m};
+  }
+  auto sim = sim::Simulate(o);
+  EXPECT_TRUE(sim.ok()) << sim.status().ToString();
+  out.truth = slip ? sim->truth.at("slip") : sim->truth;
+  EngineRunOptions options;
+  options.convergence.jump_test = true;  // off by default (convergence.h)
+  auto runner = EngineRunner::Create(sim->true_calibration, sim->recording.header.units,
+                                     sim->recording.header.channels, 1e-3, kind, options);
+  EXPECT_TRUE(runner.ok()) << runner.status().ToString();
+  for (const Sample& s : sim->recording.samples) {
+    EXPECT_TRUE((*runner)->PushSamples(&s, 1).ok());
+    if (out.first_diverged_s < 0.0 && (*runner)->state() == ConvergenceState::kDiverged) {
+      out.first_diverged_s = s.t_s;
+    }
+  }
+  auto r = (*runner)->Finish();
+  EXPECT_TRUE(r.ok()) << r.status().ToString();
+  out.result = std::move(r).value();
+  std::printf(
+      "%s seed %llu slip %d: diverged at %.2f s (slip at %.2f s); |A1A2| %.4f (truth %.4f); "
+      "%s\n",
+      EngineKindName(kind), static_cast<unsigned long long>(seed), slip, out.first_diverged_s,
+      out.slip_at_s, out.result.result.distance_a1_a2_m,
+      out.truth.at("distance_a1_a2_m").get<double>(), out.result.summary.message.c_str());
+  return out;
+}
+
+void ExpectSlipDetectedAndReconverged(std::uint64_t seed, EngineKind kind) {
+  SCOPED_TRACE(EngineKindName(kind));
+  const SlipRun plain = Run(seed, /*slip=*/false, kind);
+  EXPECT_EQ(plain.result.summary.slips_detected, 0);
+  EXPECT_LT(plain.first_diverged_s, 0.0) << "false alarm";
+
+  const SlipRun slipped = Run(seed, /*slip=*/true, kind);
+  EXPECT_GE(slipped.result.summary.slips_detected, 1);
+  EXPECT_GT(slipped.first_diverged_s, slipped.slip_at_s) << "diverged before the slip";
+  EXPECT_LT(slipped.first_diverged_s, slipped.slip_at_s + kMaxDetectionDelay_s);
+  const PositioningResult& r = slipped.result.result;
+  for (const auto& [key, estimate] : {std::pair{"distance_a1_a2_m", r.distance_a1_a2_m},
+                                      std::pair{"distance_joint_a1_m", r.distance_joint_a1_m},
+                                      std::pair{"distance_joint_a2_m", r.distance_joint_a2_m}}) {
+    const double truth = slipped.truth.at(key).get<double>();
+    EXPECT_NEAR(estimate, truth, kPostSlipRelativeTolerance * truth) << key;
+  }
+  const Vec2 l_truth(slipped.truth.at("l")[0].get<double>(),
+                     slipped.truth.at("l")[1].get<double>());
+  EXPECT_LT((r.l_in_a1 - l_truth).norm(), kPostSlipRelativeTolerance * l_truth.norm());
+}
+
+// Seeds chosen outside the accuracy benchmark's 1–5, each one whose engine has converged
+// before mid-recording (the test only runs on a converged filter, convergence.h).
+TEST(SlipDetection, AugmentedEkfDetectsASlipOfA2AndReconverges) {
+  ExpectSlipDetectedAndReconverged(41, EngineKind::kEkfAugmented);
+}
+
+TEST(SlipDetection, SeedEkfDetectsASlipOfA2AndReconverges) {
+  ExpectSlipDetectedAndReconverged(29, EngineKind::kEkf);
+}
+
+}  // namespace
+}  // namespace accelpos::positioning
