@@ -33,17 +33,22 @@ Result<EkfAugmented> EkfAugmented::Create(const EkfAugmentedOptions& options) {
   return e;
 }
 
+Mat8 EkfAugmented::InitialCovariance(const EkfAugmentedOptions& o, double gyro_variance) {
+  Mat8 p = Mat8::Zero();
+  p(0, 0) = gyro_variance;
+  p(1, 1) = o.initial_sigma_alpha * o.initial_sigma_alpha;
+  for (int i = 2; i < 6; ++i) p(i, i) = o.initial_sigma_m * o.initial_sigma_m;
+  p(6, 6) = o.initial_sigma_psi_rad * o.initial_sigma_psi_rad;
+  p(7, 7) = o.initial_sigma_bias_rad_s * o.initial_sigma_bias_rad_s;
+  return p;
+}
+
 void EkfAugmented::Reset() {
   warm_ = EkfWarmStart(options_.warm_start);
   warm_done_ = !options_.warm_start.enabled;
   x_.setZero();
   x_.segment<4>(2) = options_.initial_rl_m;
-  p_.setZero();
-  p_(0, 0) = r_(4, 4);
-  p_(1, 1) = options_.initial_sigma_alpha * options_.initial_sigma_alpha;
-  for (int i = 2; i < 6; ++i) p_(i, i) = options_.initial_sigma_m * options_.initial_sigma_m;
-  p_(6, 6) = options_.initial_sigma_psi_rad * options_.initial_sigma_psi_rad;
-  p_(7, 7) = options_.initial_sigma_bias_rad_s * options_.initial_sigma_bias_rad_s;
+  p_ = InitialCovariance(options_, r_(4, 4));
   samples_ = 0;
   last_t_s_ = 0.0;
 }

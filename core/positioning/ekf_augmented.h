@@ -88,6 +88,9 @@ class EkfAugmented {
   Status Load(ArchiveReader* r);
   void Reset();
 
+  // The prior covariance Reset() starts from: omega's from the gyro channel's variance
+  // gyro_variance (R's last diagonal entry), the others from the options' initial sds.
+  static Mat8 InitialCovariance(const EkfAugmentedOptions& options, double gyro_variance);
   static Vec5 Measurement(const Vec8& x, double gravity_mps2);
   static Mat58 MeasurementJacobian(const Vec8& x, double gravity_mps2);
   static Vec5 Observe(const EngineSample& s);

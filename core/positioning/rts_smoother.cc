@@ -60,12 +60,7 @@ double GaussNewtonForwardPass(const std::vector<EngineSample>& samples,
       x[0] = s.omega_gyro_rad_s;
       x.segment<4>(2) = o.initial_rl_m;
       x[6] = s.psi_rad;
-      p.setZero();
-      p(0, 0) = r_noise(4, 4);
-      p(1, 1) = o.initial_sigma_alpha * o.initial_sigma_alpha;
-      for (int i = 2; i < 6; ++i) p(i, i) = o.initial_sigma_m * o.initial_sigma_m;
-      p(6, 6) = o.initial_sigma_psi_rad * o.initial_sigma_psi_rad;
-      p(7, 7) = o.initial_sigma_bias_rad_s * o.initial_sigma_bias_rad_s;
+      p = EkfAugmented::InitialCovariance(o, r_noise(4, 4));
       st.dt_s = 0.0;
     } else {
       st.dt_s = s.t_s - samples[k - 1].t_s;

@@ -17,6 +17,24 @@ using positioning::RefinedSolveResult;
 using positioning::SolveBatchLsRefined;
 using positioning::SolveNormConstraint;
 
+namespace {
+
+// The in-session refined calibration when `refine` and the recording's holds allow one (the
+// note says so), else the given one: the batch engines that do not refine by themselves.
+Calibration RefinedOrGiven(const Recording& recording, const Calibration& calibration, bool refine,
+                           std::string* note) {
+  if (refine) {
+    auto refined = calibration::RefineCalibrationFromRecording(recording, calibration);
+    if (refined.ok() && refined->refinement.summary.accepted) {
+      *note = " (calibration refined in-session)";
+      return refined->refinement.calibration;
+    }
+  }
+  return calibration;
+}
+
+}  // namespace
+
 Result<MethodOutcome> SolveWithMethod(const Recording& recording, const Calibration& calibration,
                                       std::string_view method, const SolveMethodOptions& options) {
   ACCELPOS_RETURN_IF_ERROR(options.Validate());
@@ -38,15 +56,8 @@ Result<MethodOutcome> SolveWithMethod(const Recording& recording, const Calibrat
   if (method == "norm") {
     // The norm constraint estimates biases but not the gyro scale (its largest error), so it
     // also starts from the in-session refined calibration when the holds allow one.
-    Calibration used = calibration;
     std::string note;
-    if (options.refine) {
-      auto refined = calibration::RefineCalibrationFromRecording(recording, calibration);
-      if (refined.ok() && refined->refinement.summary.accepted) {
-        used = refined->refinement.calibration;
-        note = " (calibration refined in-session)";
-      }
-    }
+    const Calibration used = RefinedOrGiven(recording, calibration, options.refine, &note);
     ACCELPOS_ASSIGN_OR_RETURN(auto solved, SolveNormConstraint(recording, used));
     out.result = std::move(solved.result);
     out.message = solved.summary.BriefReport() + note;
@@ -55,15 +66,8 @@ Result<MethodOutcome> SolveWithMethod(const Recording& recording, const Calibrat
   if (method == "rts") {
     // A batch engine has the whole recording, and the stored calibration is never good enough
     // (positioning-math.md §10, §11): start from the in-session refined one, as norm does.
-    Calibration used = calibration;
     std::string note;
-    if (options.refine) {
-      auto refined = calibration::RefineCalibrationFromRecording(recording, calibration);
-      if (refined.ok() && refined->refinement.summary.accepted) {
-        used = refined->refinement.calibration;
-        note = " (calibration refined in-session)";
-      }
-    }
+    const Calibration used = RefinedOrGiven(recording, calibration, options.refine, &note);
     ACCELPOS_ASSIGN_OR_RETURN(auto solved, positioning::SolveRts(recording, used));
     out.result = std::move(solved.result);
     out.message = solved.message + note;

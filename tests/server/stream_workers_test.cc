@@ -162,13 +162,12 @@ TEST(WorkerPool, SessionIdsMapToAStableWorkerInRange) {
 }
 
 // Every batch of a session runs on the worker its id hashes to, also after a resume on
-// another stream; several sessions use several workers.
+// another stream.
 TEST_F(StreamWorkersTest, SessionsArePinnedToTheirWorker) {
   PositioningLimits limits;
   limits.workers = 2;
   Start(limits);
   constexpr int kSessions = 6;
-  std::set<int> workers_used;
   for (int k = 0; k < kSessions; ++k) {
     std::vector<v1::GatewayMessage> in = {OpenMessage("pin-" + std::to_string(k))};
     for (std::uint64_t b = 1; b <= 20; ++b) in.push_back(BatchMessage(b));
@@ -192,10 +191,10 @@ TEST_F(StreamWorkersTest, SessionsArePinnedToTheirWorker) {
     EXPECT_EQ(s->applied_seq, 40u);
     EXPECT_EQ(s->worker, service_->workers().WorkerFor(id));
     EXPECT_FALSE(s->worker_changed);
-    workers_used.insert(s->worker);
   }
-  // Six random ids all on one of two workers has probability 2 × 2^-6: a broken hash.
-  EXPECT_EQ(workers_used.size(), 2u);
+  // Not asserted here: that the sessions used both workers. Their ids are random, so six of
+  // them all land on one of two workers with probability 1/32 — a flaky test; the spread of
+  // the hash is checked on fixed ids (SessionIdsMapToAStableWorkerInRange).
 }
 
 // A slow worker: the stream reads at most max_queued_batches ahead of it and then stops
