@@ -17,6 +17,7 @@
 #include "core/calibration/holds.h"
 #include "core/calibration/integral_correction.h"
 #include "core/calibration/joint_multiposition.h"
+#include "core/calibration/norm_residual.h"
 #include "core/noise/noise_analysis.h"
 #include "core/noise/noise_json.h"
 
@@ -386,7 +387,14 @@ Status RunDualPosition(Context* c, Calibration* out) {
                       "any pair is usable: {}",
                       AccelName(k), pairs_est.status().message()));
     }
+    // The seed's Figure 4-6 validation, with the starting and the new calibration.
+    ACCELPOS_ASSIGN_OR_RETURN(auto residual_start, AccelNormResiduals(c->rec.samples, k, s0.bias,
+                                                                      s0.sensitivity_per_g, holds));
+    ACCELPOS_ASSIGN_OR_RETURN(auto residual_final, AccelNormResiduals(c->rec.samples, k, a.bias,
+                                                                      a.sensitivity_per_g, holds));
     c->report[AccelName(k)]["dual_position"] = rep;
+    c->report[AccelName(k)]["norm_residual"] = {{"starting", residual_start.ToJson()},
+                                                {"final", residual_final.ToJson()}};
   }
   return Status::Ok();
 }
