@@ -1,9 +1,9 @@
-// `accelpos report --session ID`: what the server stores for a session (GetSession, then the
-// sensor set's GetResults filtered to the session), drawn with the same plot code as the
-// offline report. The server keeps the session's configuration and its FINAL result per
-// engine (storage's "periodic" result kind exists but nothing writes it) and no samples, so
-// the report draws the final estimates per engine (distances ± σ), the results table and the
-// link sketch, and says in notes which plots need data the server does not keep.
+// `accelpos report --session ID`: what the server stores for a session (GetSession, then
+// GetResults of that session), drawn with the same plot code as the offline report. The server
+// keeps the session's configuration, each engine's FINAL result and, for uploads, the
+// streaming engines' convergence history as "periodic" results, but no samples: the report
+// draws the convergence (or the final estimates alone, distances ± σ), the results table and
+// the link sketch, and says in notes which plots need data the server does not keep.
 #include <cmath>
 #include <cstdio>
 #include <limits>
@@ -43,6 +43,7 @@ int FetchSessionReport(const SessionReportArgs& args, report::ReportDocument* do
     PrepareContext(flags, &context);
     v1::GetResultsRequest req;
     req.set_sensor_set(info.sensor_set());
+    req.set_session_id(info.session_id());
     const grpc::Status st = stub->GetResults(&context, req, &results);
     if (!st.ok()) return ExitForStatus("report", flags, st);
   }
@@ -109,11 +110,11 @@ int FetchSessionReport(const SessionReportArgs& args, report::ReportDocument* do
   }
   if (periodic == 0) {
     note(
-        "Convergence over time is not available for a stored session: the server keeps only "
-        "the final result of each engine (no periodic results, no estimate history). The "
-        "plots below show those final values with their ±1σ (distances only: the covariance "
-        "of r and l is not stored). Run `accelpos report RECORDING` on the recording for "
-        "the full convergence plots.");
+        "No convergence history is stored for this session (a live session, an upload of "
+        "batch engines only, or one made with --no-history): the plots below show each "
+        "engine's final values with their ±1σ (distances only: the covariance of r and l is "
+        "not stored). Run `accelpos report RECORDING` on the recording for the full "
+        "convergence plots.");
   }
   std::vector<report::ConvergenceTrack> list;
   for (auto& [method, t] : tracks) list.push_back(std::move(t));

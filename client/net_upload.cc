@@ -1,8 +1,9 @@
 // `accelpos upload RECORDING --sensor-set ID`: sends a whole recording to the server's batch
 // engines (PositioningService.Upload) in 1 MiB chunks with constant memory, then prints the
-// results the server stored under a new closed session. With --json: the refinement report
-// (when one was made) and one JSON result per engine, the first engine's (the product's
-// choice) LAST, as `accelpos solve --json` prints it (formats.md).
+// streaming engines' convergence history and the results the server stored under a new
+// closed session. With --json: the refinement report (when one was made), the history as
+// `accelpos stream --json` event lines, and one JSON result per engine, the first engine's
+// (the product's choice) LAST, as `accelpos solve --json` prints it (formats.md).
 #include <unistd.h>
 
 #include <algorithm>
@@ -22,6 +23,7 @@
 #include "accelpos/v1/positioning.grpc.pb.h"
 #include "client/command_registry.h"
 #include "client/net_common.h"
+#include "client/net_print.h"
 #include "core/io/recording_csv.h"
 
 namespace accelpos::cli {
@@ -31,6 +33,10 @@ namespace v1 = accelpos::v1;
 
 constexpr std::size_t kChunkBytes = std::size_t{1} << 20;  // 1 MiB per message
 constexpr double kProgressEveryS = 0.2;                    // TTY progress refresh period
+constexpr double kPlainProgressEveryS = 2.0;               // not a TTY: one line per period
+// The text view of the convergence history: one estimate line per engine per this much data
+// time (and every state change); --json prints every estimate the server returned.
+constexpr double kTextHistoryEveryS = 10.0;
 
 struct UploadOptions {
   std::string recording;
@@ -42,6 +48,8 @@ struct UploadOptions {
   bool no_refine = false;
   bool create_sensor_set = false;
   bool json = false;
+  double history_every_s = 1.0;
+  bool no_history = false;
   ServerFlags server;
 };
 
@@ -56,10 +64,16 @@ class Progress {
     const auto now = std::chrono::steady_clock::now();
     const double elapsed_s = std::chrono::duration<double>(now - start_).count();
     if (!tty_) {
-      if (last && !quiet_) {
+      if (quiet_) return;
+      if (last) {
         std::fprintf(
             stderr, "uploaded %.1f MB (%llu samples) in %.1f s; processing on the server\n",
             static_cast<double>(sent) / 1e6, static_cast<unsigned long long>(samples_), elapsed_s);
+      } else if (std::chrono::duration<double>(now - shown_).count() >= kPlainProgressEveryS) {
+        // A log file gets a plain line now and then rather than carriage returns.
+        shown_ = now;
+        std::fprintf(stderr, "uploading: %.1f / %.1f MB after %.1f s\n",
+                     static_cast<double>(sent) / 1e6, static_cast<double>(total_) / 1e6, elapsed_s);
       }
       return;
     }
@@ -84,8 +98,56 @@ class Progress {
   bool tty_;
   bool quiet_;
   std::chrono::steady_clock::time_point start_ = std::chrono::steady_clock::now();
-  std::chrono::steady_clock::time_point shown_{};
+  std::chrono::steady_clock::time_point shown_ = start_;
 };
+
+// The streaming engines' convergence history, engine by engine and by time within one (the
+// same lines as `accelpos stream` prints live). Text: state changes and one estimate per
+// kTextHistoryEveryS per engine; JSON: everything.
+void PrintHistory(const v1::UploadResult& result, bool json) {
+  if (result.history_size() == 0 && result.convergence_size() == 0) return;
+  if (!json) std::printf("convergence history:\n");
+  StreamState unused;
+  std::vector<std::string> engines;
+  for (const auto& e : result.history()) {
+    if (std::find(engines.begin(), engines.end(), e.engine()) == engines.end()) {
+      engines.push_back(e.engine());
+    }
+  }
+  for (const std::string& engine : engines) {
+    int change = 0;  // next state change of this engine to print
+    std::vector<const v1::ConvergenceChange*> changes;
+    for (const auto& c : result.convergence()) {
+      if (c.engine() == engine) changes.push_back(&c);
+    }
+    double last_shown_t_s = -1e300;
+    const v1::Estimate* last = nullptr;
+    for (const auto& e : result.history()) {
+      if (e.engine() != engine) continue;
+      while (change < static_cast<int>(changes.size()) && changes[change]->t_s() <= e.t_s()) {
+        v1::ServerMessage m;
+        *m.mutable_convergence() = *changes[change++];
+        PrintMessage(m, json, &unused, "upload");
+      }
+      last = &e;
+      if (!json && e.t_s() < last_shown_t_s + kTextHistoryEveryS) continue;
+      last_shown_t_s = e.t_s();
+      v1::ServerMessage m;
+      *m.mutable_estimate() = e;
+      PrintMessage(m, json, &unused, "upload");
+    }
+    for (; change < static_cast<int>(changes.size()); ++change) {
+      v1::ServerMessage m;
+      *m.mutable_convergence() = *changes[change];
+      PrintMessage(m, json, &unused, "upload");
+    }
+    if (!json && last != nullptr && last->t_s() != last_shown_t_s) {
+      v1::ServerMessage m;
+      *m.mutable_estimate() = *last;
+      PrintMessage(m, json, &unused, "upload");
+    }
+  }
+}
 
 void PrintTextResult(const v1::EngineResult& r) {
   const auto j = nlohmann::json::parse(r.result_json(), nullptr, /*allow_exceptions=*/false);
@@ -172,6 +234,7 @@ int RunUpload(const UploadOptions& options) {
   start->set_calibration_as_of(options.calibration_as_of);
   for (const auto& m : options.methods) start->add_methods(m);
   start->set_no_refine(options.no_refine);
+  start->set_history_every_s(options.no_history ? -1.0 : options.history_every_s);
   start->set_create_sensor_set(options.create_sensor_set);
   const auto slash = options.recording.find_last_of('/');
   start->set_file_name(slash == std::string::npos ? options.recording
@@ -224,6 +287,7 @@ int RunUpload(const UploadOptions& options) {
       std::printf("calibration %s in-session\n", accepted ? "refined" : "not refined");
     }
   }
+  PrintHistory(result, options.json);
   // Every other engine first, the first engine (the product's choice) last.
   int failed_first = 0;
   for (int i = 1; i < result.results_size(); ++i) {
@@ -299,9 +363,17 @@ ACCELPOS_REGISTER_COMMAND(upload, [](CLI::App& app) -> std::function<int()> {
                 "do not refine the calibration from the recording's static holds");
   cmd->add_flag("--create-sensor-set", options->create_sensor_set,
                 "create the sensor set when the server does not know it");
+  auto* every = cmd->add_option("--history-every", options->history_every_s,
+                                "s of data between the streaming engines' history estimates "
+                                "(returned and stored as periodic results)")
+                    ->check(CLI::PositiveNumber)
+                    ->capture_default_str();
+  cmd->add_flag("--no-history", options->no_history,
+                "no convergence history (only the final results are stored)")
+      ->excludes(every);
   cmd->add_flag("--json", options->json,
-                "JSON lines only: the refinement report, then the results, the first engine's "
-                "last");
+                "JSON lines only: the refinement report, the convergence history (estimate and "
+                "convergence events), then the results, the first engine's last");
   AddServerFlags(cmd, &options->server);
   return [options] { return RunUpload(*options); };
 });

@@ -153,10 +153,19 @@ grpc::ServerUnaryReactor* PositioningServiceImpl::GetResults(grpc::CallbackServe
   if (!since.ok()) return Done(context, ToGrpcStatus(since.status()));
   auto until = ParseBound(request->until(), "until", storage::kEndOfTime);
   if (!until.ok()) return Done(context, ToGrpcStatus(until.status()));
-  auto results =
-      store_->ResultsForSensorSet(request->sensor_set(), *since, *until, request->final_only());
+  // One session: read by its index, then held to the sensor set the caller is authorised for
+  // and to the bounds (a session id of another set yields nothing, not its rows).
+  const std::string& session_id = request->session_id();
+  auto results = session_id.empty() ? store_->ResultsForSensorSet(request->sensor_set(), *since,
+                                                                  *until, request->final_only())
+                                    : store_->ResultsForSession(session_id);
   if (!results.ok()) return Done(context, ToGrpcStatus(results.status()));
   for (const auto& r : *results) {
+    if (!session_id.empty() &&
+        (r.sensor_set != request->sensor_set() || r.t_us < *since || r.t_us > *until ||
+         (request->final_only() && r.kind != storage::ResultKind::kFinal))) {
+      continue;
+    }
     v1::StoredResult* out = response->add_results();
     out->set_session_id(r.session_id);
     out->set_time(storage::FormatTimeUtc(r.t_us));

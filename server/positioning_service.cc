@@ -22,11 +22,11 @@
 #include "server/grpc_status.h"
 #include "server/live_session.h"
 #include "server/sample_batch.h"
+#include "server/session_messages.h"
 
 namespace accelpos::server {
 
 namespace v1 = accelpos::v1;
-using positioning::ConvergenceStateName;
 using positioning::EngineKindName;
 
 namespace {
@@ -275,26 +275,7 @@ class StreamState final : public session::SessionSink,
   // SessionSink: estimates and convergence changes from the pipeline (the session's worker).
   void OnEstimate(const session::EstimateEvent& e) override {
     v1::ServerMessage m;
-    v1::Estimate* out = m.mutable_estimate();
-    out->set_engine(EngineKindName(e.engine));
-    out->set_t_s(e.t_s);
-    out->set_sample_count(static_cast<std::uint64_t>(e.sample_count));
-    out->set_omega_rad_s(e.omega_rad_s);
-    out->set_alpha_rad_s2(e.alpha_rad_s2);
-    auto vec = [](v1::Vec2* v, const Vec2& x) {
-      v->set_x(x.x());
-      v->set_y(x.y());
-    };
-    vec(out->mutable_l_in_a1(), e.estimate.l_in_a1);
-    vec(out->mutable_r_in_a1(), e.estimate.r_in_a1);
-    vec(out->mutable_joint_in_a1(), 0.5 * e.estimate.l_in_a1 - e.estimate.r_in_a1);
-    out->set_distance_a1_a2_m(e.distances.a1_a2);
-    out->set_distance_joint_a1_m(e.distances.joint_a1);
-    out->set_distance_joint_a2_m(e.distances.joint_a2);
-    out->set_sigma_distance_a1_a2_m(e.distances.sigma_a1_a2);
-    out->set_sigma_distance_joint_a1_m(e.distances.sigma_joint_a1);
-    out->set_sigma_distance_joint_a2_m(e.distances.sigma_joint_a2);
-    out->set_state(ConvergenceStateName(e.state));
+    EstimateToProto(e, m.mutable_estimate());
     session_->observers.Notify(m, /*coalescable=*/true);
     Outgoing o{std::move(m)};
     o.timed = ReceiptOf(e.t_s, &o.received);
@@ -302,11 +283,7 @@ class StreamState final : public session::SessionSink,
   }
   void OnConvergence(const session::ConvergenceEvent& e) override {
     v1::ServerMessage m;
-    v1::ConvergenceChange* c = m.mutable_convergence();
-    c->set_engine(EngineKindName(e.engine));
-    c->set_t_s(e.t_s);
-    c->set_from_state(ConvergenceStateName(e.from));
-    c->set_to_state(ConvergenceStateName(e.to));
+    ConvergenceToProto(e, m.mutable_convergence());
     session_->observers.Notify(m, false);
     Enqueue(std::move(m), false);
   }

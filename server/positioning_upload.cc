@@ -3,11 +3,13 @@
 // and at the client's half-close runs the work on its own thread (never on a gRPC callback
 // thread): parse, SHA-256, calibration, engines through core's SolveWithMethod (the dispatch
 // `accelpos solve` uses, so both give identical results), then a closed session with the
-// final results in the store.
+// final results and the streaming engines' convergence history ("periodic" results) in the
+// store, in one transaction.
 #include "server/positioning_upload.h"
 
 #include <algorithm>
 #include <atomic>
+#include <cmath>
 #include <memory>
 #include <mutex>
 #include <random>
@@ -23,10 +25,12 @@
 #include "core/io/recording_csv.h"
 #include "core/io/result_json.h"
 #include "core/io/sha256.h"
+#include "core/session/estimate_history.h"
 #include "core/session/solve_methods.h"
 #include "server/auth.h"
 #include "server/grpc_status.h"
 #include "server/positioning_service.h"
+#include "server/session_messages.h"
 
 namespace accelpos::server {
 
@@ -231,6 +235,9 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::UploadChunk> {
 
 Status ValidateUploadStart(storage::Store* store, const v1::UploadStart& start) {
   if (start.sensor_set().empty()) return InvalidArgument("start.sensor_set is required");
+  if (!std::isfinite(start.history_every_s())) {
+    return InvalidArgument("start.history_every_s must be a finite number of seconds");
+  }
   for (int i = 0; i < start.methods_size(); ++i) {
     if (!KnownMethod(start.methods(i))) {
       return InvalidArgument(fmt::format(
@@ -303,6 +310,11 @@ Result<v1::UploadResult> ProcessUpload(storage::Store* store, const v1::UploadSt
   }
   session::SolveMethodOptions options;
   options.refine = !start.no_refine();
+  // UploadStart.history_every_s: 0 → 1 s, negative → none.
+  constexpr double kDefaultHistoryEveryS = 1.0;
+  options.history_every_s = start.history_every_s() == 0.0  ? kDefaultHistoryEveryS
+                            : start.history_every_s() < 0.0 ? 0.0
+                                                            : start.history_every_s();
   std::vector<session::MethodOutcome> outcomes(methods.size());
   std::vector<Status> statuses(methods.size());
   for (std::size_t i = 0; i < methods.size(); ++i) {
@@ -346,12 +358,29 @@ Result<v1::UploadResult> ProcessUpload(storage::Store* store, const v1::UploadSt
   ACCELPOS_RETURN_IF_ERROR(store->CreateSession(record));
   out.set_session_id(record.id);
   const double data_t_s = recording.samples.back().t_s;
+  // Every engine's history (periodic) and final result, stored in one transaction.
+  std::vector<storage::StoredResult> rows;
   for (std::size_t i = 0; i < methods.size(); ++i) {
     v1::EngineResult* r = out.add_results();
     r->set_engine(methods[i]);
     if (!statuses[i].ok()) {
       r->set_error(statuses[i].message());
       continue;
+    }
+    for (const session::EstimateEvent& e : outcomes[i].history) {
+      EstimateToProto(e, out.add_history());
+      storage::StoredResult periodic;
+      periodic.session_id = record.id;
+      periodic.data_t_s = e.t_s;
+      periodic.kind = storage::ResultKind::kPeriodic;
+      periodic.convergence = e.state == positioning::ConvergenceState::kConverged
+                                 ? storage::ConvergenceState::kConverged
+                                 : storage::ConvergenceState::kConverging;
+      periodic.result = session::ResultOfEstimate(e);
+      rows.push_back(std::move(periodic));
+    }
+    for (const session::ConvergenceEvent& c : outcomes[i].convergence) {
+      ConvergenceToProto(c, out.add_convergence());
     }
     const PositioningResult& result = outcomes[i].result;
     r->set_result_json(PositioningResultToJsonLine(result));
@@ -362,8 +391,9 @@ Result<v1::UploadResult> ProcessUpload(storage::Store* store, const v1::UploadSt
     stored.convergence = result.converged ? storage::ConvergenceState::kConverged
                                           : storage::ConvergenceState::kNotConverged;
     stored.result = result;
-    ACCELPOS_RETURN_IF_ERROR(store->AddResult(stored).status());
+    rows.push_back(std::move(stored));
   }
+  ACCELPOS_RETURN_IF_ERROR(store->AddResults(rows));
   ACCELPOS_RETURN_IF_ERROR(store->SetSessionState(record.id, storage::SessionState::kClosed));
   spdlog::info("upload {} ({} samples, {}) stored as session {} of sensor set {}",
                start.file_name().empty() ? "-" : start.file_name(), recording.samples.size(),

@@ -2,6 +2,8 @@
 #include <memory>
 #include <utility>
 
+#include <fmt/format.h>
+
 #include "core/io/result_json.h"
 #include "storage/sqlite_connection.h"
 #include "storage/sqlite_store.h"
@@ -260,6 +262,37 @@ Result<std::int64_t> SqliteStore::AddResult(const StoredResult& result) {
     return ins.Run();
   }));
   return id;
+}
+
+Status SqliteStore::AddResults(const std::vector<StoredResult>& results) {
+  ACCELPOS_RETURN_IF_ERROR(CheckWritable("store results"));
+  if (results.empty()) return Status::Ok();
+  const TimeUs now_us = Now();
+  std::vector<std::string> json_texts;
+  json_texts.reserve(results.size());
+  for (const auto& r : results) json_texts.push_back(PositioningResultToJson(r.result).dump());
+  return writer_->Run([&](Connection& c) -> Status {
+    for (std::size_t i = 0; i < results.size(); ++i) {
+      const StoredResult& result = results[i];
+      // The connection caches the prepared statement: this is a lookup, not a compile.
+      ACCELPOS_ASSIGN_OR_RETURN(
+          Statement ins,
+          c.Prepare("INSERT INTO results (session_id, sensor_set, t_us, data_t_s, kind, "
+                    "convergence, method, result_json) SELECT id, sensor_set, ?2, ?3, ?4, ?5, "
+                    "?6, ?7 FROM sessions WHERE id = ?1 RETURNING id"));
+      ins.Bind(1, result.session_id).Bind(2, result.t_us != 0 ? result.t_us : now_us);
+      ins.Bind(3, result.data_t_s).Bind(4, ResultKindName(result.kind));
+      ins.Bind(5, ConvergenceStateName(result.convergence)).Bind(6, result.result.method);
+      ins.Bind(7, json_texts[i]);
+      ACCELPOS_ASSIGN_OR_RETURN(const bool row, ins.Step());
+      if (!row) {
+        return NotFound(
+            fmt::format("results[{}]: session '{}' does not exist", i, result.session_id));
+      }
+      ACCELPOS_RETURN_IF_ERROR(ins.Run());
+    }
+    return Status::Ok();
+  });
 }
 
 Result<std::vector<StoredResult>> SqliteStore::ResultsForSensorSet(const std::string& sensor_set,

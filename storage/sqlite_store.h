@@ -92,6 +92,7 @@ class SqliteStore final : public Store {
   Result<Checkpoint> GetCheckpoint(const std::string& session_id) override;
 
   Result<std::int64_t> AddResult(const StoredResult& result) override;
+  Status AddResults(const std::vector<StoredResult>& results) override;
   Result<std::vector<StoredResult>> ResultsForSensorSet(const std::string& sensor_set,
                                                         TimeUs from_us, TimeUs to_us,
                                                         bool final_only) override;

@@ -112,6 +112,9 @@ class Store {
   // ---- Results
   // Returns the new result's id; sensor_set is taken from the session.
   virtual Result<std::int64_t> AddResult(const StoredResult& result) = 0;
+  // Several results in one transaction (an upload's history and its finals): all are stored
+  // or, on the first error (which names the result's index), none.
+  virtual Status AddResults(const std::vector<StoredResult>& results) = 0;
   // Results of a sensor set with from_us <= t_us <= to_us, by time.
   virtual Result<std::vector<StoredResult>> ResultsForSensorSet(const std::string& sensor_set,
                                                                 TimeUs from_us, TimeUs to_us,

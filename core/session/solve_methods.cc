@@ -1,11 +1,14 @@
 #include "core/session/solve_methods.h"
 
+#include <cmath>
+#include <optional>
 #include <utility>
 
 #include "core/positioning/engine_runner.h"
 #include "core/positioning/norm_constraint.h"
 #include "core/positioning/refined_solve.h"
 #include "core/positioning/rts_smoother.h"
+#include "core/session/estimate_history.h"
 #include "core/session/session_pipeline.h"
 
 namespace accelpos::session {
@@ -34,6 +37,13 @@ Calibration RefinedOrGiven(const Recording& recording, const Calibration& calibr
 }
 
 }  // namespace
+
+Status SolveMethodOptions::Validate() const {
+  if (!(history_every_s >= 0.0) || !std::isfinite(history_every_s)) {
+    return InvalidArgument("history_every_s must be >= 0 s");
+  }
+  return Status::Ok();
+}
 
 Result<MethodOutcome> SolveWithMethod(const Recording& recording, const Calibration& calibration,
                                       std::string_view method, const SolveMethodOptions& options) {
@@ -77,8 +87,16 @@ Result<MethodOutcome> SolveWithMethod(const Recording& recording, const Calibrat
   SessionOptions so;
   so.engines = {kind};
   so.engine.convergence.jump_test = options.slip_test;
-  ACCELPOS_ASSIGN_OR_RETURN(auto outcomes,
-                            RunSessionOnRecording(recording, calibration, so, nullptr));
+  std::optional<EstimateHistory> history;
+  if (options.history_every_s > 0.0)
+    history.emplace(EstimateHistoryOptions{options.history_every_s});
+  ACCELPOS_ASSIGN_OR_RETURN(auto outcomes, RunSessionOnRecording(recording, calibration, so,
+                                                                 history ? &*history : nullptr));
+  if (history) {
+    history->Finish();
+    out.history = history->estimates();
+    out.convergence = history->changes();
+  }
   if (outcomes.empty()) return Internal("the session pipeline returned no engine outcome");
   EngineOutcome& o = outcomes.front();
   if (!o.status.ok()) return o.status;

@@ -8,12 +8,14 @@
 #include <optional>
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include "core/calibration/session_refinement.h"
 #include "core/common/calibration.h"
 #include "core/common/positioning_result.h"
 #include "core/common/recording.h"
 #include "core/common/status.h"
+#include "core/session/session_pipeline.h"
 
 namespace accelpos::session {
 
@@ -22,7 +24,10 @@ struct SolveMethodOptions {
   // ekf, ekf-aug: also run the jump test for a slipped sensor (ConvergenceOptions::jump_test;
   // off by default, convergence.h says why).
   bool slip_test = false;
-  Status Validate() const { return Status::Ok(); }
+  // Streaming engines: keep the convergence history (estimate_history.h) thinned to one
+  // estimate per this many seconds of data; 0: none. Batch engines have no history.
+  double history_every_s = 0.0;
+  Status Validate() const;
 };
 
 struct MethodOutcome {
@@ -33,6 +38,9 @@ struct MethodOutcome {
   bool refinement_attempted = false;
   std::optional<calibration::RecordingRefinementResult> refinement;
   Status refinement_status;
+  // With SolveMethodOptions::history_every_s (streaming engines only), in event order.
+  std::vector<EstimateEvent> history;
+  std::vector<ConvergenceEvent> convergence;
 };
 
 // "analytic", "ekf", "ekf-aug", "rls", "norm", "batch-ls", "rts" (rts_smoother.h; like norm it

@@ -192,10 +192,20 @@ TEST_F(CliReport, SessionReportDrawsWhatTheServerStores) {
   const auto plots = PlotsById(summary);
   ASSERT_TRUE(plots.count("link-sketch")) << summary.dump();
   ASSERT_TRUE(plots.count("convergence-a1-a2")) << summary.dump();
-  // One stored final result per engine: a dot (and its ±1σ bar) per engine.
+  // batch-ls stores its final result alone: a dot (and its ±1σ bar). rls, a streaming
+  // engine, also stored its convergence history (one estimate per second of data by default,
+  // 30 s here): a line and a band of many points.
   const auto& series = plots.at("convergence-a1-a2")["series"];
   ASSERT_EQ(series.size(), 4u) << series;
-  for (const auto& s : series) EXPECT_EQ(s["points"].get<int>(), 1) << s;
+  int dots = 0, tracks = 0;
+  constexpr int kHistoryPointsAtLeast = 10;  // ≥ 10 of the ~30 one-second estimates
+  for (const auto& s : series) {
+    const int points = s["points"].get<int>();
+    dots += points == 1;
+    tracks += points >= kHistoryPointsAtLeast;
+  }
+  EXPECT_EQ(dots, 2) << series;
+  EXPECT_EQ(tracks, 2) << series;
   const std::string html = ReadFileBytes(out.string());
   EXPECT_NE(html.find(session), std::string::npos);
   EXPECT_NE(html.find("does not store a session&#39;s samples"), std::string::npos);

@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -58,6 +59,60 @@ TEST_F(CliUpload, FirstMethodIsPrintedLast) {
   ASSERT_EQ(upload.exit_code, 0) << upload.out;
   EXPECT_EQ(nlohmann::json::parse(LastLine(upload.out)).at("method"), "rls");
   EXPECT_NE(upload.out.find("\"method\":\"norm\""), std::string::npos) << upload.out;
+}
+
+// The convergence history comes before the results: the streaming engine's estimates (one per
+// --history-every s of data, plus state changes and its last) and its convergence changes, as
+// `accelpos stream --json` event lines; the last estimate is the final result.
+TEST_F(CliUpload, JsonPrintsTheConvergenceHistoryBeforeTheResult) {
+  constexpr double kEveryS = 2.0;
+  const CliRun upload = RunCli("upload " + sim_ + "/recording.csv --calibration " + sim_ +
+                               "/calibration.json --method rls --method batch-ls --json "
+                               "--history-every 2 --sensor-set cli-h --create-sensor-set "
+                               "--server " +
+                               address_);
+  ASSERT_EQ(upload.exit_code, 0) << upload.out;
+  std::vector<nlohmann::json> estimates;
+  int changes = 0, results_seen = 0;
+  std::istringstream lines(upload.out);
+  for (std::string line; std::getline(lines, line);) {
+    const auto j = nlohmann::json::parse(line, nullptr, false);
+    ASSERT_FALSE(j.is_discarded()) << line;
+    if (j.contains("method")) ++results_seen;
+    if (j.value("event", "") == "estimate") {
+      EXPECT_EQ(results_seen, 0) << "history after a result: " << line;
+      EXPECT_EQ(j.at("engine"), "rls");
+      estimates.push_back(j);
+    }
+    if (j.value("event", "") == "convergence") ++changes;
+  }
+  EXPECT_EQ(results_seen, 2);
+  EXPECT_GT(changes, 0) << upload.out;
+  // 30 s of data: about 15 estimates at 2 s, at most one more per state change and the last.
+  ASSERT_GE(estimates.size(), 10u) << upload.out;
+  EXPECT_LE(estimates.size(), static_cast<std::size_t>(30 / kEveryS) + changes + 2);
+  for (std::size_t i = 1; i < estimates.size(); ++i) {
+    EXPECT_GT(estimates[i]["t_s"].get<double>(), estimates[i - 1]["t_s"].get<double>());
+  }
+  // The rls result line (not last: batch-ls is second and so printed first, rls last).
+  const auto rls = nlohmann::json::parse(LastLine(upload.out));
+  ASSERT_EQ(rls.at("method"), "rls");
+  constexpr double kSameNumber = 1e-12;  // the same double through two JSON writers
+  EXPECT_NEAR(estimates.back()["distance_a1_a2_m"].get<double>(),
+              rls.at("distance_a1_a2_m").get<double>(), kSameNumber);
+
+  const CliRun none = RunCli("upload " + sim_ + "/recording.csv --calibration " + sim_ +
+                             "/calibration.json --method rls --json --no-history "
+                             "--sensor-set cli-h --server " +
+                             address_);
+  ASSERT_EQ(none.exit_code, 0) << none.out;
+  EXPECT_EQ(none.out.find("\"event\""), std::string::npos) << none.out;
+  // Text view: a heading and far fewer lines than the JSON (one per 10 s per engine).
+  const CliRun text =
+      RunCli("upload " + sim_ + "/recording.csv --calibration " + sim_ +
+             "/calibration.json --method rls --sensor-set cli-h --server " + address_);
+  ASSERT_EQ(text.exit_code, 0) << text.out;
+  EXPECT_NE(text.out.find("convergence history:"), std::string::npos) << text.out;
 }
 
 TEST_F(CliUpload, UnknownSensorSetIsRefusedWithExitCodeFour) {

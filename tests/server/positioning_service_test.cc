@@ -432,6 +432,18 @@ TEST_F(PositioningServiceTest, QueriesAndCloseOfAnAbandonedSession) {
   ASSERT_TRUE(stub_->GetResults(&rc, rreq, &results).ok());
   ASSERT_EQ(results.results_size(), 2);  // one final result per closed session (rls only)
   EXPECT_EQ(results.results(0).session_id(), closed_id);
+  // One session's results; a session of another sensor set yields nothing.
+  grpc::ClientContext one;
+  rreq.set_session_id(abandoned);
+  ASSERT_TRUE(stub_->GetResults(&one, rreq, &results).ok());
+  ASSERT_EQ(results.results_size(), 1);
+  EXPECT_EQ(results.results(0).session_id(), abandoned);
+  grpc::ClientContext other_set;
+  rreq.set_sensor_set("not-queries");
+  ASSERT_TRUE(stub_->GetResults(&other_set, rreq, &results).ok());
+  EXPECT_EQ(results.results_size(), 0);
+  rreq.set_sensor_set("queries");
+  rreq.clear_session_id();
 
   grpc::ClientContext bad;
   greq.set_session_id("nope");

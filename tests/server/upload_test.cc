@@ -23,6 +23,7 @@
 #include "core/io/result_json.h"
 #include "core/io/sha256.h"
 #include "core/positioning/refined_solve.h"
+#include "core/session/solve_methods.h"
 #include "core/sim/simulator.h"
 #include "server/server.h"
 #include "tests/server/server_testing.h"
@@ -155,9 +156,44 @@ TEST_F(UploadTest, EveryRequestedMethodAnswersInOrder) {
   for (const auto& r : out.result.results()) EXPECT_EQ(r.error(), "") << r.engine();
   // norm alone does not attempt the batch-ls refinement report.
   EXPECT_EQ(out.result.refinement_json(), "");
+  // rls, a streaming engine, also returns and stores its convergence history (default one
+  // estimate per second of data): the same as in process, and its last estimate the final.
+  auto recording = ParseRecordingCsv(ThesisCsv());
+  ASSERT_TRUE(recording.ok());
+  session::SolveMethodOptions so;
+  so.history_every_s = 1.0;
+  auto rls = session::SolveWithMethod(*recording, Thesis().perturbed_calibration, "rls", so);
+  ASSERT_TRUE(rls.ok()) << rls.status().ToString();
+  ASSERT_EQ(out.result.history_size(), static_cast<int>(rls->history.size()));
+  ASSERT_GT(out.result.history_size(), 0);
+  ASSERT_EQ(out.result.convergence_size(), static_cast<int>(rls->convergence.size()));
+  for (int i = 0; i < out.result.history_size(); ++i) {
+    EXPECT_EQ(out.result.history(i).engine(), "rls");
+    EXPECT_EQ(out.result.history(i).t_s(), rls->history[static_cast<std::size_t>(i)].t_s);
+    EXPECT_EQ(out.result.history(i).distance_a1_a2_m(),
+              rls->history[static_cast<std::size_t>(i)].distances.a1_a2);
+  }
   auto stored = server_->store().ResultsForSession(out.result.session_id());
   ASSERT_TRUE(stored.ok());
-  EXPECT_EQ(stored->size(), 2u);
+  int finals = 0, periodic = 0;
+  for (const auto& r : *stored) {
+    if (r.kind == storage::ResultKind::kFinal) {
+      ++finals;
+    } else {
+      ++periodic;
+      EXPECT_EQ(r.result.method, "rls");
+    }
+  }
+  EXPECT_EQ(finals, 2);
+  EXPECT_EQ(periodic, out.result.history_size());
+
+  // history_every_s < 0: none returned, none stored.
+  v1::UploadChunk start = StartChunk("up-2", {"rls"});
+  start.mutable_start()->set_history_every_s(-1.0);
+  const Outcome bare = UploadCsv(start, ThesisCsv());
+  ASSERT_TRUE(bare.status.ok()) << bare.status.error_message();
+  EXPECT_EQ(bare.result.history_size(), 0);
+  EXPECT_EQ(server_->store().ResultsForSession(bare.result.session_id())->size(), 1u);
 }
 
 TEST_F(UploadTest, ConcurrentUploadsWithinTheLimitGiveTheSameResult) {

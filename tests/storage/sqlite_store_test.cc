@@ -365,6 +365,23 @@ TEST_F(SqliteStoreTest, SessionCheckpointAndResultRoundTrip) {
   ASSERT_EQ(window->size(), 1u);
   EXPECT_EQ((*window)[0].kind, ResultKind::kPeriodic);
   EXPECT_EQ(store_->ResultsForSession("s-1")->size(), 2u);
+
+  // Several at once: all or none. The bad one (unknown session) is named by its index and
+  // takes the good rows before it back with it.
+  std::vector<StoredResult> many(3, periodic);
+  many[0].data_t_s = 1.0;
+  many[1].data_t_s = 2.0;
+  many[2].session_id = "s-9";
+  const Status refused = store_->AddResults(many);
+  EXPECT_EQ(refused.code(), StatusCode::kNotFound);
+  EXPECT_NE(refused.message().find("results[2]"), std::string::npos) << refused.message();
+  EXPECT_EQ(store_->ResultsForSession("s-1")->size(), 2u);
+  many.pop_back();
+  ASSERT_TRUE(store_->AddResults(many).ok());
+  const auto all = store_->ResultsForSession("s-1");
+  ASSERT_TRUE(all.ok());
+  ASSERT_EQ(all->size(), 4u);
+  EXPECT_TRUE(store_->AddResults({}).ok());
 }
 
 TEST_F(SqliteStoreTest, QueuedCheckpointsOfOneSessionCoalesceAndAllComplete) {

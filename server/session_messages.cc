@@ -1,0 +1,35 @@
+#include "server/session_messages.h"
+
+namespace accelpos::server {
+
+void EstimateToProto(const session::EstimateEvent& e, v1::Estimate* out) {
+  out->set_engine(positioning::EngineKindName(e.engine));
+  out->set_t_s(e.t_s);
+  out->set_sample_count(static_cast<std::uint64_t>(e.sample_count));
+  out->set_omega_rad_s(e.omega_rad_s);
+  out->set_alpha_rad_s2(e.alpha_rad_s2);
+  auto vec = [](v1::Vec2* v, const Vec2& x) {
+    v->set_x(x.x());
+    v->set_y(x.y());
+  };
+  vec(out->mutable_l_in_a1(), e.estimate.l_in_a1);
+  vec(out->mutable_r_in_a1(), e.estimate.r_in_a1);
+  // positioning_result.h: joint_in_a1 = l/2 − r.
+  vec(out->mutable_joint_in_a1(), 0.5 * e.estimate.l_in_a1 - e.estimate.r_in_a1);
+  out->set_distance_a1_a2_m(e.distances.a1_a2);
+  out->set_distance_joint_a1_m(e.distances.joint_a1);
+  out->set_distance_joint_a2_m(e.distances.joint_a2);
+  out->set_sigma_distance_a1_a2_m(e.distances.sigma_a1_a2);
+  out->set_sigma_distance_joint_a1_m(e.distances.sigma_joint_a1);
+  out->set_sigma_distance_joint_a2_m(e.distances.sigma_joint_a2);
+  out->set_state(positioning::ConvergenceStateName(e.state));
+}
+
+void ConvergenceToProto(const session::ConvergenceEvent& e, v1::ConvergenceChange* out) {
+  out->set_engine(positioning::EngineKindName(e.engine));
+  out->set_t_s(e.t_s);
+  out->set_from_state(positioning::ConvergenceStateName(e.from));
+  out->set_to_state(positioning::ConvergenceStateName(e.to));
+}
+
+}  // namespace accelpos::server
