@@ -14,6 +14,7 @@
 #include <vector>
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 #include <nlohmann/json.hpp>
 
 #include "client/cli_common.h"
@@ -123,7 +124,21 @@ int RunAnalyze(const AnalyzeCliOptions& cli) {
   const double rate_hz = tb->rate_hz;
 
   std::string static_note;
-  const auto [first, last] = StaticRange(*rec, rate_hz, &static_note);
+  auto [first, last] = StaticRange(*rec, rate_hz, &static_note);
+  // formats.md: nothing is computed across a gap (an Allan cluster or a PSD segment spanning
+  // one would mix two unrelated stretches): the longest gap-free part of the range is used.
+  const SampleRange part = LongestGapFreePart(*tb, {first, last});
+  if (part.size() != last - first) {
+    std::vector<std::string> inside;
+    for (const Gap& g : tb->gaps) {
+      if (g.index > first && g.index < last) inside.push_back(DescribeGap(g));
+    }
+    static_note +=
+        fmt::format("; gap(s) at {}: only the longest gap-free part, samples [{}, {}), used",
+                    fmt::join(inside, ", "), part.begin, part.end);
+    first = part.begin;
+    last = part.end;
+  }
   std::vector<double> x;
   x.reserve(last - first);
   for (std::size_t i = first; i < last; ++i) {

@@ -22,6 +22,8 @@
 #include "core/io/file_util.h"
 #include "core/io/recording_csv.h"
 #include "core/noise/arma_fit.h"
+#include "core/noise/noise_analysis.h"
+#include "core/signal/psd.h"
 #include "core/signal/static_detector.h"
 
 namespace accelpos::cli {
@@ -119,15 +121,26 @@ int RunFilter(const FilterCliOptions& cli) {
       cal.gyro ? filter::ComplementaryFilterOptions::FromCalibration(*cal.gyro, rate_hz)
                : filter::ComplementaryFilterOptions{};
   o.sample_rate_hz = rate_hz;
-  if (o.sg_window > static_cast<int>(n)) {
-    std::fprintf(stderr, "accelpos filter: %zu samples, the SG window needs %d\n", n, o.sg_window);
-    return kExitFailed;
+  // formats.md: the two sides of a gap are separate stretches (no filtering or
+  // differentiation across it), each filtered on its own.
+  const std::vector<SampleRange> stretches = GapFreeStretches(*tb, n);
+  for (std::size_t k = 0; k < stretches.size(); ++k) {
+    if (o.sg_window > static_cast<int>(stretches[k].size())) {
+      std::fprintf(stderr,
+                   "accelpos filter: samples [%zu, %zu)%s: %zu samples, the SG window needs %d\n",
+                   stretches[k].begin, stretches[k].end,
+                   stretches.size() > 1 ? " (a stretch between gaps)" : "", stretches[k].size(),
+                   o.sg_window);
+      return kExitFailed;
+    }
   }
 
   // Static periods: fresh offsets (the mean rate of each hold, applied from its start) and,
   // when the calibration has no noise model, the data for an ARMA(2,1) fit of the HF noise.
   filter::OffsetSchedule offsets;
   std::pair<std::int64_t, std::int64_t> first_static{0, std::min<std::int64_t>(n, 2 * rate_hz)};
+  // The longest static period, for the periodic error's frequency (none: no notch is guessed).
+  std::pair<std::int64_t, std::int64_t> longest_static{0, 0};
   if (ch.accel[0]) {
     signal::StaticDetectorOptions so;
     so.sample_rate_hz = rate_hz;
@@ -135,8 +148,52 @@ int RunFilter(const FilterCliOptions& cli) {
     if (det.ok() && !det->periods.empty()) {
       first_static = {det->periods[0].begin_index, det->periods[0].end_index + 1};
       for (const auto& p : det->periods) {
+        if (p.end_index + 1 - p.begin_index > longest_static.second - longest_static.first) {
+          longest_static = {p.begin_index, p.end_index + 1};
+        }
+      }
+      for (const auto& p : det->periods) {
         const double t_mid = 0.5 * (p.t_begin_s + p.t_end_s);
         offsets.emplace_back(p.begin_index, conv->OmegaRadPerS(p.mean_gyro, t_mid));
+      }
+    }
+  }
+  // The band-stop sits at the gyro's periodic error: the calibration's notch frequency, else
+  // the strongest periodic component of the longest static period (Welch + peak finder, as
+  // `accelpos analyze` reports it), else none rather than a guessed frequency.
+  const bool notch_from_calibration =
+      cal.gyro && ((cal.gyro->noise_model && cal.gyro->noise_model->notch_hz) ||
+                   (cal.gyro->filter && cal.gyro->filter->notch_hz));
+  std::string notch_note = "from the calibration";
+  if (!notch_from_calibration) {
+    o.notch = false;
+    notch_note = longest_static.second > longest_static.first
+                     ? "no periodic component found in the longest static period"
+                     : "no static period to look for a periodic component in";
+    const SampleRange longest =
+        LongestGapFreePart(*tb, {static_cast<std::size_t>(longest_static.first),
+                                 static_cast<std::size_t>(longest_static.second)});
+    signal::WelchOptions wo;
+    wo.sample_rate_hz = rate_hz;
+    wo.nperseg = noise::NoiseAnalysisWelchSegment(longest.size());
+    if (longest.size() >= static_cast<std::size_t>(2 * wo.nperseg)) {
+      const Eigen::VectorXd x = omega
+                                    .segment(static_cast<Eigen::Index>(longest.begin),
+                                             static_cast<Eigen::Index>(longest.size()))
+                                    .array() -
+                                omega
+                                    .segment(static_cast<Eigen::Index>(longest.begin),
+                                             static_cast<Eigen::Index>(longest.size()))
+                                    .mean();
+      auto psd = signal::Welch(x, wo);
+      if (psd.ok()) {
+        auto peaks = signal::FindPeriodicComponents(*psd, signal::PeakFinderOptions{});
+        if (peaks.ok() && !peaks->components.empty()) {
+          o.notch = true;
+          o.notch_hz = peaks->components.front().frequency_hz;
+          notch_note =
+              fmt::format("detected in the static samples [{}, {})", longest.begin, longest.end);
+        }
       }
     }
   }
@@ -146,7 +203,11 @@ int RunFilter(const FilterCliOptions& cli) {
     filter::ComplementaryFilterOptions split = o;
     split.hf_method = filter::HfMethod::kPass;
     split.notch = false;
-    const Eigen::Index a = first_static.first, len = first_static.second - first_static.first;
+    const SampleRange fit_range =
+        LongestGapFreePart(*tb, {static_cast<std::size_t>(first_static.first),
+                                 static_cast<std::size_t>(first_static.second)});
+    const auto a = static_cast<Eigen::Index>(fit_range.begin);
+    const auto len = static_cast<Eigen::Index>(fit_range.size());
     if (len >= o.sg_window) {
       auto r = filter::ComplementaryFilterBatch(omega.segment(a, len), split);
       if (r.ok()) {
@@ -161,16 +222,40 @@ int RunFilter(const FilterCliOptions& cli) {
     }
     if (!o.arma) model_note = "no ARMA model: HF passed unfiltered";
   }
-  auto r = filter::ComplementaryFilterBatch(omega, o, offsets);
-  if (!r.ok()) return Fail("filter", r.status());
-  const Status st =
-      WriteFileAtomically(cli.out, FilteredCsv(*rec, r->omega_rad_s, r->alpha_rad_s2));
+  Eigen::VectorXd omega_filtered(static_cast<Eigen::Index>(n));
+  Eigen::VectorXd alpha_filtered(static_cast<Eigen::Index>(n));
+  for (const SampleRange& stretch : stretches) {
+    // The stretch's own schedule, indices from its start; the offset in force where it
+    // begins (the last fresh offset before it) applies from its first sample.
+    filter::OffsetSchedule local;
+    std::optional<double> carried;
+    for (const auto& [index, offset] : offsets) {
+      const auto i = static_cast<std::size_t>(index);
+      if (i <= stretch.begin) {
+        carried = offset;
+      } else if (i < stretch.end) {
+        local.emplace_back(static_cast<std::int64_t>(i - stretch.begin), offset);
+      }
+    }
+    if (carried) local.insert(local.begin(), {0, *carried});
+    const auto begin = static_cast<Eigen::Index>(stretch.begin);
+    const auto size = static_cast<Eigen::Index>(stretch.size());
+    auto r = filter::ComplementaryFilterBatch(omega.segment(begin, size), o, local);
+    if (!r.ok()) {
+      return Fail(fmt::format("filter, samples [{}, {})", stretch.begin, stretch.end), r.status());
+    }
+    omega_filtered.segment(begin, size) = r->omega_rad_s;
+    alpha_filtered.segment(begin, size) = r->alpha_rad_s2;
+  }
+  const Status st = WriteFileAtomically(cli.out, FilteredCsv(*rec, omega_filtered, alpha_filtered));
   if (!st.ok()) return Fail(cli.out, st);
-  std::printf("%s: %zu samples filtered (SG %d/%d, notch %s, HF %s; %s; %zu fresh offsets) -> %s\n",
-              cli.recording.c_str(), n, o.sg_window, o.sg_order,
-              o.notch ? fmt::format("{:g} Hz", o.notch_hz).c_str() : "off",
-              filter::HfMethodName(o.hf_method), model_note.c_str(), offsets.size(),
-              cli.out.c_str());
+  std::printf(
+      "%s: %zu samples filtered in %zu gap-free stretch(es) (SG %d/%d, notch %s, HF %s; %s; %zu "
+      "fresh offsets) -> %s\n",
+      cli.recording.c_str(), n, stretches.size(), o.sg_window, o.sg_order,
+      o.notch ? fmt::format("{:.4g} Hz {}", o.notch_hz, notch_note).c_str()
+              : fmt::format("off: {}", notch_note).c_str(),
+      filter::HfMethodName(o.hf_method), model_note.c_str(), offsets.size(), cli.out.c_str());
   return kExitOk;
 }
 

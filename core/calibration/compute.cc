@@ -18,6 +18,7 @@
 #include "core/calibration/integral_correction.h"
 #include "core/calibration/joint_multiposition.h"
 #include "core/calibration/norm_residual.h"
+#include "core/io/recording_csv.h"
 #include "core/noise/noise_analysis.h"
 #include "core/noise/noise_json.h"
 
@@ -159,11 +160,19 @@ Status RunNoiseModel(Context* c, Calibration* out) {
   ACCELPOS_ASSIGN_OR_RETURN(auto holds,
                             FindHolds(c->rec.samples, c->rec.header.channels, MakeHoldOptions(*c)));
   if (holds.empty()) return FailedPrecondition("noise-model: the recording has no static period");
+  // formats.md: nothing is computed across a gap, so each hold counts by its longest gap-free
+  // part (an Allan cluster or a Welch segment over a gap would join unrelated stretches).
+  ACCELPOS_ASSIGN_OR_RETURN(const TimeBaseInfo time_base, AnalyzeTimeBase(c->rec.samples));
+  auto gap_free = [&](const Hold& h) {
+    return LongestGapFreePart(time_base, {static_cast<std::size_t>(h.begin_index),
+                                          static_cast<std::size_t>(h.end_index) + 1});
+  };
   const Hold* best = &holds.front();
   for (const Hold& h : holds) {
-    if (h.samples > best->samples) best = &h;
+    if (gap_free(h).size() > gap_free(*best).size()) best = &h;
   }
-  const double duration_s = best->t_end_s - best->t_begin_s;
+  const SampleRange part = gap_free(*best);
+  const double duration_s = c->rec.samples[part.end - 1].t_s - c->rec.samples[part.begin].t_s;
   if (duration_s < kMinStatic_s) {
     return FailedPrecondition(fmt::format(
         "noise-model: the longest static period lasts {:.1f} s; the Allan deviation and the "
@@ -172,13 +181,13 @@ Status RunNoiseModel(Context* c, Calibration* out) {
   }
   const double sensitivity = c->start.gyro->sensitivity_per_rad_s;
   std::vector<double> w;
-  w.reserve(static_cast<std::size_t>(best->samples));
-  for (std::int64_t i = best->begin_index; i <= best->end_index; ++i) {
-    w.push_back((c->rec.samples[static_cast<std::size_t>(i)].gyro - best->mean_gyro) / sensitivity);
+  w.reserve(part.size());
+  for (std::size_t i = part.begin; i < part.end; ++i) {
+    w.push_back((c->rec.samples[i].gyro - best->mean_gyro) / sensitivity);
   }
   GyroNoiseModel model;
-  nlohmann::json details = {{"t_begin_s", best->t_begin_s},
-                            {"t_end_s", best->t_end_s},
+  nlohmann::json details = {{"t_begin_s", c->rec.samples[part.begin].t_s},
+                            {"t_end_s", c->rec.samples[part.end - 1].t_s},
                             {"samples", w.size()},
                             {"rate_hz", c->rate_hz}};
   noise::NoiseAnalysisOptions nao;

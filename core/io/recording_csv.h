@@ -92,6 +92,20 @@ struct TimeBaseInfo {
 
 // Needs at least two samples with strictly increasing t.
 Result<TimeBaseInfo> AnalyzeTimeBase(const std::vector<Sample>& samples);
+
+// Sample index range [begin, end).
+struct SampleRange {
+  std::size_t begin = 0, end = 0;
+  std::size_t size() const { return end - begin; }
+  bool operator==(const SampleRange&) const = default;
+};
+// The gap-free stretches of a recording of `samples` samples (formats.md: no integration or
+// differentiation across a gap), in order; one stretch when there is no gap.
+std::vector<SampleRange> GapFreeStretches(const TimeBaseInfo& time_base, std::size_t samples);
+// The longest gap-free part of `range` (the first of equal ones); `range` itself without a gap.
+SampleRange LongestGapFreePart(const TimeBaseInfo& time_base, SampleRange range);
+// "sample 1234 (t 12.340 -> 15.000 s)" for messages.
+std::string DescribeGap(const Gap& gap);
 inline Result<TimeBaseInfo> AnalyzeTimeBase(const Recording& recording) {
   return AnalyzeTimeBase(recording.samples);
 }

@@ -45,6 +45,37 @@ Result<TimeBaseInfo> AnalyzeTimeBase(const std::vector<Sample>& samples) {
   return info;
 }
 
+std::vector<SampleRange> GapFreeStretches(const TimeBaseInfo& time_base, std::size_t samples) {
+  std::vector<SampleRange> out;
+  std::size_t begin = 0;
+  for (const Gap& g : time_base.gaps) {
+    if (g.index <= begin || g.index >= samples) continue;
+    out.push_back({begin, g.index});
+    begin = g.index;
+  }
+  if (begin < samples) out.push_back({begin, samples});
+  return out;
+}
+
+SampleRange LongestGapFreePart(const TimeBaseInfo& time_base, SampleRange range) {
+  SampleRange best{range.begin, range.begin};
+  std::size_t begin = range.begin;
+  auto consider = [&](std::size_t end) {
+    if (end - begin > best.size()) best = {begin, end};
+  };
+  for (const Gap& g : time_base.gaps) {
+    if (g.index <= begin || g.index >= range.end) continue;
+    consider(g.index);
+    begin = g.index;
+  }
+  consider(range.end);
+  return best;
+}
+
+std::string DescribeGap(const Gap& gap) {
+  return fmt::format("sample {} (t {:.6g} -> {:.6g} s)", gap.index, gap.t_before_s, gap.t_after_s);
+}
+
 StreamingTimeBase::StreamingTimeBase(std::size_t warmup_steps)
     : warmup_steps_(std::max<std::size_t>(warmup_steps, 1)) {
   warmup_t_.reserve(warmup_steps_ + 1);

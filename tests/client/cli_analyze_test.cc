@@ -7,7 +7,13 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
+#include <functional>
+#include <map>
+#include <regex>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include <sys/wait.h>
 #include <unistd.h>
@@ -84,10 +90,109 @@ TEST_F(CliAnalyze, TextOutputAndErrors) {
   EXPECT_NE(help.out.find("Example"), std::string::npos);
 }
 
+// Rows of a recording CSV (comments and header kept) whose t passes `keep`.
+std::string KeepRows(const std::string& path, const std::function<bool(double)>& keep) {
+  std::ifstream in(path);
+  std::string out, line;
+  bool header = false;
+  while (std::getline(in, line)) {
+    if (line.empty() || line[0] == '#' || !header) {
+      header = header || (!line.empty() && line[0] != '#');
+      out += line + "\n";
+      continue;
+    }
+    if (keep(std::stod(line.substr(0, line.find(','))))) out += line + "\n";
+  }
+  return out;
+}
+
+// The two filtered columns of a `filter` output, by row.
+std::vector<std::pair<double, double>> FilteredColumns(const std::string& path) {
+  std::ifstream in(path);
+  std::vector<std::pair<double, double>> rows;
+  std::string line;
+  bool header = false;
+  while (std::getline(in, line)) {
+    if (line.empty() || line[0] == '#') continue;
+    if (!header) {
+      header = true;
+      continue;
+    }
+    const auto last = line.rfind(',');
+    const auto before = line.rfind(',', last - 1);
+    rows.emplace_back(std::stod(line.substr(before + 1, last - before - 1)),
+                      std::stod(line.substr(last + 1)));
+  }
+  return rows;
+}
+
+// formats.md: the two sides of a gap are separate stretches. `filter` on a recording with a
+// 0.5 s gap equals `filter` on each side as a file of its own (with the filter settings fixed
+// by a calibration and no fresh offsets, nothing else depends on the data around the gap);
+// `analyze` and `calib compute noise-model` use the longest gap-free part only.
+TEST_F(CliAnalyze, GapsSplitTheRecordingIntoSeparateStretches) {
+  const fs::path d = dir_ / "gap";
+  fs::create_directories(d);
+  const std::string noise = (d / "noise.json").string();
+  ASSERT_EQ(RunCli("calib compute noise-model " + Recording() + " --out " + noise).exit_code, 0);
+  constexpr double kGapBeginS = 70.0, kGapEndS = 70.5;
+  const std::map<std::string, std::function<bool(double)>> parts = {
+      {"gapped", [&](double t) { return t < kGapBeginS || t >= kGapEndS; }},
+      {"before", [&](double t) { return t < kGapBeginS; }},
+      {"after", [&](double t) { return t >= kGapEndS; }}};
+  std::map<std::string, std::vector<std::pair<double, double>>> filtered;
+  for (const auto& [name, keep] : parts) {
+    const std::string in = (d / (name + ".csv")).string();
+    std::ofstream(in) << KeepRows(Recording(), keep);
+    const std::string out = (d / (name + "_filtered.csv")).string();
+    const CliRun run =
+        RunCli("filter " + in + " --calibration " + noise + " --no-offset --out " + out);
+    ASSERT_EQ(run.exit_code, 0) << run.out;
+    if (name == "gapped") {
+      EXPECT_NE(run.out.find("2 gap-free stretch"), std::string::npos) << run.out;
+    }
+    filtered[name] = FilteredColumns(out);
+  }
+  const auto& g = filtered["gapped"];
+  const auto& a = filtered["before"];
+  const auto& b = filtered["after"];
+  ASSERT_EQ(g.size(), a.size() + b.size());
+  // The same arithmetic on the same samples; only the CSV's decimal round trip remains.
+  constexpr double kSameValue = 1e-12;
+  for (std::size_t i = 0; i < g.size(); ++i) {
+    const auto& want = i < a.size() ? a[i] : b[i - a.size()];
+    ASSERT_NEAR(g[i].first, want.first, kSameValue) << "row " << i;
+    ASSERT_NEAR(g[i].second, want.second, kSameValue) << "row " << i;
+  }
+
+  const std::string gapped = (d / "gapped.csv").string();
+  const CliRun an = RunCli("analyze " + gapped + " --json --max-arma-samples 5000");
+  ASSERT_EQ(an.exit_code, 0) << an.out;
+  const auto j = nlohmann::json::parse(LastLine(an.out));
+  EXPECT_EQ(j.at("samples").get<std::size_t>(), a.size());  // the longer side, before the gap
+  EXPECT_NE(j.at("static_part").get<std::string>().find("gap"), std::string::npos) << j.dump();
+  const std::string model = (d / "gapped_noise.json").string();
+  const std::string report = (d / "gapped_report.json").string();
+  ASSERT_EQ(
+      RunCli("calib compute noise-model " + gapped + " --out " + model + " --report " + report)
+          .exit_code,
+      0);
+  std::ifstream rep(report);
+  const auto r = nlohmann::json::parse(rep);
+  EXPECT_LT(r.at("noise_model").at("t_end_s").get<double>(), kGapBeginS) << r.dump();
+}
+
 TEST_F(CliAnalyze, FilterAddsColumnsAndReducesNoise) {
   const std::string out = (dir_ / "filtered.csv").string();
   const CliRun run = RunCli("filter " + Recording() + " --out " + out);
   ASSERT_EQ(run.exit_code, 0) << run.out;
+  // No calibration: the band-stop goes where the periodic error is (2.5 ± 0.05 Hz, read off the
+  // static samples' PSD at 0.06 Hz resolution), not at a fixed guess.
+  std::smatch notch;
+  ASSERT_TRUE(std::regex_search(run.out, notch, std::regex("notch ([0-9.]+) Hz detected")))
+      << run.out;
+  constexpr double kNotchTolHz = 0.1;  // the simulator's ±0.05 Hz plus a bin
+  EXPECT_NEAR(std::stod(notch[1]), 2.5, kNotchTolHz);
   auto in = accelpos::ReadRecordingCsv(Recording());
   auto filtered = accelpos::ReadRecordingCsv(out);  // the core reader ignores extra columns
   ASSERT_TRUE(in.ok() && filtered.ok()) << filtered.status().ToString();

@@ -46,6 +46,25 @@ TEST(TimeBase, MedianRateAndGapsWithPositions) {
   }
 }
 
+TEST(TimeBase, GapFreeStretchesAndTheLongestPartOfARange) {
+  std::vector<std::size_t> gaps;
+  const std::vector<double> t = JitteryTimes(2000, &gaps);  // gaps before samples 100, 1995
+  auto info = AnalyzeTimeBase(SamplesAt(t));
+  ASSERT_TRUE(info.ok());
+  EXPECT_EQ(GapFreeStretches(*info, t.size()),
+            (std::vector<SampleRange>{{0, 100}, {100, 1995}, {1995, 2000}}));
+  EXPECT_EQ(LongestGapFreePart(*info, {0, 2000}), (SampleRange{100, 1995}));
+  EXPECT_EQ(LongestGapFreePart(*info, {20, 160}), (SampleRange{20, 100}));  // 80 > 60
+  EXPECT_EQ(LongestGapFreePart(*info, {60, 200}), (SampleRange{100, 200}));  // 100 > 40
+  EXPECT_EQ(LongestGapFreePart(*info, {10, 90}), (SampleRange{10, 90}));
+  // A range starting at a gap's first sample does not contain that gap.
+  EXPECT_EQ(LongestGapFreePart(*info, {100, 1000}), (SampleRange{100, 1000}));
+  EXPECT_NE(DescribeGap(info->gaps[0]).find("sample 100"), std::string::npos);
+  const TimeBaseInfo none;
+  EXPECT_EQ(GapFreeStretches(none, 7), (std::vector<SampleRange>{{0, 7}}));
+  EXPECT_TRUE(GapFreeStretches(none, 0).empty());
+}
+
 TEST(TimeBase, EvenCountMedianIsTheMiddlePairMean) {
   Result<TimeBaseInfo> info = AnalyzeTimeBase(SamplesAt({0, 1, 3, 6, 10}));  // steps 1,2,3,4
   ASSERT_TRUE(info.ok());
