@@ -140,6 +140,43 @@ TEST(DualPosition, IncrementalEstimatorPairsEachNewHoldWithEveryPreviousOne) {
   EXPECT_NEAR((e->sensitivity - s).cwiseAbs().maxCoeff(), 0.0, kExactTol);
 }
 
+// The stated outlier rule (dual_position.h: 3.5 robust sd from the median): one hold knocked
+// by 20 mV (≈ 14 % of S) spoils the pairs it is in; they are rejected, no other pair is, and
+// the mean of the rest is back at the truth.
+TEST(DualPosition, PairsOfAKnockedHoldAreRejectedAsOutliers) {
+  Mat2 s;
+  s << -0.1432, 0.0003, 0.0003, -0.1461;
+  DualPositionOptions opt;
+  opt.bias = Vec2(1.351, 1.362);
+  auto est = DualPositionEstimator::Create(opt);
+  ASSERT_TRUE(est.ok());
+  constexpr int kKnocked = 3;
+  for (int j = 0; j < 8; ++j) {
+    const double psi = j * 45.0 * std::numbers::pi / 180.0;
+    const double theta = std::numbers::pi / 2 - psi;  // §2: theta_1 = pi/2 − psi
+    // A deterministic ±0.05 mV pattern stands in for the holds' noise (a MAD of exactly 0
+    // would be floored and tell nothing).
+    Vec2 v = opt.bias + s * Vec2(std::cos(theta), std::sin(theta)) +
+             Vec2(0.05e-3 * ((j % 3) - 1), 0.05e-3 * ((j % 2) ? 1 : -1));
+    if (j == kKnocked) v.x() += 20e-3;
+    ASSERT_TRUE(est->AddHold(v, psi).ok());
+  }
+  auto e = est->Estimate();
+  ASSERT_TRUE(e.ok()) << e.status().message();
+  int outliers = 0;
+  for (const auto& p : est->pairs()) {
+    if (!p.outlier) continue;
+    ++outliers;
+    EXPECT_TRUE(p.first == kKnocked || p.second == kKnocked) << p.first << "-" << p.second;
+  }
+  EXPECT_GE(outliers, 3);
+  EXPECT_EQ(outliers, e->pairs_outliers);
+  // 0.05 mV of noise on 145 mV/g readings: the clean pairs agree to ~0.1 %.
+  constexpr double kCleanPairsTolRelative = 2e-3;
+  EXPECT_NEAR(e->sensitivity(0, 0) / s(0, 0), 1.0, kCleanPairsTolRelative);
+  EXPECT_NEAR(e->sensitivity(1, 1) / s(1, 1), 1.0, kCleanPairsTolRelative);
+}
+
 // The dual-position targets from a perturbed start (bias ±3 mV, gyro ±1 %).
 constexpr double kSdiagTolRelative = 3e-3;
 constexpr double kSxyTolVPerG = 0.5e-3;

@@ -77,6 +77,51 @@ TEST(GyroSensitivity, TenEncoderMovesWithinHalfPercent) {
   }
 }
 
+// A move whose rate reaches the saturation level is refused with that reason (its integral
+// would be short of the encoder's angle), the others still count; all moves saturated is a
+// refusal, not a value.
+TEST(GyroSensitivity, SaturatedMovesAreRefusedNamingTheReason) {
+  auto sim = RunScenario("encoder_moves", 5);
+  const double offset = sim.true_calibration.gyro->offset;
+  // The largest |V − O| of the recording: a level just under it saturates at least that move;
+  // a quarter of it saturates every move (all moves are faster than that at their peak).
+  double peak = 0.0;
+  for (const auto& s : sim.recording.samples) peak = std::max(peak, std::abs(s.gyro - offset));
+  ComputeOptions opt;
+  opt.gyro_saturation_raw = 0.999 * peak;
+  auto some = ComputeCalibrationComponent(CalibrationKind::kGyroSensitivity, sim.recording,
+                                          sim.perturbed_calibration, opt);
+  ASSERT_TRUE(some.ok()) << some.status().message();
+  int saturated = 0, accepted = 0;
+  for (const auto& m : some->calibration.gyro->sensitivity_provenance->details["moves"]) {
+    accepted += m["accepted"].get<bool>() ? 1 : 0;
+    saturated += m.value("reason", "") == "saturated gyro" ? 1 : 0;
+  }
+  EXPECT_GE(saturated, 1);
+  EXPECT_EQ(accepted + saturated, 10);
+  // Every move saturated: the encoder-move estimator refuses, naming the reason; `calib
+  // compute` then falls back to the sweep regression, which uses only the unsaturated windows
+  // and says why the moves were not used.
+  EncoderMovesOptions mo;
+  mo.saturation_raw = 0.25 * peak;
+  auto moves =
+      EstimateGyroSensitivityFromMoves(sim.recording.samples, sim.recording.header.channels, mo);
+  ASSERT_FALSE(moves.ok());
+  EXPECT_NE(moves.status().message().find("saturated gyro"), std::string::npos)
+      << moves.status().message();
+  opt.gyro_saturation_raw = mo.saturation_raw;
+  auto fallback = ComputeCalibrationComponent(CalibrationKind::kGyroSensitivity, sim.recording,
+                                              sim.perturbed_calibration, opt);
+  if (fallback.ok()) {
+    const auto& prov = *fallback->calibration.gyro->sensitivity_provenance;
+    EXPECT_NE(prov.method, "encoder-moves");
+    EXPECT_NE(prov.details.dump().find("saturated gyro"), std::string::npos) << prov.details.dump();
+  } else {
+    EXPECT_NE(fallback.status().message().find("saturated gyro"), std::string::npos)
+        << fallback.status().message();
+  }
+}
+
 TEST(GyroSensitivity, RefusesRecordingWithoutRotation) {
   auto sim = RunScenario("encoder_moves", 4, 2.0);  // only the initial hold
   EncoderMovesOptions o;
