@@ -8,6 +8,7 @@
 #include <cstdlib>
 #include <deque>
 #include <fstream>
+#include <limits>
 #include <mutex>
 #include <sstream>
 #include <string>
@@ -80,6 +81,33 @@ int RunStream(const StreamOptions& options) {
   if (options.batch_samples < 1 || options.batch_samples > 10000) {
     std::fprintf(stderr, "accelpos stream: --batch must be in [1, 10000]\n");
     return kExitUsage;
+  }
+  // A file (not stdin) is read through once before anything is sent, so a malformed row
+  // anywhere fails here, naming its line, instead of after a session was opened and part of it
+  // streamed (memory stays constant: rows are checked, not kept). Stdin can only be checked
+  // as it arrives; the server then rejects the bad batch and the session keeps what came before.
+  if (options.recording != "-") {
+    auto check = RecordingCsvReader::Open(options.recording);
+    if (!check.ok()) {
+      std::fprintf(stderr, "accelpos stream: %s\n", check.status().message().c_str());
+      return kExitFailed;
+    }
+    Sample row;
+    double last_t_s = -std::numeric_limits<double>::infinity();
+    for (;;) {
+      auto more = check->Next(&row);
+      if (!more.ok()) {
+        std::fprintf(stderr, "accelpos stream: %s\n", more.status().message().c_str());
+        return kExitFailed;
+      }
+      if (!*more) break;
+      if (!(row.t_s > last_t_s)) {
+        std::fprintf(stderr, "accelpos stream: %s: line %lld: t is not strictly increasing\n",
+                     options.recording.c_str(), static_cast<long long>(check->line_number()));
+        return kExitFailed;
+      }
+      last_t_s = row.t_s;
+    }
   }
   // "-": a gateway process pipes its CSV in; read as it arrives (the reader never seeks).
   auto reader =

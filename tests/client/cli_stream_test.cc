@@ -3,12 +3,17 @@
 // job, its --json contract and its exit codes.
 #include <gtest/gtest.h>
 
+#include <fstream>
+
+#include <algorithm>
+
 #include <array>
 #include <chrono>
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -149,6 +154,63 @@ TEST_F(CliStream, ResumesAfterAServerRestartWithTheSameResult) {
   ASSERT_EQ(WEXITSTATUS(status), 0) << out;
   EXPECT_NE(out.find("resuming"), std::string::npos) << out;  // it did lose the connection
   EXPECT_EQ(LastLine(out), LastLine(whole.out));
+}
+
+// The same after a crash (SIGKILL: no drain, no final checkpoint). The server restores the
+// session from its last durable checkpoint; the gateway still holds every batch not yet
+// covered by durable_seq and resends from there, so nothing is lost or applied twice.
+TEST_F(CliStream, ResumesAfterAServerCrashWithTheSameResult) {
+  const std::string sim = (dir_ / "sim").string();
+  ASSERT_EQ(RunCli("sim --scenario thesis --seed 6 --duration 30 --out " + sim).exit_code, 0);
+  const std::string common = " --speed 10 --create-sensor-set --json --calibration " + sim +
+                             "/calibration.json --server " + address_;
+  const CliRun whole = RunCli("stream " + sim + "/recording.csv --sensor-set whole" + common);
+  ASSERT_EQ(whole.exit_code, 0) << whole.out;
+
+  const std::string log = (dir_ / "crashed.txt").string();
+  const std::string cmd = accelpos::cli_testing::CliPath() + " stream " + sim +
+                          "/recording.csv --sensor-set crashed" + common + " > " + log + " 2>&1";
+  const pid_t cli = fork();
+  ASSERT_GE(cli, 0);
+  if (cli == 0) {
+    execl("/bin/sh", "sh", "-c", cmd.c_str(), nullptr);
+    _exit(127);
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(1200));
+  const std::string address = address_;
+  KillServer();
+  ASSERT_NO_FATAL_FAILURE(StartCheckpointingServer(address));
+  int status = 0;
+  waitpid(cli, &status, 0);
+  const std::string out = accelpos::cli_testing::ReadFileBytes(log);
+  ASSERT_TRUE(WIFEXITED(status)) << out;
+  ASSERT_EQ(WEXITSTATUS(status), 0) << out;
+  EXPECT_NE(out.find("resuming"), std::string::npos) << out;
+  EXPECT_EQ(LastLine(out), LastLine(whole.out));
+}
+
+// A file with a malformed row far into it fails before anything is sent (the file is read
+// through first), naming the line: no session is opened, no sensor set created.
+TEST_F(CliStream, MalformedRowAnywhereInAFileSendsNothing) {
+  const std::string sim = (dir_ / "sim").string();
+  ASSERT_EQ(RunCli("sim --scenario thesis --seed 4 --duration 10 --out " + sim).exit_code, 0);
+  const std::string csv = accelpos::cli_testing::ReadFileBytes(sim + "/recording.csv");
+  // Break the row that starts the file's last tenth.
+  std::size_t at = csv.size() * 9 / 10;
+  at = csv.find('\n', at) + 1;
+  const int line = 1 + static_cast<int>(std::count(csv.begin(), csv.begin() + at, '\n'));
+  const std::string bad = (dir_ / "bad.csv").string();
+  {
+    std::ofstream f(bad);
+    f << csv.substr(0, at) << "zz" << csv.substr(csv.find(',', at));
+  }
+  const CliRun run = RunCli("stream " + bad +
+                            " --sensor-set fresh --create-sensor-set --speed max "
+                            "--calibration " +
+                            sim + "/calibration.json --server " + address_);
+  EXPECT_EQ(run.exit_code, 1) << run.out;
+  EXPECT_NE(run.out.find("line " + std::to_string(line)), std::string::npos) << run.out;
+  EXPECT_EQ(RunCli("sensor-set get fresh --server " + address_).exit_code, 4);
 }
 
 TEST(CliStreamNoServer, UnreachableServerExitsWithThree) {

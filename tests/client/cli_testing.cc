@@ -103,6 +103,17 @@ void ServerProcess::Stop() {
   out_ = nullptr;
 }
 
+void ServerProcess::Kill() {
+  if (pid_ > 0) {
+    kill(pid_, SIGKILL);
+    int status = 0;
+    waitpid(pid_, &status, 0);
+    pid_ = -1;
+  }
+  if (out_) std::fclose(out_);
+  out_ = nullptr;
+}
+
 void CliServerTest::SetUp() {
   dir_ = std::filesystem::temp_directory_path() /
          (prefix_ + "_" + std::to_string(::getpid()) + "_" +

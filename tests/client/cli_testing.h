@@ -41,6 +41,8 @@ class ServerProcess {
   bool Start(const std::string& listen, const std::string& db,
              const std::vector<std::string>& extra_args, std::string* error);
   void Stop();
+  // SIGKILL: a crash, no drain, no final checkpoint (what was not durable is lost).
+  void Kill();
   const std::string& address() const { return address_; }
 
  private:
@@ -62,6 +64,7 @@ class CliServerTest : public ::testing::Test {
   void StartServer(const std::vector<std::string>& extra_args = {},
                    const std::string& listen = "127.0.0.1:0");
   void StopServer() { server_.Stop(); }
+  void KillServer() { server_.Kill(); }
 
   std::filesystem::path dir_;
   ServerProcess server_;
