@@ -3,10 +3,7 @@
 // job, its --json contract and its exit codes.
 #include <gtest/gtest.h>
 
-#include <fstream>
-
 #include <algorithm>
-
 #include <array>
 #include <chrono>
 #include <csignal>
