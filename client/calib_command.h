@@ -22,6 +22,7 @@ struct CalibComputeArgs {
   double adc_step = -1.0;
   double gyro_saturation = -1.0;
   double sweep_window_s = 0.5;
+  bool json = false;  // one JSON object per line, the last line the result
 };
 
 // Adds subcommands to `calib` (and options to `compute`) and returns the runner of what it

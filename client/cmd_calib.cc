@@ -69,6 +69,11 @@ int RunCompute(const CalibComputeArgs& cli) {
       return Fail(cli.report, st);
     }
   }
+  if (cli.json) {
+    std::printf("%s\n", out->report.dump().c_str());
+    std::printf("%s\n", CalibrationToJsonValue(out->calibration).dump().c_str());
+    return kExitOk;
+  }
   std::printf("%s: %s -> %s\n", cli.kind.c_str(), cli.recording.c_str(), cli.out.c_str());
   return kExitOk;
 }
@@ -97,6 +102,9 @@ ACCELPOS_REGISTER_COMMAND(calib, [](CLI::App& app) -> std::function<int()> {
   compute
       ->add_option("--sweep-window", options->sweep_window_s, "window of the sweep regression, s")
       ->capture_default_str();
+  compute->add_flag("--json", options->json,
+                    "one JSON object per line: what was found (the report), then the calibration "
+                    "written (the last line)");
   std::vector<std::function<std::optional<int>()>> extension_runners;
   for (const auto& extension : CalibExtensions()) {
     extension_runners.push_back(extension(*calib, *compute, options));

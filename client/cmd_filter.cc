@@ -14,6 +14,7 @@
 #include <vector>
 
 #include <fmt/format.h>
+#include <nlohmann/json.hpp>
 
 #include "client/cli_common.h"
 #include "client/command_registry.h"
@@ -34,6 +35,7 @@ struct FilterCliOptions {
   std::string calibration;
   std::string out;
   bool no_offset = false;
+  bool json = false;
 };
 
 int Fail(const std::string& what, const Status& status) {
@@ -249,6 +251,22 @@ int RunFilter(const FilterCliOptions& cli) {
   }
   const Status st = WriteFileAtomically(cli.out, FilteredCsv(*rec, omega_filtered, alpha_filtered));
   if (!st.ok()) return Fail(cli.out, st);
+  if (cli.json) {
+    const nlohmann::ordered_json j = {
+        {"recording", cli.recording},
+        {"out", cli.out},
+        {"samples", n},
+        {"gap_free_stretches", stretches.size()},
+        {"sg_window", o.sg_window},
+        {"sg_order", o.sg_order},
+        {"notch_hz", o.notch ? nlohmann::ordered_json(o.notch_hz) : nlohmann::ordered_json()},
+        {"notch", notch_note},
+        {"hf_method", filter::HfMethodName(o.hf_method)},
+        {"hf_model", model_note},
+        {"fresh_offsets", offsets.size()}};
+    std::printf("%s\n", j.dump().c_str());
+    return kExitOk;
+  }
   std::printf(
       "%s: %zu samples filtered in %zu gap-free stretch(es) (SG %d/%d, notch %s, HF %s; %s; %zu "
       "fresh offsets) -> %s\n",
@@ -273,6 +291,7 @@ ACCELPOS_REGISTER_COMMAND(filter, [](CLI::App& app) -> std::function<int()> {
   cmd->add_option("--out", options->out, "filtered CSV to write")->required();
   cmd->add_flag("--no-offset", options->no_offset,
                 "do not subtract the static periods' fresh offsets");
+  cmd->add_flag("--json", options->json, "one JSON object: what was filtered and how");
   return [options] { return RunFilter(*options); };
 });
 

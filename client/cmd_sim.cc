@@ -10,6 +10,7 @@
 #include <string>
 
 #include <fmt/format.h>
+#include <nlohmann/json.hpp>
 
 #include "client/command_registry.h"
 #include "core/io/calibration_json.h"
@@ -33,6 +34,7 @@ struct SimCliOptions {
   std::optional<double> peak_rate_deg_s;
   std::string slip;  // "SENSOR:AT_S:DX:DY", empty: none
   bool list = false;
+  bool json = false;
 };
 
 // --slip a2:20:0.03:-0.05 moves a2 by (0.03, -0.05) m (a1 axes) at t = 20 s. Relative to the
@@ -125,6 +127,19 @@ int RunSim(const SimCliOptions& cli) {
   if (Status st = WriteFileAtomically(truth_path, simulator.truth().dump(1) + "\n"); !st.ok()) {
     return Fail(truth_path, st);
   }
+  if (cli.json) {
+    const nlohmann::ordered_json j = {{"scenario", cli.scenario},
+                                      {"seed", cli.seed},
+                                      {"samples", simulator.sample_count()},
+                                      {"rate_hz", simulator.rate_hz()},
+                                      {"duration_s", simulator.spec().duration_s},
+                                      {"recording", csv_path},
+                                      {"calibration", cal_path},
+                                      {"calibration_perturbed", pert_path},
+                                      {"truth", truth_path}};
+    std::printf("%s\n", j.dump().c_str());
+    return kExitOk;
+  }
   std::printf("%s: %lld samples at %g Hz (%.1f s) -> %s\n", cli.scenario.c_str(),
               static_cast<long long>(simulator.sample_count()), simulator.rate_hz(),
               simulator.spec().duration_s, cli.out_dir.c_str());
@@ -163,6 +178,7 @@ ACCELPOS_REGISTER_COMMAND(sim, [](CLI::App& app) -> std::function<int()> {
                   "SENSOR:AT_S:DX:DY: the sensor slips by (DX, DY) m (a1 axes) at AT_S s "
                   "(truth.json \"slip\" holds the geometry after it)");
   cmd->add_flag("--list", options->list, "list the scenarios, one line each");
+  cmd->add_flag("--json", options->json, "one JSON object: what was written where");
   return [options] { return RunSim(*options); };
 });
 

@@ -504,7 +504,7 @@ int RunComputeStore(const CalibNetOptions& o, const CalibComputeArgs& args,
   Json proposed = Json::array();
   for (const auto& v : response.proposed()) {
     Json j = VersionJson(v);
-    if (o.json) {
+    if (args.json) {
       PrintLine(j);
     } else {
       std::printf("proposed ");
@@ -516,7 +516,7 @@ int RunComputeStore(const CalibNetOptions& o, const CalibComputeArgs& args,
   for (const auto& p : response.allan()) {
     allan.push_back({{"tau_s", p.tau_s()}, {"adev", p.adev()}, {"error", p.error()}});
   }
-  if (o.json) {
+  if (args.json) {
     PrintLine(Json{{"sensor_set", o.sensor_set},
                    {"kind", args.kind},
                    {"samples", response.samples()},
@@ -600,8 +600,6 @@ const CalibExtensionRegistrar kNetCalib([](CLI::App& calib, CLI::App& compute,
   compute.add_flag("--store", compute_flags->store,
                    "compute on the server (CalibrationService.Compute), store a proposed version");
   compute.add_option("--sensor-set", compute_flags->sensor_set, "with --store: the sensor set");
-  compute.add_flag("--json", compute_flags->json,
-                   "with --store: one JSON object per line, the last line the result");
   compute_flags->server.timeout_s = 600.0;  // uploading and computing a long recording
   AddServerFlags(&compute, &compute_flags->server);
   compute.footer(compute.get_footer() +

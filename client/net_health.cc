@@ -5,6 +5,7 @@
 #include <string>
 
 #include <grpcpp/grpcpp.h>
+#include <nlohmann/json.hpp>
 
 #include "client/command_registry.h"
 #include "client/net_common.h"
@@ -16,6 +17,7 @@ namespace {
 struct HealthOptions {
   ServerFlags server;  // timeout_s defaults to 3 s here (a container health check)
   std::string service;
+  bool json = false;
 };
 
 int RunHealth(const HealthOptions& options) {
@@ -36,7 +38,15 @@ int RunHealth(const HealthOptions& options) {
                : kExitRefused;
   }
   const bool serving = response.status() == grpc::health::v1::HealthCheckResponse::SERVING;
-  std::printf("%s\n", serving ? "SERVING" : "NOT_SERVING");
+  if (options.json) {
+    std::printf("%s\n", nlohmann::ordered_json{{"server", options.server.server},
+                                               {"service", options.service},
+                                               {"status", serving ? "SERVING" : "NOT_SERVING"}}
+                            .dump()
+                            .c_str());
+  } else {
+    std::printf("%s\n", serving ? "SERVING" : "NOT_SERVING");
+  }
   return serving ? kExitOk : kExitFailed;
 }
 
@@ -49,6 +59,7 @@ ACCELPOS_REGISTER_COMMAND(health, [](CLI::App& app) -> std::function<int()> {
       "         accelpos health --server host:50061 --ca ca.pem   (a TLS server)");
   AddServerFlags(cmd, &options->server);
   cmd->add_option("--service", options->service, "service name to check (empty: the server)");
+  cmd->add_flag("--json", options->json, "one JSON object: server, service, status");
   return [options] { return RunHealth(*options); };
 });
 

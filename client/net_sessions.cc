@@ -85,6 +85,10 @@ int RunClose(const SessionsOptions& o) {
   v1::SessionClosed closed;
   const grpc::Status st = stub->CloseSession(&context, req, &closed);
   if (!st.ok()) return ExitForStatus("sessions close", o.server, st);
+  if (!o.json) {
+    std::printf("session %s closed after batch %llu\n", closed.session_id().c_str(),
+                static_cast<unsigned long long>(closed.applied_seq()));
+  }
   for (const auto& r : closed.results()) {
     if (!r.error().empty()) {
       std::fprintf(stderr, "accelpos sessions close: %s: %s\n", r.engine().c_str(),
@@ -105,6 +109,7 @@ int RunResults(const SessionsOptions& o) {
   req.set_since(o.since);
   req.set_until(o.until);
   req.set_final_only(o.final_only);
+  req.set_session_id(o.session_id);
   v1::GetResultsResponse resp;
   const grpc::Status st = stub->GetResults(&context, req, &resp);
   if (!st.ok()) return ExitForStatus("results", o.server, st);
@@ -157,6 +162,7 @@ ACCELPOS_REGISTER_COMMAND(sessions, [](CLI::App& app) -> std::function<int()> {
       "close", "Close a session whose gateway is gone: compute, store and print its results");
   close->footer("Example: accelpos sessions close s-0123456789abcdef");
   close->add_option("session", o->session_id, "session id")->required();
+  close->add_flag("--json", o->json, "only the results, one JSON object per engine");
   AddServerFlags(close, &o->server);
   close->callback([o, action] { *action = [o] { return RunClose(*o); }; });
   return [action] { return *action ? (*action)() : kExitUsage; };
@@ -169,7 +175,9 @@ ACCELPOS_REGISTER_COMMAND(results, [](CLI::App& app) -> std::function<int()> {
   cmd->add_option("sensor_set", o->sensor_set, "sensor set id")->required();
   cmd->add_option("--since", o->since, "RFC 3339 UTC lower bound, e.g. 2026-12-01T00:00:00Z");
   cmd->add_option("--until", o->until, "RFC 3339 UTC upper bound");
-  cmd->add_flag("--final-only", o->final_only, "only each session's final result");
+  cmd->add_flag("--final-only", o->final_only,
+                "only each session's final result (not the uploads' convergence history)");
+  cmd->add_option("--session", o->session_id, "only this session's results");
   cmd->add_flag("--json", o->json, "one JSON object per line");
   AddServerFlags(cmd, &o->server);
   return [o] { return RunResults(*o); };

@@ -193,6 +193,11 @@ TEST_F(CliAnalyze, FilterAddsColumnsAndReducesNoise) {
       << run.out;
   constexpr double kNotchTolHz = 0.1;  // the simulator's ±0.05 Hz plus a bin
   EXPECT_NEAR(std::stod(notch[1]), 2.5, kNotchTolHz);
+  const CliRun json = RunCli("filter " + Recording() + " --json --out " + out);
+  ASSERT_EQ(json.exit_code, 0) << json.out;
+  const auto summary = nlohmann::json::parse(LastLine(json.out));
+  EXPECT_NEAR(summary.at("notch_hz").get<double>(), 2.5, kNotchTolHz);
+  EXPECT_EQ(summary.at("samples").get<std::size_t>(), 60000u);  // 120 s at 500 Hz
   auto in = accelpos::ReadRecordingCsv(Recording());
   auto filtered = accelpos::ReadRecordingCsv(out);  // the core reader ignores extra columns
   ASSERT_TRUE(in.ok() && filtered.ok()) << filtered.status().ToString();

@@ -19,6 +19,7 @@ namespace {
 namespace fs = std::filesystem;
 
 using accelpos::cli_testing::CliRun;
+using accelpos::cli_testing::LastLine;
 using accelpos::cli_testing::RunCli;
 
 class CliCalibCompute : public ::testing::Test {
@@ -70,6 +71,15 @@ TEST_F(CliCalibCompute, IntegralCorrectionMergesIntoTheExistingCalibration) {
   EXPECT_DOUBLE_EQ(computed->gyro->sensitivity_per_rad_s, start->gyro->sensitivity_per_rad_s);
   EXPECT_TRUE(fs::exists(report));
   EXPECT_TRUE(ReadJson(report).is_object());
+  // --json: the report, then the calibration written (the same as the file) last.
+  const CliRun json = RunCli("calib compute integral-correction " + Path("pairs/recording.csv") +
+                             " --calibration " + Path("pairs/calibration_perturbed.json") +
+                             " --out " + Path("pairs/computed2.json") + " --json");
+  ASSERT_EQ(json.exit_code, 0) << json.out;
+  EXPECT_EQ(nlohmann::json::parse(LastLine(json.out)), ReadJson(Path("pairs/computed2.json")));
+  EXPECT_TRUE(nlohmann::json::parse(json.out.substr(0, json.out.find('\n')))
+                  .contains("integral_correction"))
+      << json.out;
 }
 
 TEST_F(CliCalibCompute, NoiseModelWritesTheGyroNoiseModel) {
