@@ -19,8 +19,34 @@
 
 namespace accelpos::cli {
 
+// Retries "where safe": the read-only calls (and the health check) are retried on UNAVAILABLE
+// (a server restarting, a connection reset) with exponential backoff, within the call's
+// deadline; calls that change state (create, put, accept, close, upload, stream) are not, as
+// a retried write whose first attempt did land would apply twice. gRPC draws each delay at
+// random in [0, backoff] (gRFC A6), so 4 retries wait ~2.7 s on average, ≤ 5.5 s.
+inline constexpr const char* kReadRetryServiceConfig = R"({"methodConfig": [{
+  "name": [
+    {"service": "accelpos.v1.PositioningService", "method": "GetSession"},
+    {"service": "accelpos.v1.PositioningService", "method": "ListSessions"},
+    {"service": "accelpos.v1.PositioningService", "method": "GetResults"},
+    {"service": "accelpos.v1.CalibrationService", "method": "Get"},
+    {"service": "accelpos.v1.CalibrationService", "method": "List"},
+    {"service": "accelpos.v1.CalibrationService", "method": "History"},
+    {"service": "accelpos.v1.SensorSetService", "method": "Get"},
+    {"service": "accelpos.v1.SensorSetService", "method": "List"},
+    {"service": "accelpos.v1.AdminService", "method": "GetServerStatus"},
+    {"service": "accelpos.v1.AdminService", "method": "ListTokens"},
+    {"service": "grpc.health.v1.Health", "method": "Check"}],
+  "retryPolicy": {"maxAttempts": 5, "initialBackoff": "0.5s", "maxBackoff": "2s",
+                  "backoffMultiplier": 2, "retryableStatusCodes": ["UNAVAILABLE"]}}]})";
+
 inline grpc::ChannelArguments DefaultChannelArguments() {
   grpc::ChannelArguments args;
+  args.SetServiceConfigJSON(kReadRetryServiceConfig);
+  // A refused connection is retried soon (gRPC's default reconnect backoff starts at 1 s, so
+  // every retry inside that second would fail at once).
+  args.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, 100);
+  args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, 1000);
   args.SetInt(GRPC_ARG_KEEPALIVE_TIME_MS, 20000);
   args.SetInt(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 10000);
   args.SetMaxSendMessageSize(8 * 1024 * 1024);

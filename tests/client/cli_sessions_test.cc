@@ -109,4 +109,31 @@ TEST_F(CliSessions, AnAbandonedSessionIsListedClosedAndItsResultsQueried) {
   EXPECT_EQ(nlohmann::json::parse(LastLine(health.out)).at("status"), "SERVING");
 }
 
+// Read-only calls are retried with backoff on UNAVAILABLE (net_common.h): a health check
+// started while the server is still down succeeds once it comes up, within the deadline.
+TEST_F(CliSessions, ReadCommandsRetryWhileTheServerComesUp) {
+  const std::string address = address_;
+  StopServer();
+  const std::string log = (dir_ / "health.txt").string();
+  const std::string cmd = accelpos::cli_testing::CliPath() +
+                          " health --json --timeout 20 --server " + address + " > " + log + " 2>&1";
+  const pid_t cli = fork();
+  ASSERT_GE(cli, 0);
+  if (cli == 0) {
+    execl("/bin/sh", "sh", "-c", cmd.c_str(), nullptr);
+    _exit(127);
+  }
+  // The first attempt fails at once (connection refused); the server is back 0.3 s later,
+  // well inside the retries' expected 2.7 s (the chance that four random delays add up to
+  // less than 0.3 s is below 1e-3).
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  ASSERT_NO_FATAL_FAILURE(StartServer({}, address));
+  int status = 0;
+  waitpid(cli, &status, 0);
+  const std::string out = accelpos::cli_testing::ReadFileBytes(log);
+  ASSERT_TRUE(WIFEXITED(status)) << out;
+  EXPECT_EQ(WEXITSTATUS(status), 0) << out;
+  EXPECT_NE(out.find("SERVING"), std::string::npos) << out;
+}
+
 }  // namespace
