@@ -26,8 +26,9 @@ class SessionObserver {
   virtual ~SessionObserver() = default;
   // `coalescable`: an estimate the observer may replace by a newer one of the same engine.
   virtual void Deliver(const accelpos::v1::ServerMessage& m, bool coalescable) = 0;
-  // The server is shutting down: end the watch now (UNAVAILABLE) rather than hold the drain.
-  virtual void ServerShuttingDown() = 0;
+  // The session ends without a close (the server is shutting down, or the idle sweeper
+  // expired it): end the watch now with UNAVAILABLE and `why` rather than leave it hanging.
+  virtual void EndWatch(const std::string& why) = 0;
 };
 
 // The observer list of one session, guarded by its own mutex (not the pipeline's) so that
@@ -65,8 +66,10 @@ class SessionObservers {
     NotifyLocked(m, coalescable);
   }
 
-  // Ends every watch (server shutdown); later Add()s still succeed and end at the drain.
-  void ShutDown() {
+  // Ends every watch with UNAVAILABLE and `why` (server shutdown, idle expiry); later Add()s
+  // still succeed (a shut-down server ends them at the drain; an expired session is no longer
+  // in the registry, so none can attach).
+  void EndAll(const std::string& why) {
     std::vector<std::weak_ptr<SessionObserver>> list;
     {
       std::lock_guard<std::mutex> lock(mu_);
@@ -74,7 +77,7 @@ class SessionObservers {
       count_.store(0, std::memory_order_release);
     }
     for (const auto& weak : list) {
-      if (auto o = weak.lock()) o->ServerShuttingDown();
+      if (auto o = weak.lock()) o->EndWatch(why);
     }
   }
 

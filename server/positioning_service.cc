@@ -886,12 +886,14 @@ int PositioningServiceImpl::ExpireIdleSessions() {
       Forget(s->id);
       spdlog::info("session {} expired after {} s without a batch (checkpoint at seq {})", s->id,
                    limits_.idle_timeout_s, seq);
-      if (writer) {
-        writer->SessionExpired(fmt::format(
-            "session '{}' had no batch for {} s (idle timeout): it was checkpointed at seq {} "
-            "and expired; resume it to go on",
-            s->id, limits_.idle_timeout_s, seq));
-      }
+      const std::string why = fmt::format(
+          "session '{}' had no batch for {} s (idle timeout): it was checkpointed at seq {} "
+          "and expired; resume it to go on",
+          s->id, limits_.idle_timeout_s, seq);
+      if (writer) writer->SessionExpired(why);
+      // Its watchers too: nothing more will come until a gateway resumes it (and then it is
+      // a new live session to watch).
+      s->observers.EndAll(why);
     });
   }
   return static_cast<int>(idle.size());
@@ -936,7 +938,9 @@ void PositioningServiceImpl::BeginShutdown() {
     std::lock_guard<std::mutex> lock(mu_);
     for (const auto& [id, s] : sessions_) all.push_back(s);
   }
-  for (const auto& s : all) s->observers.ShutDown();
+  for (const auto& s : all) {
+    s->observers.EndAll("the server is shutting down: watch again after it restarts");
+  }
 }
 
 void PositioningServiceImpl::CheckpointAll() {

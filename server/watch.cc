@@ -35,9 +35,8 @@ class Watcher final : public SessionObserver {
  public:
   explicit Watcher(WatchReactor* reactor) : reactor_(reactor) {}
   void Deliver(const v1::ServerMessage& m, bool coalescable) override;
-  void ServerShuttingDown() override {
-    FinishWhenDrained({grpc::StatusCode::UNAVAILABLE,
-                       "the server is shutting down: watch again after it restarts"});
+  void EndWatch(const std::string& why) override {
+    FinishWhenDrained({grpc::StatusCode::UNAVAILABLE, why});
   }
   void OnWriteDone(bool ok);
   void OnDone() {

@@ -69,6 +69,57 @@ TEST_F(CliWatch, FollowsAStreamedSessionToItsResult) {
   EXPECT_EQ(nlohmann::json::parse(LastLine(watch.out)).at("method"), "rls");
 }
 
+// A server restart in mid-session: the gateway resumes, the watcher re-watches the session by
+// id and still ends with the gateway's final result.
+TEST_F(CliWatch, FollowsTheSessionThroughAServerRestart) {
+  StopServer();
+  ASSERT_NO_FATAL_FAILURE(StartServer({"--checkpoint-every", "1"}));
+  const std::string sim = (dir_ / "sim").string();
+  ASSERT_EQ(RunCli("sim --scenario thesis --seed 9 --duration 30 --out " + sim).exit_code, 0);
+  const std::string cli = accelpos::cli_testing::CliPath();
+  const std::string stream_log = (dir_ / "stream.txt").string();
+  const std::string watch_log = (dir_ / "watch.txt").string();
+  auto spawn = [](const std::string& cmd) {
+    const pid_t pid = fork();
+    if (pid == 0) {
+      execl("/bin/sh", "sh", "-c", cmd.c_str(), nullptr);
+      _exit(127);
+    }
+    return pid;
+  };
+  const pid_t gateway =
+      spawn(cli + " stream " + sim + "/recording.csv --sensor-set restarted --speed 5 " +
+            "--create-sensor-set --json --calibration " + sim + "/calibration.json --server " +
+            address_ + " > " + stream_log + " 2>&1");
+  ASSERT_GT(gateway, 0);
+  // Until the gateway has opened its session, watching the set is NOT_FOUND (4): retry.
+  const pid_t watcher =
+      spawn("i=0; while [ $i -lt 50 ]; do " + cli +
+            " watch --sensor-set restarted --json --server " + address_ + " > " + watch_log +
+            " 2>&1; c=$?; [ $c -ne 4 ] && exit $c; i=$((i+1)); " + "sleep 0.1; done; exit 4");
+  ASSERT_GT(watcher, 0);
+  // Restart once the watcher has attached (its first line is the "opened" event).
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(5);
+  while (accelpos::cli_testing::ReadFileBytes(watch_log).find("opened") == std::string::npos &&
+         std::chrono::steady_clock::now() < deadline) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  const std::string address = address_;
+  StopServer();
+  ASSERT_NO_FATAL_FAILURE(StartServer({"--checkpoint-every", "1"}, address));
+  int status = 0;
+  waitpid(gateway, &status, 0);
+  const std::string streamed = accelpos::cli_testing::ReadFileBytes(stream_log);
+  ASSERT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << streamed;
+  waitpid(watcher, &status, 0);
+  const std::string watched = accelpos::cli_testing::ReadFileBytes(watch_log);
+  ASSERT_TRUE(WIFEXITED(status)) << watched;
+  ASSERT_EQ(WEXITSTATUS(status), 0) << watched;
+  EXPECT_NE(watched.find("again"), std::string::npos) << watched;  // it did lose the server
+  EXPECT_EQ(LastLine(watched), LastLine(streamed));
+}
+
 TEST_F(CliWatch, UnknownSessionExitsWithFourAndNoTargetIsAUsageError) {
   const CliRun unknown = RunCli("watch s-0000000000000000 --server " + address_);
   EXPECT_EQ(unknown.exit_code, 4) << unknown.out;

@@ -309,6 +309,11 @@ TEST_F(StreamWorkersTest, AnIdleSessionIsCheckpointedExpiredAndResumable) {
   v1::ServerMessage m;
   ASSERT_TRUE(stream->Read(&m));
   const std::string id = m.opened().session_id();
+  // A watcher of the session is ended with it (not left waiting for a close that never comes).
+  grpc::ClientContext watch_context;
+  v1::WatchRequest watch_request;
+  watch_request.set_session_id(id);
+  auto watch = stub_->Watch(&watch_context, watch_request);
   for (std::uint64_t b = 1; b <= half; ++b) ASSERT_TRUE(stream->Write(BatchMessage(b)));
   // Then silence: the server ends the stream (no write from the gateway needed).
   while (stream->Read(&m)) {
@@ -316,6 +321,12 @@ TEST_F(StreamWorkersTest, AnIdleSessionIsCheckpointedExpiredAndResumable) {
   const grpc::Status st = stream->Finish();
   EXPECT_EQ(st.error_code(), grpc::StatusCode::UNAVAILABLE);
   EXPECT_NE(st.error_message().find("idle timeout"), std::string::npos) << st.error_message();
+  while (watch->Read(&m)) {
+  }
+  const grpc::Status watch_st = watch->Finish();
+  EXPECT_EQ(watch_st.error_code(), grpc::StatusCode::UNAVAILABLE) << watch_st.error_message();
+  EXPECT_NE(watch_st.error_message().find("idle timeout"), std::string::npos)
+      << watch_st.error_message();
   EXPECT_EQ(service_->FindSession(id), nullptr);
   auto record = store_->GetSession(id);
   ASSERT_TRUE(record.ok());
