@@ -1,7 +1,8 @@
 // `accelpos report --session ID`: what the server stores for a session (GetSession, then
 // GetResults of that session), drawn with the same plot code as the offline report. The server
-// keeps the session's configuration, each engine's FINAL result and, for uploads, the
-// streaming engines' convergence history as "periodic" results, but no samples: the report
+// keeps the session's configuration, each engine's FINAL result and the streaming engines'
+// convergence history as "periodic" results (uploads: every --history-every s of data; live
+// sessions: every --periodic-every s), but no samples: the report
 // draws the convergence (or the final estimates alone, distances ± σ), the results table and
 // the link sketch, and says in notes which plots need data the server does not keep.
 #include <cmath>
@@ -64,12 +65,15 @@ int FetchSessionReport(const SessionReportArgs& args, report::ReportDocument* do
                    info.session_id().c_str(), parsed.status().message().c_str());
       return kExitFailed;
     }
+    report::ConvergenceTrack& t = tracks[parsed->method];
     if (r.kind() == "final") {
       finals.push_back(*parsed);
     } else {
+      // A live session resumed after a server restart replays the span after its last
+      // checkpoint and may store a few periodic results again: a track only moves forward.
+      if (!t.t_s.empty() && !(r.data_t_s() > t.t_s.back())) continue;
       ++periodic;
     }
-    report::ConvergenceTrack& t = tracks[parsed->method];
     t.engine = parsed->method;
     t.t_s.push_back(r.data_t_s());
     const PositioningResult& p = *parsed;
@@ -110,8 +114,9 @@ int FetchSessionReport(const SessionReportArgs& args, report::ReportDocument* do
   }
   if (periodic == 0) {
     note(
-        "No convergence history is stored for this session (a live session, an upload of "
-        "batch engines only, or one made with --no-history): the plots below show each "
+        "No convergence history is stored for this session (batch engines only, an upload "
+        "made with --no-history, or a server run with --periodic-every 0): the plots below "
+        "show each "
         "engine's final values with their ±1σ (distances only: the covariance of r and l is "
         "not stored). Run `accelpos report RECORDING` on the recording for the full "
         "convergence plots.");

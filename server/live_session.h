@@ -1,5 +1,6 @@
 #pragma once
 // A live positioning session as the PositioningService holds it (private to server/).
+#include <array>
 #include <atomic>
 #include <chrono>
 #include <cstdint>
@@ -126,6 +127,12 @@ struct LiveSession {
   std::uint64_t applied_seq = 0;
   std::uint64_t checkpointed_seq = 0;  // newest seq handed to the store
   double last_checkpoint_t_s = -std::numeric_limits<double>::infinity();
+  // Guarded by mu: data time of each engine's last stored periodic result (by EngineKind;
+  // not checkpointed, so after a restart the replayed span may store a few again, which
+  // readers drop: a track's times only increase).
+  std::array<double, 4> last_periodic_t_s{
+      -std::numeric_limits<double>::infinity(), -std::numeric_limits<double>::infinity(),
+      -std::numeric_limits<double>::infinity(), -std::numeric_limits<double>::infinity()};
   std::atomic<std::uint64_t> durable_seq{0};
   std::vector<accelpos::v1::CalibrationVersionRef> versions;
   std::atomic<bool> attached{false};

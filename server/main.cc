@@ -32,10 +32,18 @@ int main(int argc, char** argv) {
   app.add_flag("--insecure", config.insecure,
                "allow a non-loopback listener without TLS and tokens");
   app.add_option("--drain-deadline", config.drain_deadline_s,
-                 "seconds to let calls finish on SIGTERM")
+                 "seconds to let calls finish on SIGTERM (env ACCELPOS_DRAIN_DEADLINE)")
+      ->envname("ACCELPOS_DRAIN_DEADLINE")
       ->capture_default_str();
   app.add_option("--checkpoint-every", config.checkpoint_every_s,
-                 "seconds of a session's data between durable checkpoints")
+                 "seconds of a session's data between durable checkpoints (env "
+                 "ACCELPOS_CHECKPOINT_EVERY)")
+      ->envname("ACCELPOS_CHECKPOINT_EVERY")
+      ->capture_default_str();
+  app.add_option("--periodic-every", config.periodic_every_s,
+                 "seconds of a live session's data between its stored periodic results, per "
+                 "engine (0: final results only; env ACCELPOS_PERIODIC_EVERY)")
+      ->envname("ACCELPOS_PERIODIC_EVERY")
       ->capture_default_str();
   app.add_option("--max-sessions", config.max_sessions, "sessions held at once")
       ->capture_default_str();

@@ -17,6 +17,7 @@
 
 #include "core/io/calibration_json.h"
 #include "core/io/result_json.h"
+#include "core/session/estimate_history.h"
 #include "core/session/session_pipeline.h"
 #include "server/auth.h"
 #include "server/grpc_status.h"
@@ -274,12 +275,39 @@ class StreamState final : public session::SessionSink,
 
   // SessionSink: estimates and convergence changes from the pipeline (the session's worker).
   void OnEstimate(const session::EstimateEvent& e) override {
+    StorePeriodicIfDue(e);
     v1::ServerMessage m;
     EstimateToProto(e, m.mutable_estimate());
     session_->observers.Notify(m, /*coalescable=*/true);
     Outgoing o{std::move(m)};
     o.timed = ReceiptOf(e.t_s, &o.received);
     Enqueue(std::move(o), /*coalescable=*/true);
+  }
+  // The session's convergence history in the store (LiveSession::last_periodic_t_s), queued:
+  // the worker never waits for the commit. Runs on the worker with session_->mu held.
+  void StorePeriodicIfDue(const session::EstimateEvent& e) {
+    const double every_s = service_->limits().periodic_every_s;
+    const auto k = static_cast<std::size_t>(e.engine);
+    if (!(every_s > 0.0) || k >= session_->last_periodic_t_s.size() ||
+        e.t_s < session_->last_periodic_t_s[k] + every_s) {
+      return;
+    }
+    session_->last_periodic_t_s[k] = e.t_s;
+    storage::StoredResult row;
+    row.session_id = session_->id;
+    row.data_t_s = e.t_s;
+    row.kind = storage::ResultKind::kPeriodic;
+    row.convergence = e.state == positioning::ConvergenceState::kConverged
+                          ? storage::ConvergenceState::kConverged
+                          : storage::ConvergenceState::kConverging;
+    row.result = session::ResultOfEstimate(e);
+    Metrics* metrics = &service_->metrics();
+    const std::string id = session_->id;
+    service_->store()->AddResultsAsync({std::move(row)}, [metrics, id](const Status& st) {
+      if (st.ok()) return;
+      metrics->DatabaseError();
+      spdlog::error("session {}: storing a periodic result failed: {}", id, st.message());
+    });
   }
   void OnConvergence(const session::ConvergenceEvent& e) override {
     v1::ServerMessage m;

@@ -31,6 +31,9 @@ struct PositioningLimits {
   size_t max_batch_samples = 10000;
   size_t max_sessions = 1000;
   double checkpoint_every_s = 5.0;  // seconds of session data between checkpoints
+  // Seconds of session data between each engine's stored "periodic" result (the convergence
+  // history `accelpos report --session` draws); 0: final results only.
+  double periodic_every_s = 10.0;
   // Session worker threads (`--workers`; 0: std::thread::hardware_concurrency()).
   int workers = 0;
   // Batches a stream may have read but not yet processed; at the limit the stream stops

@@ -56,6 +56,7 @@ Result<std::unique_ptr<AccelposServer>> AccelposServer::Start(const ServerConfig
       PositioningLimits{.max_batch_samples = static_cast<size_t>(config.max_batch_samples),
                         .max_sessions = static_cast<size_t>(config.max_sessions),
                         .checkpoint_every_s = config.checkpoint_every_s,
+                        .periodic_every_s = config.periodic_every_s,
                         .workers = config.workers,
                         .idle_timeout_s = config.idle_timeout_s,
                         .max_upload_bytes = static_cast<size_t>(config.max_upload_bytes)},

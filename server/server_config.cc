@@ -68,6 +68,9 @@ Status ServerConfig::Validate() const {
   ACCELPOS_RETURN_IF_ERROR(CheckListenerExposure(*this, /*tokens_exist=*/true));
   if (!(drain_deadline_s > 0.0)) return InvalidArgument("--drain-deadline must be positive");
   if (!(checkpoint_every_s > 0.0)) return InvalidArgument("--checkpoint-every must be positive");
+  if (!(periodic_every_s >= 0.0)) {
+    return InvalidArgument("--periodic-every must be >= 0 (0: final results only)");
+  }
   if (max_sessions < 1) return InvalidArgument("--max-sessions must be >= 1");
   if (max_batch_samples < 1) return InvalidArgument("--max-batch-samples must be >= 1");
   if (workers < 0) return InvalidArgument("--workers must be >= 0 (0: one per core)");

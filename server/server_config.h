@@ -15,6 +15,9 @@ struct ServerConfig {
   // service.md: a checkpoint every this many seconds of a session's data (and at a dropped
   // stream and at shutdown); durable_seq advances when one commits.
   double checkpoint_every_s = 5.0;
+  // A live session's convergence history: each engine's estimate stored as a "periodic"
+  // result every this many seconds of the session's data (0: final results only).
+  double periodic_every_s = 10.0;
   int max_sessions = 1000;
   int max_batch_samples = 10000;
   // Session worker threads (0: one per core, std::thread::hardware_concurrency()).

@@ -264,35 +264,63 @@ Result<std::int64_t> SqliteStore::AddResult(const StoredResult& result) {
   return id;
 }
 
+namespace {
+
+// The rows of AddResults / AddResultsAsync, inside the writer's transaction: all or none.
+Status InsertResults(Connection& c, const std::vector<StoredResult>& results,
+                     const std::vector<std::string>& json_texts, TimeUs now_us) {
+  for (std::size_t i = 0; i < results.size(); ++i) {
+    const StoredResult& result = results[i];
+    // The connection caches the prepared statement: this is a lookup, not a compile.
+    ACCELPOS_ASSIGN_OR_RETURN(
+        Statement ins,
+        c.Prepare("INSERT INTO results (session_id, sensor_set, t_us, data_t_s, kind, "
+                  "convergence, method, result_json) SELECT id, sensor_set, ?2, ?3, ?4, ?5, "
+                  "?6, ?7 FROM sessions WHERE id = ?1 RETURNING id"));
+    ins.Bind(1, result.session_id).Bind(2, result.t_us != 0 ? result.t_us : now_us);
+    ins.Bind(3, result.data_t_s).Bind(4, ResultKindName(result.kind));
+    ins.Bind(5, ConvergenceStateName(result.convergence)).Bind(6, result.result.method);
+    ins.Bind(7, json_texts[i]);
+    ACCELPOS_ASSIGN_OR_RETURN(const bool row, ins.Step());
+    if (!row) {
+      return NotFound(
+          fmt::format("results[{}]: session '{}' does not exist", i, result.session_id));
+    }
+    ACCELPOS_RETURN_IF_ERROR(ins.Run());
+  }
+  return Status::Ok();
+}
+
+std::vector<std::string> ResultJsonTexts(const std::vector<StoredResult>& results) {
+  std::vector<std::string> texts;
+  texts.reserve(results.size());
+  for (const auto& r : results) texts.push_back(PositioningResultToJson(r.result).dump());
+  return texts;
+}
+
+}  // namespace
+
 Status SqliteStore::AddResults(const std::vector<StoredResult>& results) {
   ACCELPOS_RETURN_IF_ERROR(CheckWritable("store results"));
   if (results.empty()) return Status::Ok();
   const TimeUs now_us = Now();
-  std::vector<std::string> json_texts;
-  json_texts.reserve(results.size());
-  for (const auto& r : results) json_texts.push_back(PositioningResultToJson(r.result).dump());
-  return writer_->Run([&](Connection& c) -> Status {
-    for (std::size_t i = 0; i < results.size(); ++i) {
-      const StoredResult& result = results[i];
-      // The connection caches the prepared statement: this is a lookup, not a compile.
-      ACCELPOS_ASSIGN_OR_RETURN(
-          Statement ins,
-          c.Prepare("INSERT INTO results (session_id, sensor_set, t_us, data_t_s, kind, "
-                    "convergence, method, result_json) SELECT id, sensor_set, ?2, ?3, ?4, ?5, "
-                    "?6, ?7 FROM sessions WHERE id = ?1 RETURNING id"));
-      ins.Bind(1, result.session_id).Bind(2, result.t_us != 0 ? result.t_us : now_us);
-      ins.Bind(3, result.data_t_s).Bind(4, ResultKindName(result.kind));
-      ins.Bind(5, ConvergenceStateName(result.convergence)).Bind(6, result.result.method);
-      ins.Bind(7, json_texts[i]);
-      ACCELPOS_ASSIGN_OR_RETURN(const bool row, ins.Step());
-      if (!row) {
-        return NotFound(
-            fmt::format("results[{}]: session '{}' does not exist", i, result.session_id));
-      }
-      ACCELPOS_RETURN_IF_ERROR(ins.Run());
-    }
-    return Status::Ok();
-  });
+  const std::vector<std::string> texts = ResultJsonTexts(results);
+  return writer_->Run(
+      [&](Connection& c) -> Status { return InsertResults(c, results, texts, now_us); });
+}
+
+void SqliteStore::AddResultsAsync(std::vector<StoredResult> results,
+                                  std::function<void(const Status&)> done) {
+  if (Status s = CheckWritable("store results"); !s.ok()) {
+    done(s);
+    return;
+  }
+  auto rows = std::make_shared<std::vector<StoredResult>>(std::move(results));
+  auto texts = std::make_shared<std::vector<std::string>>(ResultJsonTexts(*rows));
+  const TimeUs now_us = Now();
+  writer_->Submit([rows, texts, now_us](
+                      Connection& c) -> Status { return InsertResults(c, *rows, *texts, now_us); },
+                  std::move(done));
 }
 
 Result<std::vector<StoredResult>> SqliteStore::ResultsForSensorSet(const std::string& sensor_set,

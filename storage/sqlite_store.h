@@ -93,6 +93,8 @@ class SqliteStore final : public Store {
 
   Result<std::int64_t> AddResult(const StoredResult& result) override;
   Status AddResults(const std::vector<StoredResult>& results) override;
+  void AddResultsAsync(std::vector<StoredResult> results,
+                       std::function<void(const Status&)> done) override;
   Result<std::vector<StoredResult>> ResultsForSensorSet(const std::string& sensor_set,
                                                         TimeUs from_us, TimeUs to_us,
                                                         bool final_only) override;

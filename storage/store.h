@@ -115,6 +115,10 @@ class Store {
   // Several results in one transaction (an upload's history and its finals): all are stored
   // or, on the first error (which names the result's index), none.
   virtual Status AddResults(const std::vector<StoredResult>& results) = 0;
+  // The same, queued (a live session's periodic results: processing never waits for the
+  // commit); `done` runs on the storage writer thread as WriteCheckpointAsync's does.
+  virtual void AddResultsAsync(std::vector<StoredResult> results,
+                               std::function<void(const Status&)> done) = 0;
   // Results of a sensor set with from_us <= t_us <= to_us, by time.
   virtual Result<std::vector<StoredResult>> ResultsForSensorSet(const std::string& sensor_set,
                                                                 TimeUs from_us, TimeUs to_us,

@@ -123,8 +123,14 @@ TEST_F(PositioningServiceTest, HappyPathStoresTheFinalResult) {
   EXPECT_NEAR(result->distance_a1_a2_m, truth, kTolerance * truth);
   auto stored = server_->store().ResultsForSession(closed->session_id());
   ASSERT_TRUE(stored.ok());
-  ASSERT_EQ(stored->size(), 1u);
-  EXPECT_EQ((*stored)[0].result.method, "rls");
+  // The final result, after the periodic ones (one per 10 s of the 40 s, queued before it).
+  ASSERT_GE(stored->size(), 1u);
+  EXPECT_EQ(stored->back().kind, storage::ResultKind::kFinal);
+  EXPECT_EQ(stored->back().result.method, "rls");
+  EXPECT_EQ(PositioningResultToJsonLine(stored->back().result), closed->results(0).result_json());
+  for (std::size_t i = 0; i + 1 < stored->size(); ++i) {
+    EXPECT_EQ((*stored)[i].kind, storage::ResultKind::kPeriodic);
+  }
   auto session = server_->store().GetSession(closed->session_id());
   ASSERT_TRUE(session.ok());
   EXPECT_EQ(session->state, storage::SessionState::kClosed);

@@ -10,6 +10,7 @@
 #include <atomic>
 #include <chrono>
 #include <future>
+#include <map>
 #include <memory>
 #include <set>
 #include <string>
@@ -351,6 +352,57 @@ TEST_F(StreamWorkersTest, AnIdleSessionIsCheckpointedExpiredAndResumable) {
   EXPECT_TRUE(out.front().opened().resumed());
   EXPECT_EQ(out.front().opened().applied_seq(), half);
   EXPECT_EQ(FinalResult(out), reference);
+}
+
+}  // namespace
+}  // namespace accelpos::server
+
+namespace accelpos::server {
+namespace {
+
+// A live session stores each engine's estimate every periodic_every_s of its data (queued to
+// the store's writer) next to the final result: its convergence history, by data time.
+TEST_F(StreamWorkersTest, ALiveSessionStoresItsConvergenceHistory) {
+  PositioningLimits limits;
+  limits.periodic_every_s = 4.0;
+  Start(limits);
+  std::vector<v1::GatewayMessage> in = {OpenMessage("history")};
+  for (std::uint64_t b = 1; b <= Batches(); ++b) in.push_back(BatchMessage(b));
+  in.push_back(GatewayClose());
+  auto [out, st] = Run(in);
+  ASSERT_TRUE(st.ok()) << st.error_message();
+  ASSERT_FALSE(FinalResult(out).empty());
+  const std::string id = out.front().opened().session_id();
+  // The periodic rows commit asynchronously, the final ones at the close (before the closed
+  // message is sent) on the same writer thread after them: once a final row is there, so are
+  // they.
+  Result<std::vector<storage::StoredResult>> rows = std::vector<storage::StoredResult>{};
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+  while (std::chrono::steady_clock::now() < deadline) {
+    rows = store_->ResultsForSession(id);
+    ASSERT_TRUE(rows.ok()) << rows.status().ToString();
+    bool final_seen = false;
+    for (const auto& r : *rows) final_seen |= r.kind == storage::ResultKind::kFinal;
+    if (final_seen) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  std::map<std::string, std::vector<double>> periodic;
+  int finals = 0;
+  for (const auto& r : *rows) {
+    if (r.kind == storage::ResultKind::kFinal) {
+      ++finals;
+    } else {
+      periodic[r.result.method].push_back(*r.data_t_s);
+    }
+  }
+  ASSERT_GE(finals, 1);
+  ASSERT_EQ(periodic.size(), static_cast<std::size_t>(finals));  // every engine has a history
+  // 40 s of data, one row per 4 s from the first estimate: 9–10 per engine, 4 s apart or more.
+  for (const auto& [engine, t] : periodic) {
+    EXPECT_GE(t.size(), 8u) << engine;
+    EXPECT_LE(t.size(), 10u) << engine;
+    for (std::size_t i = 1; i < t.size(); ++i) EXPECT_GE(t[i] - t[i - 1], 4.0) << engine;
+  }
 }
 
 }  // namespace
