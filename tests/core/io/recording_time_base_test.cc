@@ -54,7 +54,7 @@ TEST(TimeBase, GapFreeStretchesAndTheLongestPartOfARange) {
   EXPECT_EQ(GapFreeStretches(*info, t.size()),
             (std::vector<SampleRange>{{0, 100}, {100, 1995}, {1995, 2000}}));
   EXPECT_EQ(LongestGapFreePart(*info, {0, 2000}), (SampleRange{100, 1995}));
-  EXPECT_EQ(LongestGapFreePart(*info, {20, 160}), (SampleRange{20, 100}));  // 80 > 60
+  EXPECT_EQ(LongestGapFreePart(*info, {20, 160}), (SampleRange{20, 100}));   // 80 > 60
   EXPECT_EQ(LongestGapFreePart(*info, {60, 200}), (SampleRange{100, 200}));  // 100 > 40
   EXPECT_EQ(LongestGapFreePart(*info, {10, 90}), (SampleRange{10, 90}));
   // A range starting at a gap's first sample does not contain that gap.
