@@ -8,6 +8,7 @@
 #include <charconv>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <memory>
 #include <span>
 #include <string>
@@ -25,6 +26,7 @@
 #include "core/noise/arma_fit.h"
 #include "core/noise/noise_analysis.h"
 #include "core/signal/psd.h"
+#include "core/signal/savitzky_golay.h"
 #include "core/signal/static_detector.h"
 
 namespace accelpos::cli {
@@ -251,6 +253,17 @@ int RunFilter(const FilterCliOptions& cli) {
   }
   const Status st = WriteFileAtomically(cli.out, FilteredCsv(*rec, omega_filtered, alpha_filtered));
   if (!st.ok()) return Fail(cli.out, st);
+  // The SG low-pass's −3 dB point both ways (gyro issue): Schafer's formula and the first
+  // frequency where the computed response falls to 1/√2.
+  signal::SavitzkyGolayOptions sg;
+  sg.window_length = o.sg_window;
+  sg.polynomial_order = o.sg_order;
+  sg.delta_s = 1.0 / rate_hz;
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  const auto schafer = signal::SchaferCutoffHz(sg, rate_hz);
+  const auto computed = signal::SavitzkyGolayCutoffHz(sg, rate_hz);
+  const double schafer_hz = schafer.ok() ? *schafer : nan;
+  const double computed_hz = computed.ok() && computed->converged ? computed->cutoff_hz : nan;
   if (cli.json) {
     const nlohmann::ordered_json j = {
         {"recording", cli.recording},
@@ -259,6 +272,8 @@ int RunFilter(const FilterCliOptions& cli) {
         {"gap_free_stretches", stretches.size()},
         {"sg_window", o.sg_window},
         {"sg_order", o.sg_order},
+        {"sg_cutoff_hz_computed", computed_hz},
+        {"sg_cutoff_hz_schafer", schafer_hz},
         {"notch_hz", o.notch ? nlohmann::ordered_json(o.notch_hz) : nlohmann::ordered_json()},
         {"notch", notch_note},
         {"hf_method", filter::HfMethodName(o.hf_method)},
@@ -268,9 +283,9 @@ int RunFilter(const FilterCliOptions& cli) {
     return kExitOk;
   }
   std::printf(
-      "%s: %zu samples filtered in %zu gap-free stretch(es) (SG %d/%d, notch %s, HF %s; %s; %zu "
-      "fresh offsets) -> %s\n",
-      cli.recording.c_str(), n, stretches.size(), o.sg_window, o.sg_order,
+      "%s: %zu samples filtered in %zu gap-free stretch(es) (SG %d/%d, -3 dB at %.3f Hz "
+      "computed, %.3f Hz Schafer; notch %s, HF %s; %s; %zu fresh offsets) -> %s\n",
+      cli.recording.c_str(), n, stretches.size(), o.sg_window, o.sg_order, computed_hz, schafer_hz,
       o.notch ? fmt::format("{:.4g} Hz {}", o.notch_hz, notch_note).c_str()
               : fmt::format("off: {}", notch_note).c_str(),
       filter::HfMethodName(o.hf_method), model_note.c_str(), offsets.size(), cli.out.c_str());

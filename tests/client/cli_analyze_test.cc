@@ -198,6 +198,14 @@ TEST_F(CliAnalyze, FilterAddsColumnsAndReducesNoise) {
   const auto summary = nlohmann::json::parse(LastLine(json.out));
   EXPECT_NEAR(summary.at("notch_hz").get<double>(), 2.5, kNotchTolHz);
   EXPECT_EQ(summary.at("samples").get<std::size_t>(), 60000u);  // 120 s at 500 Hz
+  // SG 301/4 at 500 Hz: half the 5.6 Hz at 1 kHz (the cut-off scales with the rate);
+  // Schafer's formula is an approximation of the computed point, within ~10 %.
+  const double computed = summary.at("sg_cutoff_hz_computed").get<double>();
+  const double schafer = summary.at("sg_cutoff_hz_schafer").get<double>();
+  constexpr double kCutoffTolHz = 0.05;  // 2 digits of the 5.6 Hz, halved
+  EXPECT_NEAR(computed, 5.6 / 2, kCutoffTolHz);
+  constexpr double kSchaferApproximationRel = 0.1;  // the formula is an approximation
+  EXPECT_NEAR(schafer / computed, 1.0, kSchaferApproximationRel);
   auto in = accelpos::ReadRecordingCsv(Recording());
   auto filtered = accelpos::ReadRecordingCsv(out);  // the core reader ignores extra columns
   ASSERT_TRUE(in.ok() && filtered.ok()) << filtered.status().ToString();
