@@ -29,7 +29,8 @@ struct CalibComputeArgs {
 // added: it returns the exit code when one of its commands (or options, e.g. compute --store)
 // was parsed, nullopt otherwise (then the next extension, or the local compute, runs).
 using CalibExtension = std::function<std::function<std::optional<int>()>(
-    CLI::App& calib, CLI::App& compute, std::shared_ptr<const CalibComputeArgs> compute_args)>;
+    CLI::App& calib, CLI::App& compute,
+    const std::shared_ptr<const CalibComputeArgs>& compute_args)>;
 
 inline std::vector<CalibExtension>& CalibExtensions() {
   static std::vector<CalibExtension> extensions;

@@ -60,7 +60,7 @@ std::string FilteredCsv(const Recording& rec, const Eigen::VectorXd& omega,
   if (!h.sensor_set.empty()) out += "# sensor_set: " + h.sensor_set + "\n";
   for (const auto& [key, value] : h.metadata) {
     if (key == "units" || key == "sensor_set") continue;
-    out += "# " + key + ": " + value + "\n";
+    out.append("# ").append(key).append(": ").append(value).append("\n");
   }
   const std::vector<std::string> cols = CanonicalColumns(h.channels);
   for (const auto& c : cols) out += c + ",";
@@ -180,7 +180,7 @@ int RunFilter(const FilterCliOptions& cli) {
     signal::WelchOptions wo;
     wo.sample_rate_hz = rate_hz;
     wo.nperseg = noise::NoiseAnalysisWelchSegment(longest.size());
-    if (longest.size() >= static_cast<std::size_t>(2 * wo.nperseg)) {
+    if (longest.size() >= 2 * static_cast<std::size_t>(wo.nperseg)) {
       const Eigen::VectorXd x = omega
                                     .segment(static_cast<Eigen::Index>(longest.begin),
                                              static_cast<Eigen::Index>(longest.size()))

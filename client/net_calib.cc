@@ -543,7 +543,7 @@ void AddCommon(CLI::App* cmd, CalibNetOptions* o) {
 }
 
 const CalibExtensionRegistrar kNetCalib([](CLI::App& calib, CLI::App& compute,
-                                           std::shared_ptr<const CalibComputeArgs> args)
+                                           const std::shared_ptr<const CalibComputeArgs>& args)
                                             -> std::function<std::optional<int>()> {
   auto o = std::make_shared<CalibNetOptions>();
 

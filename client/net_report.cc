@@ -122,6 +122,7 @@ int FetchSessionReport(const SessionReportArgs& args, report::ReportDocument* do
         "convergence plots.");
   }
   std::vector<report::ConvergenceTrack> list;
+  list.reserve(tracks.size());
   for (auto& [method, t] : tracks) list.push_back(std::move(t));
   if (!list.empty()) {
     for (auto& it : report::ConvergenceItems(

@@ -291,6 +291,13 @@ Status RunAccelBias(Context* c, Calibration* out) {
   return Status::Ok();
 }
 
+// Samples the holds hold (the data a hold-based estimate used).
+std::int64_t HoldSamples(const std::vector<Hold>& holds) {
+  std::int64_t n = 0;
+  for (const auto& h : holds) n += h.samples;
+  return n;
+}
+
 Status RunDualPosition(Context* c, Calibration* out) {
   const auto& ch = c->rec.header.channels;
   if (!ch.gyro) return FailedPrecondition("dual-position: needs the gyro column");
@@ -379,8 +386,7 @@ Status RunDualPosition(Context* c, Calibration* out) {
       a.sensitivity_sigma = ss;
       const std::optional<double> spread =
           pairs_est.ok() ? std::optional<double>(pairs_est->spread_percent(0)) : std::nullopt;
-      std::int64_t n = 0;
-      for (const auto& h : holds) n += h.samples;
+      const std::int64_t n = HoldSamples(holds);
       a.bias_provenance = MakeProvenance(*c, "dual-position/joint", n, std::nullopt, rep);
       a.sensitivity_provenance = MakeProvenance(*c, "dual-position/joint", n, spread, rep);
     } else if (pairs_est.ok()) {
@@ -388,8 +394,8 @@ Status RunDualPosition(Context* c, Calibration* out) {
       Mat2 ss;
       ss << pairs_est->sigma(0), pairs_est->sigma(2), pairs_est->sigma(2), pairs_est->sigma(1);
       a.sensitivity_sigma = ss;
-      a.sensitivity_provenance =
-          MakeProvenance(*c, "dual-position/pairs", 0, pairs_est->spread_percent(0), rep);
+      a.sensitivity_provenance = MakeProvenance(*c, "dual-position/pairs", HoldSamples(holds),
+                                                pairs_est->spread_percent(0), rep);
     } else {
       return FailedPrecondition(
           fmt::format("dual-position {}: neither the joint estimate nor "

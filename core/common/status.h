@@ -117,7 +117,9 @@ class [[nodiscard]] Result {
 #define ACCELPOS_CONCAT(a, b) ACCELPOS_CONCAT_INNER(a, b)
 #define ACCELPOS_ASSIGN_OR_RETURN(lhs, expr) \
   ACCELPOS_ASSIGN_OR_RETURN_IMPL(ACCELPOS_CONCAT(_accelpos_result_, __LINE__), lhs, expr)
+// NOLINTBEGIN(bugprone-macro-parentheses): tmp and lhs are declarations, not expressions.
 #define ACCELPOS_ASSIGN_OR_RETURN_IMPL(tmp, lhs, expr) \
   auto tmp = (expr);                                   \
   if (!tmp.ok()) return tmp.status();                  \
   lhs = std::move(tmp).value()
+// NOLINTEND(bugprone-macro-parentheses)

@@ -4,6 +4,7 @@
 // stores its results.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <chrono>
 #include <csignal>
 #include <filesystem>
@@ -107,6 +108,19 @@ TEST_F(CliSessions, AnAbandonedSessionIsListedClosedAndItsResultsQueried) {
   const CliRun health = RunCli("health --json --server " + address_);
   ASSERT_EQ(health.exit_code, 0) << health.out;
   EXPECT_EQ(nlohmann::json::parse(LastLine(health.out)).at("status"), "SERVING");
+}
+
+// An unknown flag is a usage error: exit 2 and one line naming it (and nothing is run).
+TEST(CliUsage, UnknownFlagIsOneLineAndExitTwo) {
+  // Otherwise valid command lines (CLI11 names the first problem it meets).
+  for (const char* command :
+       {"solve /dev/null --frobnicate", "upload /dev/null --sensor-set s --frobnicate",
+        "sessions list --sensor-set s --frobnicate", "health --frobnicate"}) {
+    const CliRun run = RunCli(command);
+    EXPECT_EQ(run.exit_code, 2) << command << ": " << run.out;
+    EXPECT_NE(run.out.find("frobnicate"), std::string::npos) << run.out;
+    EXPECT_EQ(std::count(run.out.begin(), run.out.end(), '\n'), 1) << command << ": " << run.out;
+  }
 }
 
 // Read-only calls are retried with backoff on UNAVAILABLE (net_common.h): a health check
