@@ -86,7 +86,7 @@ Result<std::unique_ptr<session::SessionPipeline>> PipelineFromConfig(const nlohm
 // Hands the session's state to the store (asynchronously); durable_seq follows the commit.
 // Caller holds s->mu.
 void CheckpointLocked(storage::Store* store, const std::shared_ptr<LiveSession>& s,
-                      std::function<void(const Status&)> done = nullptr) {
+                      const std::function<void(const Status&)>& done = nullptr) {
   if (s->applied_seq == 0 || s->applied_seq <= s->checkpointed_seq) {
     if (done) done(Status::Ok());
     return;
@@ -561,8 +561,9 @@ class StreamState final : public session::SessionSink,
     record.id = s->id;
     record.sensor_set = s->sensor_set;
     record.config = config;
-    for (const auto& v : versions)
+    for (const auto& v : versions) {
       record.calibration_versions.push_back({v.component(), v.version()});
+    }
     if (Status st = service_->Register(s); !st.ok()) return ToGrpcStatus(st);
     if (Status st = store->CreateSession(record); !st.ok()) {
       service_->metrics().DatabaseError();

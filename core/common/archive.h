@@ -64,8 +64,9 @@ class ArchiveReader {
   Status Tag(std::uint32_t expected, const char* section) {
     std::uint32_t t = 0;
     ACCELPOS_RETURN_IF_ERROR(U32(&t, section));
-    if (t != expected)
+    if (t != expected) {
       return DataLoss(std::string("checkpoint: section ") + section + " not found");
+    }
     return Status::Ok();
   }
   template <typename Derived>

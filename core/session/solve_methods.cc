@@ -88,8 +88,9 @@ Result<MethodOutcome> SolveWithMethod(const Recording& recording, const Calibrat
   so.engines = {kind};
   so.engine.convergence.jump_test = options.slip_test;
   std::optional<EstimateHistory> history;
-  if (options.history_every_s > 0.0)
+  if (options.history_every_s > 0.0) {
     history.emplace(EstimateHistoryOptions{options.history_every_s});
+  }
   ACCELPOS_ASSIGN_OR_RETURN(auto outcomes, RunSessionOnRecording(recording, calibration, so,
                                                                  history ? &*history : nullptr));
   if (history) {
