@@ -10,7 +10,6 @@
 #include <fstream>
 #include <functional>
 #include <map>
-#include <regex>
 #include <string>
 #include <utility>
 #include <vector>
@@ -188,11 +187,12 @@ TEST_F(CliAnalyze, FilterAddsColumnsAndReducesNoise) {
   ASSERT_EQ(run.exit_code, 0) << run.out;
   // No calibration: the band-stop goes where the periodic error is (2.5 ± 0.05 Hz, read off the
   // static samples' PSD at 0.06 Hz resolution), not at a fixed guess.
-  std::smatch notch;
-  ASSERT_TRUE(std::regex_search(run.out, notch, std::regex("notch ([0-9.]+) Hz detected")))
-      << run.out;
+  // (No std::regex: GCC 12 warns maybe-uninitialized inside <regex> in the ASan build.)
+  const std::size_t at = run.out.find("notch ");
+  ASSERT_NE(at, std::string::npos) << run.out;
+  ASSERT_NE(run.out.find(" Hz detected", at), std::string::npos) << run.out;
   constexpr double kNotchTolHz = 0.1;  // the simulator's ±0.05 Hz plus a bin
-  EXPECT_NEAR(std::stod(notch[1]), 2.5, kNotchTolHz);
+  EXPECT_NEAR(std::stod(run.out.substr(at + 6)), 2.5, kNotchTolHz);
   const CliRun json = RunCli("filter " + Recording() + " --json --out " + out);
   ASSERT_EQ(json.exit_code, 0) << json.out;
   const auto summary = nlohmann::json::parse(LastLine(json.out));
