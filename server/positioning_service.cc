@@ -17,7 +17,6 @@
 
 #include "core/io/calibration_json.h"
 #include "core/io/result_json.h"
-#include "core/session/estimate_history.h"
 #include "core/session/session_pipeline.h"
 #include "server/auth.h"
 #include "server/grpc_status.h"
@@ -136,13 +135,8 @@ void FinalizeSessionLocked(storage::Store* store, LiveSession* s, v1::SessionClo
       continue;
     }
     r->set_result_json(PositioningResultToJsonLine(outcome.run.result));
-    storage::StoredResult stored;
-    stored.session_id = s->id;
-    stored.data_t_s = s->pipeline->last_t_s();
-    stored.kind = storage::ResultKind::kFinal;
-    stored.convergence = outcome.run.result.converged ? storage::ConvergenceState::kConverged
-                                                      : storage::ConvergenceState::kNotConverged;
-    stored.result = outcome.run.result;
+    const storage::StoredResult stored =
+        FinalResultOf(s->id, s->pipeline->last_t_s(), outcome.run.result);
     if (auto added = store->AddResult(stored); !added.ok()) {
       if (s->metrics) s->metrics->DatabaseError();
       spdlog::error("session {}: storing the {} result failed: {}", s->id, r->engine(),
@@ -293,17 +287,9 @@ class StreamState final : public session::SessionSink,
       return;
     }
     session_->last_periodic_t_s[k] = e.t_s;
-    storage::StoredResult row;
-    row.session_id = session_->id;
-    row.data_t_s = e.t_s;
-    row.kind = storage::ResultKind::kPeriodic;
-    row.convergence = e.state == positioning::ConvergenceState::kConverged
-                          ? storage::ConvergenceState::kConverged
-                          : storage::ConvergenceState::kConverging;
-    row.result = session::ResultOfEstimate(e);
     Metrics* metrics = &service_->metrics();
     const std::string id = session_->id;
-    service_->store()->AddResultsAsync({std::move(row)}, [metrics, id](const Status& st) {
+    service_->store()->AddResultsAsync({PeriodicResultOf(id, e)}, [metrics, id](const Status& st) {
       if (st.ok()) return;
       metrics->DatabaseError();
       spdlog::error("session {}: storing a periodic result failed: {}", id, st.message());

@@ -25,7 +25,6 @@
 #include "core/io/recording_csv.h"
 #include "core/io/result_json.h"
 #include "core/io/sha256.h"
-#include "core/session/estimate_history.h"
 #include "core/session/solve_methods.h"
 #include "server/auth.h"
 #include "server/grpc_status.h"
@@ -369,29 +368,14 @@ Result<v1::UploadResult> ProcessUpload(storage::Store* store, const v1::UploadSt
     }
     for (const session::EstimateEvent& e : outcomes[i].history) {
       EstimateToProto(e, out.add_history());
-      storage::StoredResult periodic;
-      periodic.session_id = record.id;
-      periodic.data_t_s = e.t_s;
-      periodic.kind = storage::ResultKind::kPeriodic;
-      periodic.convergence = e.state == positioning::ConvergenceState::kConverged
-                                 ? storage::ConvergenceState::kConverged
-                                 : storage::ConvergenceState::kConverging;
-      periodic.result = session::ResultOfEstimate(e);
-      rows.push_back(std::move(periodic));
+      rows.push_back(PeriodicResultOf(record.id, e));
     }
     for (const session::ConvergenceEvent& c : outcomes[i].convergence) {
       ConvergenceToProto(c, out.add_convergence());
     }
     const PositioningResult& result = outcomes[i].result;
     r->set_result_json(PositioningResultToJsonLine(result));
-    storage::StoredResult stored;
-    stored.session_id = record.id;
-    stored.data_t_s = data_t_s;
-    stored.kind = storage::ResultKind::kFinal;
-    stored.convergence = result.converged ? storage::ConvergenceState::kConverged
-                                          : storage::ConvergenceState::kNotConverged;
-    stored.result = result;
-    rows.push_back(std::move(stored));
+    rows.push_back(FinalResultOf(record.id, data_t_s, result));
   }
   ACCELPOS_RETURN_IF_ERROR(store->AddResults(rows));
   ACCELPOS_RETURN_IF_ERROR(store->SetSessionState(record.id, storage::SessionState::kClosed));

@@ -1,5 +1,7 @@
 #include "server/session_messages.h"
 
+#include "core/session/estimate_history.h"
+
 namespace accelpos::server {
 
 void EstimateToProto(const session::EstimateEvent& e, v1::Estimate* out) {
@@ -30,6 +32,31 @@ void ConvergenceToProto(const session::ConvergenceEvent& e, v1::ConvergenceChang
   out->set_t_s(e.t_s);
   out->set_from_state(positioning::ConvergenceStateName(e.from));
   out->set_to_state(positioning::ConvergenceStateName(e.to));
+}
+
+storage::StoredResult PeriodicResultOf(const std::string& session_id,
+                                       const session::EstimateEvent& e) {
+  storage::StoredResult row;
+  row.session_id = session_id;
+  row.data_t_s = e.t_s;
+  row.kind = storage::ResultKind::kPeriodic;
+  row.convergence = e.state == positioning::ConvergenceState::kConverged
+                        ? storage::ConvergenceState::kConverged
+                        : storage::ConvergenceState::kConverging;
+  row.result = session::ResultOfEstimate(e);
+  return row;
+}
+
+storage::StoredResult FinalResultOf(const std::string& session_id, double data_t_s,
+                                    const PositioningResult& result) {
+  storage::StoredResult row;
+  row.session_id = session_id;
+  row.data_t_s = data_t_s;
+  row.kind = storage::ResultKind::kFinal;
+  row.convergence = result.converged ? storage::ConvergenceState::kConverged
+                                     : storage::ConvergenceState::kNotConverged;
+  row.result = result;
+  return row;
 }
 
 }  // namespace accelpos::server
