@@ -58,12 +58,8 @@ TEST_F(CliSessions, AnAbandonedSessionIsListedClosedAndItsResultsQueried) {
                           "/recording.csv --sensor-set left --speed 10 --create-sensor-set "
                           "--calibration " +
                           sim + "/calibration.json --server " + address_ + " > /dev/null 2>&1";
-  const pid_t gateway = fork();
-  ASSERT_GE(gateway, 0);
-  if (gateway == 0) {
-    execl("/bin/sh", "sh", "-c", ("exec " + cmd).c_str(), nullptr);
-    _exit(127);
-  }
+  const pid_t gateway = accelpos::cli_testing::SpawnShell(("exec " + cmd));
+  ASSERT_GT(gateway, 0);
   std::this_thread::sleep_for(std::chrono::milliseconds(2000));
   kill(gateway, SIGKILL);
   int status = 0;
@@ -131,12 +127,8 @@ TEST_F(CliSessions, ReadCommandsRetryWhileTheServerComesUp) {
   const std::string log = (dir_ / "health.txt").string();
   const std::string cmd = accelpos::cli_testing::CliPath() +
                           " health --json --timeout 20 --server " + address + " > " + log + " 2>&1";
-  const pid_t cli = fork();
-  ASSERT_GE(cli, 0);
-  if (cli == 0) {
-    execl("/bin/sh", "sh", "-c", cmd.c_str(), nullptr);
-    _exit(127);
-  }
+  const pid_t cli = accelpos::cli_testing::SpawnShell(cmd);
+  ASSERT_GT(cli, 0);
   // The first attempt fails at once (connection refused); the server is back 0.3 s later,
   // well inside the retries' expected 2.7 s (the chance that four random delays add up to
   // less than 0.3 s is below 1e-3).

@@ -11,6 +11,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -38,6 +39,39 @@ class CliStream : public accelpos::cli_testing::CliServerTest {
   // Checkpoints after every batch, so that a restart resumes exactly where a stream stopped.
   void StartCheckpointingServer(const std::string& listen) {
     StartServer({"--checkpoint-every", "1"}, listen);
+  }
+  // Streams the thesis recording (simulator `seed`, 30 s at 10x) once uninterrupted, and once
+  // with `stop` applied to the server `after_ms` into the stream and the server restarted on
+  // the same address: the second run must report losing the connection and end with the same
+  // final result.
+  void ExpectTheSameResultAcrossAnInterruption(int seed, int after_ms,
+                                               const std::function<void()>& stop) {
+    const std::string sim = (dir_ / "sim").string();
+    ASSERT_EQ(RunCli("sim --scenario thesis --seed " + std::to_string(seed) +
+                     " --duration 30 --out " + sim)
+                  .exit_code,
+              0);
+    const std::string common = " --speed 10 --create-sensor-set --json --calibration " + sim +
+                               "/calibration.json --server " + address_;
+    const CliRun whole = RunCli("stream " + sim + "/recording.csv --sensor-set whole" + common);
+    ASSERT_EQ(whole.exit_code, 0) << whole.out;
+
+    const std::string log = (dir_ / "interrupted.txt").string();
+    const pid_t cli = accelpos::cli_testing::SpawnShell(
+        accelpos::cli_testing::CliPath() + " stream " + sim +
+        "/recording.csv --sensor-set interrupted" + common + " > " + log + " 2>&1");
+    ASSERT_GT(cli, 0);
+    std::this_thread::sleep_for(std::chrono::milliseconds(after_ms));
+    const std::string address = address_;
+    stop();
+    ASSERT_NO_FATAL_FAILURE(StartCheckpointingServer(address));
+    int status = 0;
+    waitpid(cli, &status, 0);
+    const std::string out = accelpos::cli_testing::ReadFileBytes(log);
+    ASSERT_TRUE(WIFEXITED(status)) << out;
+    ASSERT_EQ(WEXITSTATUS(status), 0) << out;
+    EXPECT_NE(out.find("resuming"), std::string::npos) << out;  // it did lose the connection
+    EXPECT_EQ(LastLine(out), LastLine(whole.out));
   }
 };
 
@@ -123,67 +157,16 @@ TEST_F(CliStream, UnknownSensorSetIsRefusedWithExitCodeFour) {
 // backoff, resumes the session from its last durable checkpoint, resends what was not
 // durable, and the final result is identical to an uninterrupted run.
 TEST_F(CliStream, ResumesAfterAServerRestartWithTheSameResult) {
-  const std::string sim = (dir_ / "sim").string();
-  ASSERT_EQ(RunCli("sim --scenario thesis --seed 4 --duration 30 --out " + sim).exit_code, 0);
-  const std::string common = " --speed 10 --create-sensor-set --json --calibration " + sim +
-                             "/calibration.json --server " + address_;
-  const CliRun whole = RunCli("stream " + sim + "/recording.csv --sensor-set whole" + common);
-  ASSERT_EQ(whole.exit_code, 0) << whole.out;
-
-  const std::string log = (dir_ / "restarted.txt").string();
-  const std::string cmd = accelpos::cli_testing::CliPath() + " stream " + sim +
-                          "/recording.csv --sensor-set restarted" + common + " > " + log + " 2>&1";
-  const pid_t cli = fork();
-  ASSERT_GE(cli, 0);
-  if (cli == 0) {
-    execl("/bin/sh", "sh", "-c", cmd.c_str(), nullptr);
-    _exit(127);
-  }
-  // 30 s of data at 10x: 3 s of streaming; restart the server about a third of the way in.
-  std::this_thread::sleep_for(std::chrono::milliseconds(1000));
-  const std::string address = address_;
-  StopServer();  // SIGTERM: drains, checkpoints every session
-  ASSERT_NO_FATAL_FAILURE(StartCheckpointingServer(address));
-  int status = 0;
-  waitpid(cli, &status, 0);
-  const std::string out = accelpos::cli_testing::ReadFileBytes(log);
-  ASSERT_TRUE(WIFEXITED(status)) << out;
-  ASSERT_EQ(WEXITSTATUS(status), 0) << out;
-  EXPECT_NE(out.find("resuming"), std::string::npos) << out;  // it did lose the connection
-  EXPECT_EQ(LastLine(out), LastLine(whole.out));
+  // SIGTERM about a third of the way in (30 s of data at 10x: 3 s of streaming): the server
+  // drains and checkpoints every session.
+  ExpectTheSameResultAcrossAnInterruption(4, 1000, [this] { StopServer(); });
 }
 
 // The same after a crash (SIGKILL: no drain, no final checkpoint). The server restores the
 // session from its last durable checkpoint; the gateway still holds every batch not yet
 // covered by durable_seq and resends from there, so nothing is lost or applied twice.
 TEST_F(CliStream, ResumesAfterAServerCrashWithTheSameResult) {
-  const std::string sim = (dir_ / "sim").string();
-  ASSERT_EQ(RunCli("sim --scenario thesis --seed 6 --duration 30 --out " + sim).exit_code, 0);
-  const std::string common = " --speed 10 --create-sensor-set --json --calibration " + sim +
-                             "/calibration.json --server " + address_;
-  const CliRun whole = RunCli("stream " + sim + "/recording.csv --sensor-set whole" + common);
-  ASSERT_EQ(whole.exit_code, 0) << whole.out;
-
-  const std::string log = (dir_ / "crashed.txt").string();
-  const std::string cmd = accelpos::cli_testing::CliPath() + " stream " + sim +
-                          "/recording.csv --sensor-set crashed" + common + " > " + log + " 2>&1";
-  const pid_t cli = fork();
-  ASSERT_GE(cli, 0);
-  if (cli == 0) {
-    execl("/bin/sh", "sh", "-c", cmd.c_str(), nullptr);
-    _exit(127);
-  }
-  std::this_thread::sleep_for(std::chrono::milliseconds(1200));
-  const std::string address = address_;
-  KillServer();
-  ASSERT_NO_FATAL_FAILURE(StartCheckpointingServer(address));
-  int status = 0;
-  waitpid(cli, &status, 0);
-  const std::string out = accelpos::cli_testing::ReadFileBytes(log);
-  ASSERT_TRUE(WIFEXITED(status)) << out;
-  ASSERT_EQ(WEXITSTATUS(status), 0) << out;
-  EXPECT_NE(out.find("resuming"), std::string::npos) << out;
-  EXPECT_EQ(LastLine(out), LastLine(whole.out));
+  ExpectTheSameResultAcrossAnInterruption(6, 1200, [this] { KillServer(); });
 }
 
 // A file with a malformed row far into it fails before anything is sent (the file is read

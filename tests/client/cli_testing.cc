@@ -46,6 +46,15 @@ std::string ReadFileBytes(const std::string& path) {
   return ss.str();
 }
 
+int SpawnShell(const std::string& command) {
+  const pid_t pid = fork();
+  if (pid == 0) {
+    execl("/bin/sh", "sh", "-c", command.c_str(), nullptr);
+    _exit(127);
+  }
+  return pid;
+}
+
 std::string ServerPath() {
   const char* dir = std::getenv("ACCELPOS_BINARY_DIR");
   return std::string(dir ? dir : "build") + "/server/accelpos-server";

@@ -25,6 +25,10 @@ std::string LastLine(const std::string& s);
 
 std::string ReadFileBytes(const std::string& path);
 
+// Starts `/bin/sh -c command` in the background (a gateway or watcher running beside the
+// test); the caller waitpid()s it. -1 when fork() failed.
+int SpawnShell(const std::string& command);
+
 // $ACCELPOS_BINARY_DIR/server/accelpos-server.
 std::string ServerPath();
 

@@ -39,12 +39,8 @@ TEST_F(CliWatch, FollowsAStreamedSessionToItsResult) {
                           "/recording.csv --sensor-set watched --speed 5 --create-sensor-set "
                           "--json --calibration " +
                           sim + "/calibration.json --server " + address_ + " > " + log + " 2>&1";
-  const pid_t gateway = fork();
-  ASSERT_GE(gateway, 0);
-  if (gateway == 0) {
-    execl("/bin/sh", "sh", "-c", cmd.c_str(), nullptr);
-    _exit(127);
-  }
+  const pid_t gateway = accelpos::cli_testing::SpawnShell(cmd);
+  ASSERT_GT(gateway, 0);
   // Until the gateway has opened its session, watching its sensor set is NOT_FOUND (4); a
   // bounded number of attempts, 100 ms apart (the open takes a fraction of a second).
   constexpr int kAttempts = 40;
@@ -79,24 +75,17 @@ TEST_F(CliWatch, FollowsTheSessionThroughAServerRestart) {
   const std::string cli = accelpos::cli_testing::CliPath();
   const std::string stream_log = (dir_ / "stream.txt").string();
   const std::string watch_log = (dir_ / "watch.txt").string();
-  auto spawn = [](const std::string& cmd) {
-    const pid_t pid = fork();
-    if (pid == 0) {
-      execl("/bin/sh", "sh", "-c", cmd.c_str(), nullptr);
-      _exit(127);
-    }
-    return pid;
-  };
+  using accelpos::cli_testing::SpawnShell;
   const pid_t gateway =
-      spawn(cli + " stream " + sim + "/recording.csv --sensor-set restarted --speed 5 " +
-            "--create-sensor-set --json --calibration " + sim + "/calibration.json --server " +
-            address_ + " > " + stream_log + " 2>&1");
+      SpawnShell(cli + " stream " + sim + "/recording.csv --sensor-set restarted --speed 5 " +
+                 "--create-sensor-set --json --calibration " + sim + "/calibration.json --server " +
+                 address_ + " > " + stream_log + " 2>&1");
   ASSERT_GT(gateway, 0);
   // Until the gateway has opened its session, watching the set is NOT_FOUND (4): retry.
   const pid_t watcher =
-      spawn("i=0; while [ $i -lt 50 ]; do " + cli +
-            " watch --sensor-set restarted --json --server " + address_ + " > " + watch_log +
-            " 2>&1; c=$?; [ $c -ne 4 ] && exit $c; i=$((i+1)); " + "sleep 0.1; done; exit 4");
+      SpawnShell("i=0; while [ $i -lt 50 ]; do " + cli +
+                 " watch --sensor-set restarted --json --server " + address_ + " > " + watch_log +
+                 " 2>&1; c=$?; [ $c -ne 4 ] && exit $c; i=$((i+1)); " + "sleep 0.1; done; exit 4");
   ASSERT_GT(watcher, 0);
   // Restart once the watcher has attached (its first line is the "opened" event).
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(5);
