@@ -13,17 +13,8 @@
 namespace accelpos::filter {
 namespace {
 
+using testing::Arma21;
 using testing::RunScenario;
-
-ArmaModel Arma21() {
-  ArmaModel m;
-  m.p = 2;
-  m.q = 1;
-  m.ar = {0.5, -0.2};
-  m.ma = {0.3};
-  m.sigma2 = 1e-4;
-  return m;
-}
 
 // x_n = Σ a_i x_{n−i} + e_n + Σ b_j e_{n−j}, after a burn-in.
 std::vector<double> SimulateArma(const ArmaModel& m, int n, std::uint64_t seed) {

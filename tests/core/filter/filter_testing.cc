@@ -4,6 +4,16 @@
 
 namespace accelpos::filter::testing {
 
+ArmaModel Arma21() {
+  ArmaModel m;
+  m.p = 2;
+  m.q = 1;
+  m.ar = {0.5, -0.2};
+  m.ma = {0.3};
+  m.sigma2 = 1e-4;
+  return m;
+}
+
 sim::SimulationOutput RunScenario(const std::string& name, std::uint64_t seed, RawUnits units,
                                   std::optional<double> duration_s) {
   sim::ScenarioOptions o;

@@ -10,6 +10,7 @@
 #include <gtest/gtest.h>
 
 #include "core/filter/complementary_filter.h"
+#include "tests/core/filter/filter_testing.h"
 
 namespace {
 thread_local bool g_counting = false;
@@ -35,13 +36,7 @@ namespace {
 TEST(ComplementaryFilterAllocation, SteadyStateStreamingAllocatesNothing) {
   ComplementaryFilterOptions o;
   o.sample_rate_hz = 1000.0;  // every stage on: SG 301/4, band-stop, offset, Kalman on ARMA(2,1)
-  ArmaModel m;
-  m.p = 2;
-  m.q = 1;
-  m.ar = {0.5, -0.2};
-  m.ma = {0.3};
-  m.sigma2 = 1e-4;
-  o.arma = m;
+  o.arma = testing::Arma21();
   o.hf_method = HfMethod::kKalman;
   auto f = StreamingComplementaryFilter::Create(o);
   ASSERT_TRUE(f.ok()) << f.status().ToString();
