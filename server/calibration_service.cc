@@ -17,6 +17,7 @@
 #include "core/io/sha256.h"
 #include "server/authorized_unary.h"
 #include "server/grpc_status.h"
+#include "server/time_fields.h"
 #include "storage/calibration_components.h"
 
 namespace accelpos::server {
@@ -61,10 +62,7 @@ Status RequireKnownComponent(const std::string& component, const std::string& fi
 
 // Empty: kEndOfTime (now).
 Result<storage::TimeUs> ParseAsOf(const std::string& text) {
-  if (text.empty()) return storage::kEndOfTime;
-  auto t = storage::ParseTimeUtc(text);
-  if (!t.ok()) return InvalidArgument("as_of: " + t.status().message());
-  return *t;
+  return ParseTimeField(text, "as_of", storage::kEndOfTime);
 }
 
 v1::CalibrationProvenance ProvenanceToProto(const Provenance& p) {

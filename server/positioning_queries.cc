@@ -7,6 +7,7 @@
 #include "server/grpc_status.h"
 #include "server/live_session.h"
 #include "server/positioning_service.h"
+#include "server/time_fields.h"
 
 namespace accelpos::server {
 namespace {
@@ -33,15 +34,6 @@ void FillInfo(const storage::SessionRecord& r, v1::SessionInfo* out) {
   out->set_durable_seq(static_cast<std::uint64_t>(r.durable_seq));
   out->set_created_at(storage::FormatTimeUtc(r.created_at_us));
   out->set_updated_at(storage::FormatTimeUtc(r.updated_at_us));
-}
-
-// An RFC 3339 bound; empty → `fallback`.
-Result<storage::TimeUs> ParseBound(const std::string& text, const char* field,
-                                   storage::TimeUs fallback) {
-  if (text.empty()) return fallback;
-  auto t = storage::ParseTimeUtc(text);
-  if (!t.ok()) return InvalidArgument(std::string(field) + ": " + t.status().message());
-  return *t;
 }
 
 }  // namespace
@@ -149,9 +141,9 @@ grpc::ServerUnaryReactor* PositioningServiceImpl::GetResults(grpc::CallbackServe
   if (request->sensor_set().empty()) {
     return Done(context, {grpc::StatusCode::INVALID_ARGUMENT, "sensor_set is required"});
   }
-  auto since = ParseBound(request->since(), "since", 0);
+  auto since = ParseTimeField(request->since(), "since", 0);
   if (!since.ok()) return Done(context, ToGrpcStatus(since.status()));
-  auto until = ParseBound(request->until(), "until", storage::kEndOfTime);
+  auto until = ParseTimeField(request->until(), "until", storage::kEndOfTime);
   if (!until.ok()) return Done(context, ToGrpcStatus(until.status()));
   // One session: read by its index, then held to the sensor set the caller is authorised for
   // and to the bounds (a session id of another set yields nothing, not its rows).

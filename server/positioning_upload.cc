@@ -30,6 +30,7 @@
 #include "server/grpc_status.h"
 #include "server/positioning_service.h"
 #include "server/session_messages.h"
+#include "server/time_fields.h"
 
 namespace accelpos::server {
 
@@ -71,12 +72,9 @@ Result<Calibration> ResolveCalibration(storage::Store* store, const v1::UploadSt
     return std::move(parsed).value();
   }
   if (chosen) {
-    storage::TimeUs at_us = storage::kEndOfTime;
-    if (!start.calibration_as_of().empty()) {
-      auto t = storage::ParseTimeUtc(start.calibration_as_of());
-      if (!t.ok()) return InvalidArgument("start.calibration_as_of: " + t.status().message());
-      at_us = *t;
-    }
+    ACCELPOS_ASSIGN_OR_RETURN(
+        const storage::TimeUs at_us,
+        ParseTimeField(start.calibration_as_of(), "start.calibration_as_of", storage::kEndOfTime));
     std::vector<storage::ComponentVersion> picks;
     for (int i = 0; i < start.calibration_versions_size(); ++i) {
       const v1::CalibrationVersionRef& ref = start.calibration_versions(i);
