@@ -23,8 +23,21 @@ void* CountedAlloc(std::size_t n) {
 }
 }  // namespace
 
+// Every form that allocates through malloc is replaced (the nothrow ones too: the library's
+// std::get_temporary_buffer uses them, and their memory reaches the delete below, so a
+// sanitizer would see a new/free mismatch otherwise). The aligned forms stay the library's,
+// new and delete alike.
 void* operator new(std::size_t n) { return CountedAlloc(n); }
 void* operator new[](std::size_t n) { return CountedAlloc(n); }
+void* operator new(std::size_t n, const std::nothrow_t&) noexcept {
+  if (g_counting) ++g_allocations;
+  return std::malloc(n == 0 ? 1 : n);
+}
+void* operator new[](std::size_t n, const std::nothrow_t& tag) noexcept {
+  return operator new(n, tag);
+}
+void operator delete(void* p, const std::nothrow_t&) noexcept { std::free(p); }
+void operator delete[](void* p, const std::nothrow_t&) noexcept { std::free(p); }
 void operator delete(void* p) noexcept { std::free(p); }
 void operator delete[](void* p) noexcept { std::free(p); }
 void operator delete(void* p, std::size_t) noexcept { std::free(p); }
