@@ -1,5 +1,7 @@
-// The service's load benchmark (issue #7 "Speed"): the real server in-process on a loopback
-// port (its SQLite file in the temp folder), and N gateway streams on the same machine.
+// The service's load benchmark (issue #7 "Speed"): the real server in this process on a
+// loopback port (its SQLite file in the temp folder), and N gateway streams on the same machine
+// in a child process (this program run with --gateway-child), so that the server's CPU time is
+// this process's.
 //
 // 1. In-process pipeline throughput: `workers` threads (one per core, as the server's pool)
 //    each pushing the recording through fresh SessionPipelines, batches of 50; samples/s.
@@ -10,9 +12,11 @@
 //    window; p50/p99 interpolated in the histogram's buckets, max exact; target p99 < 50 ms),
 //    and the same measured by the gateways (send of that batch to the estimate's arrival,
 //    minus the half window; raw values, exact quantiles).
-// 3. Saturation: S streams (16 per worker) sending unpaced (as fast as flow control lets them);
-//    the server's samples/s until the first stream finishes, and its ratio to (1): the
-//    service-cost ratio (target >= 0.6).
+// 3. Saturation: S streams (16 per worker), all opened first, then sending unpaced (as fast as
+//    flow control lets them) the same recording as (1) (30 s quick, 60 s full); the server's
+//    samples/s until the first stream finishes, and its ratio to (1): the service-cost ratio
+//    (target >= 0.6), per wall second (the gateways' process shares the cores) and per CPU
+//    second of the server alone (what the service layer costs).
 //
 // Sizes: the issue's figures by default (200 sessions × 60 s); ACCELPOS_BENCH_QUICK=1 (what
 // `scripts/run-benchmarks --quick` sets) runs 20 sessions × 5 s. ACCELPOS_LOAD_SESSIONS and
@@ -25,14 +29,21 @@
 #include <chrono>
 #include <cmath>
 #include <condition_variable>
+#include <cstdio>
 #include <cstdlib>
+#include <ctime>
 #include <filesystem>
+#include <fstream>
+#include <iostream>
 #include <memory>
 #include <mutex>
+#include <sstream>
 #include <string>
 #include <thread>
 #include <vector>
 
+#include <spawn.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <spdlog/spdlog.h>
@@ -66,13 +77,19 @@ int EnvInt(const char* name, int fallback) {
 }
 int Sessions() { return EnvInt("ACCELPOS_LOAD_SESSIONS", Quick() ? 20 : 200); }
 int Seconds() { return EnvInt("ACCELPOS_LOAD_SECONDS", Quick() ? 5 : 60); }
+// Seconds of the recording each saturation stream (and each in-process pipeline) pushes: long
+// enough that session start-up (SG coefficients, the sensor set's calibration row) is a small
+// part of the window, and the same data on both sides of the ratio.
+int SaturationSeconds() { return Quick() ? 30 : 60; }
 
 const sim::SimulationOutput& Data() {
   static const sim::SimulationOutput out = [] {
     sim::ScenarioOptions o;
     o.name = "thesis";
     o.seed = 1;
-    o.duration_s = std::max(10.0, static_cast<double>(Seconds()));  // the simulator's minimum
+    // 10 s: the simulator's minimum.
+    o.duration_s =
+        std::max({10.0, static_cast<double>(Seconds()), static_cast<double>(SaturationSeconds())});
     auto s = sim::Simulate(o);
     return s.ok() ? std::move(s).value() : sim::SimulationOutput{};
   }();
@@ -144,6 +161,7 @@ class Gateway final : public grpc::ClientBidiReactor<v1::GatewayMessage, v1::Ser
   void OnReadDone(bool ok) override {
     if (!ok) return;
     const auto now = Clock::now();
+    if (in_.has_opened()) opened_.store(true, std::memory_order_release);
     if (in_.has_rejected()) ++rejected_;
     if (in_.has_ack()) acked_.store(in_.ack().applied_seq(), std::memory_order_relaxed);
     if (in_.has_estimate()) {
@@ -178,6 +196,11 @@ class Gateway final : public grpc::ClientBidiReactor<v1::GatewayMessage, v1::Ser
     return next_ == batches_->size();
   }
   std::uint64_t acked() const { return acked_.load(std::memory_order_relaxed); }
+  bool opened() const { return opened_.load(std::memory_order_acquire); }
+  bool ended() {
+    std::lock_guard<std::mutex> lock(mu_);
+    return done_;
+  }
   int rejected() const { return rejected_.load(); }
   std::vector<double> latencies() {
     std::lock_guard<std::mutex> lock(mu_);
@@ -211,6 +234,7 @@ class Gateway final : public grpc::ClientBidiReactor<v1::GatewayMessage, v1::Ser
   bool writing_ = false, close_sent_ = false, done_ = false;
   grpc::Status status_;
   std::atomic<std::uint64_t> acked_{0};
+  std::atomic<bool> opened_{false};
   std::atomic<int> rejected_{0};
   double half_window_s_, t0_s_;
 };
@@ -226,15 +250,30 @@ std::vector<std::string> Split(const std::string& s) {
   return out;
 }
 
-// (1): in-process samples/s of `threads` threads running the same pipeline on the data.
-double InProcessSamplesPerS(const std::vector<positioning::EngineKind>& engines, int threads,
-                            double seconds) {
+// (1): in-process throughput of `threads` threads running the same pipeline on the data:
+// samples per wall second, and per CPU second of this process (which runs nothing else then).
+struct InProcessRate {
+  double samples_per_s = 0.0;
+  double samples_per_cpu_s = 0.0;
+};
+
+// CPU seconds of this process: in phases (2) and (3) the server alone (the gateways are a
+// child process and the benchmark thread blocks on its pipe).
+double ProcessCpuS() {
+  timespec ts{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
+
+InProcessRate InProcess(const std::vector<positioning::EngineKind>& engines, int threads,
+                        double seconds) {
   const auto& sim = Data();
   const auto& samples = sim.recording.samples;
-  const size_t n = std::min(samples.size(), static_cast<size_t>(Seconds() * kRateHz));
+  const size_t n = std::min(samples.size(), static_cast<size_t>(SaturationSeconds() * kRateHz));
   session::SessionOptions options;
   options.engines = engines;
   std::atomic<std::uint64_t> total{0};
+  const double cpu_start_s = ProcessCpuS();
   const auto start = Clock::now();
   const auto stop = start + std::chrono::duration<double>(seconds);
   std::vector<std::thread> pool;
@@ -252,13 +291,190 @@ double InProcessSamplesPerS(const std::vector<positioning::EngineKind>& engines,
     });
   }
   for (auto& t : pool) t.join();
-  return static_cast<double>(total.load()) /
-         std::chrono::duration<double>(Clock::now() - start).count();
+  const double wall_s = std::chrono::duration<double>(Clock::now() - start).count();
+  const double cpu_s = ProcessCpuS() - cpu_start_s;
+  const auto done = static_cast<double>(total.load());
+  return {done / wall_s, done / cpu_s};
+}
+
+// CPU seconds (user + system) of process `pid`, from /proc/PID/stat fields 14 and 15.
+double ChildCpuS(pid_t pid) {
+  std::ifstream in("/proc/" + std::to_string(pid) + "/stat");
+  std::string line;
+  std::getline(in, line);
+  const size_t paren = line.rfind(')');
+  if (paren == std::string::npos) return std::nan("");
+  std::istringstream fields(line.substr(paren + 2));
+  std::string field;
+  double utime = 0, stime = 0;
+  for (int k = 3; k <= 15 && fields >> field; ++k) {
+    if (k == 14) utime = std::stod(field);
+    if (k == 15) stime = std::stod(field);
+  }
+  return (utime + stime) / static_cast<double>(sysconf(_SC_CLK_TCK));
 }
 
 double LoadAverage() {
   double l[3] = {0, 0, 0};
   return getloadavg(l, 3) > 0 ? l[0] : std::nan("");
+}
+
+// ---- The gateways' process ------------------------------------------------------------------
+// The load generator runs as a child process (this program re-executed with --gateway-child),
+// so the server's CPU time is this process's and the service-cost ratio can be given per CPU
+// second as well as per wall second. Protocol, one line each way: the child prints "open" once
+// every stream has its SessionOpened, waits for "go" on stdin, prints "first" (saturation
+// mode) when the first stream has all its batches applied, and "done REJECTED FAILED P50 P99
+// MAX" (gateway latencies, ms) when every stream has ended.
+int GatewayChild(int argc, char** argv) {
+  if (argc != 7) {
+    std::fprintf(stderr, "usage: %s --gateway-child ADDRESS ENGINES PREFIX paced|saturate N\n",
+                 argv[0]);
+    return 2;
+  }
+  const std::string address = argv[2];
+  const std::vector<std::string> engine_names = Split(argv[3]);
+  const std::string prefix = argv[4];
+  const bool saturate = std::string(argv[5]) == "saturate";
+  const int count = std::atoi(argv[6]);
+  const auto& sim = Data();
+  const double half_window_s = 0.5 * (positioning::EngineRunOptions{}.sg_window_s - 1 / kRateHz);
+  const double t0_s = sim.recording.samples.front().t_s;
+  const auto batches = MakeBatches(saturate ? SaturationSeconds() : Seconds());
+
+  grpc::ChannelArguments args;
+  args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
+  auto channel = grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args);
+  auto stub = v1::PositioningService::NewStub(channel);
+  std::vector<std::unique_ptr<Gateway>> gateways;
+  for (int i = 0; i < count; ++i) {
+    gateways.push_back(std::make_unique<Gateway>(stub.get(), &batches, prefix + std::to_string(i),
+                                                 engine_names, half_window_s, t0_s));
+  }
+  for (bool all_open = false; !all_open;) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    all_open = std::all_of(gateways.begin(), gateways.end(),
+                           [](const auto& g) { return g->opened() || g->ended(); });
+  }
+  std::printf("open\n");
+  std::fflush(stdout);
+  std::string command;
+  if (!std::getline(std::cin, command) || command != "go") return 1;
+
+  if (saturate) {
+    for (auto& g : gateways) g->AllowUpTo(batches.size());
+    // Until the first stream has everything applied: all streams busy all along.
+    for (bool first_done = false; !first_done;) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(1));
+      for (auto& g : gateways) first_done |= g->acked() == batches.size() || g->ended();
+    }
+    std::printf("first\n");
+    std::fflush(stdout);
+  } else {
+    const auto paced_start = Clock::now();
+    for (bool all_sent = false; !all_sent;) {
+      all_sent = true;
+      const double now_s = std::chrono::duration<double>(Clock::now() - paced_start).count();
+      for (int i = 0; i < count; ++i) {
+        // Stream i's batch k is complete at k + 1 periods plus its phase (spread over a period).
+        const double phase_s = kBatchPeriodS * i / count;
+        const double due = std::floor((now_s - phase_s) / kBatchPeriodS);
+        auto& g = *gateways[static_cast<size_t>(i)];
+        if (due > 0) g.AllowUpTo(static_cast<size_t>(due));
+        all_sent &= g.finished_sending() || g.ended();
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    }
+  }
+  int rejected = 0;
+  int failed = 0;
+  std::vector<double> latency_s;
+  for (auto& g : gateways) {
+    if (!g->Await().ok()) ++failed;
+    rejected += g->rejected();
+    const auto l = g->latencies();
+    latency_s.insert(latency_s.end(), l.begin(), l.end());
+  }
+  std::printf("done %d %d %.6g %.6g %.6g\n", rejected, failed, 1e3 * Quantile(latency_s, 0.5),
+              1e3 * Quantile(latency_s, 0.99), 1e3 * Quantile(latency_s, 1.0));
+  std::fflush(stdout);
+  return 0;
+}
+
+// The parent's end of a gateway child: its pid and a line pipe each way.
+class GatewayProcess {
+ public:
+  // Empty `error()` when it started.
+  GatewayProcess(const std::string& address, const std::string& engines_csv,
+                 const std::string& prefix, const std::string& mode, int count) {
+    int to_child[2], from_child[2];
+    if (pipe(to_child) != 0 || pipe(from_child) != 0) {
+      error_ = "pipe failed";
+      return;
+    }
+    posix_spawn_file_actions_t actions;
+    posix_spawn_file_actions_init(&actions);
+    posix_spawn_file_actions_adddup2(&actions, to_child[0], STDIN_FILENO);
+    posix_spawn_file_actions_adddup2(&actions, from_child[1], STDOUT_FILENO);
+    posix_spawn_file_actions_addclose(&actions, to_child[1]);
+    posix_spawn_file_actions_addclose(&actions, from_child[0]);
+    const std::string count_s = std::to_string(count);
+    std::vector<std::string> args = {
+        "/proc/self/exe", "--gateway-child", address, engines_csv, prefix, mode, count_s};
+    std::vector<char*> argv;
+    for (auto& a : args) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    // posix_spawn, not fork: this process has gRPC's threads, and the child execs at once.
+    const int rc = posix_spawn(&pid_, "/proc/self/exe", &actions, nullptr, argv.data(), environ);
+    posix_spawn_file_actions_destroy(&actions);
+    close(to_child[0]);
+    close(from_child[1]);
+    to_child_ = to_child[1];
+    from_child_ = fdopen(from_child[0], "r");
+    if (rc != 0) error_ = "posix_spawn failed";
+  }
+  ~GatewayProcess() {
+    if (to_child_ >= 0) close(to_child_);
+    if (from_child_) std::fclose(from_child_);
+    if (pid_ > 0) waitpid(pid_, nullptr, 0);
+  }
+  GatewayProcess(const GatewayProcess&) = delete;
+  GatewayProcess& operator=(const GatewayProcess&) = delete;
+
+  const std::string& error() const { return error_; }
+  pid_t pid() const { return pid_; }
+  // The child's next line, which must start with `word` (else error() says what came).
+  std::string Expect(const std::string& word) {
+    char line[512];
+    if (!error_.empty()) return {};
+    if (!from_child_ || !std::fgets(line, sizeof line, from_child_)) {
+      error_ = "the gateway process ended before '" + word + "'";
+      return {};
+    }
+    std::string s(line);
+    if (s.rfind(word, 0) != 0) error_ = "the gateway process said '" + s + "', not " + word;
+    return s;
+  }
+  void Go() {
+    if (write(to_child_, "go\n", 3) != 3) error_ = "cannot write to the gateway process";
+  }
+
+ private:
+  pid_t pid_ = -1;
+  int to_child_ = -1;
+  FILE* from_child_ = nullptr;
+  std::string error_;
+};
+
+struct ChildSummary {
+  int rejected = 0, failed = 0;
+  double p50_ms = 0, p99_ms = 0, max_ms = 0;
+};
+ChildSummary ParseDone(const std::string& line) {
+  ChildSummary c;
+  std::istringstream in(line.substr(4));
+  in >> c.rejected >> c.failed >> c.p50_ms >> c.p99_ms >> c.max_ms;
+  return c;
 }
 
 void BM_ServiceLoad(benchmark::State& state, const std::string& engines_csv) {
@@ -274,11 +490,9 @@ void BM_ServiceLoad(benchmark::State& state, const std::string& engines_csv) {
   const int sessions = Sessions();
   const int seconds = Seconds();
   const int workers = std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
-  const double half_window_s = 0.5 * (positioning::EngineRunOptions{}.sg_window_s - 1 / kRateHz);
-  const double t0_s = sim.recording.samples.front().t_s;
 
   for (auto _ : state) {
-    const double in_process = InProcessSamplesPerS(engines, workers, Quick() ? 2.0 : 5.0);
+    const InProcessRate in_process = InProcess(engines, workers, Quick() ? 2.0 : 5.0);
 
     const auto dir = std::filesystem::temp_directory_path() /
                      ("accelpos_service_load_" + std::to_string(::getpid()));
@@ -294,90 +508,83 @@ void BM_ServiceLoad(benchmark::State& state, const std::string& engines_csv) {
       return;
     }
     auto server = std::move(started).value();
-    grpc::ChannelArguments args;
-    args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
-    auto channel = grpc::CreateCustomChannel(server->listen_address(),
-                                             grpc::InsecureChannelCredentials(), args);
-    auto stub = v1::PositioningService::NewStub(channel);
 
     // (2) paced.
-    const auto batches = MakeBatches(seconds);
-    std::vector<std::unique_ptr<Gateway>> gateways;
-    for (int i = 0; i < sessions; ++i) {
-      gateways.push_back(std::make_unique<Gateway>(stub.get(), &batches,
-                                                   "load-" + engines_csv + "-" + std::to_string(i),
-                                                   engine_names, half_window_s, t0_s));
-    }
-    const auto paced_start = Clock::now();
-    const std::uint64_t samples_before = server->metrics().samples();
-    for (bool all_sent = false; !all_sent;) {
-      all_sent = true;
-      const double now_s = std::chrono::duration<double>(Clock::now() - paced_start).count();
-      for (int i = 0; i < sessions; ++i) {
-        // Stream i's batch k is complete at k + 1 periods plus its phase (spread over a period).
-        const double phase_s = kBatchPeriodS * i / sessions;
-        const double due = std::floor((now_s - phase_s) / kBatchPeriodS);
-        if (due > 0) gateways[static_cast<size_t>(i)]->AllowUpTo(static_cast<size_t>(due));
-        all_sent &= gateways[static_cast<size_t>(i)]->finished_sending();
+    double paced_s = 0, paced_samples = 0, paced_server_cpu_s = 0;
+    ChildSummary paced;
+    {
+      GatewayProcess gateways(server->listen_address(), engines_csv, "load-" + engines_csv + "-",
+                              "paced", sessions);
+      gateways.Expect("open");
+      const std::uint64_t samples_before = server->metrics().samples();
+      const double cpu_before_s = ProcessCpuS();
+      const auto paced_start = Clock::now();
+      gateways.Go();
+      paced = ParseDone(gateways.Expect("done"));
+      paced_s = std::chrono::duration<double>(Clock::now() - paced_start).count();
+      paced_server_cpu_s = ProcessCpuS() - cpu_before_s;
+      paced_samples = static_cast<double>(server->metrics().samples() - samples_before);
+      if (!gateways.error().empty()) {
+        state.SkipWithError(gateways.error().c_str());
+        return;
       }
-      std::this_thread::sleep_for(std::chrono::milliseconds(1));
     }
-    int rejected = 0;
-    int failed = 0;
-    std::vector<double> client_latency;
-    for (auto& g : gateways) {
-      if (!g->Await().ok()) ++failed;
-      rejected += g->rejected();
-      const auto l = g->latencies();
-      client_latency.insert(client_latency.end(), l.begin(), l.end());
-    }
-    const double paced_s = std::chrono::duration<double>(Clock::now() - paced_start).count();
-    const double paced_samples = static_cast<double>(server->metrics().samples() - samples_before);
     const Metrics& m = server->metrics();
     state.counters["sessions"] = sessions;
     state.counters["seconds"] = seconds;
     state.counters["workers"] = workers;
-    state.counters["rejected_batches"] = rejected;
-    state.counters["failed_streams"] = failed;
+    state.counters["rejected_batches"] = paced.rejected;
+    state.counters["failed_streams"] = paced.failed;
     state.counters["paced_samples_per_s"] = paced_samples / paced_s;
+    state.counters["paced_server_cores_busy"] = paced_server_cpu_s / paced_s;
     state.counters["estimates"] = static_cast<double>(m.estimates_written());
     state.counters["latency_p50_ms"] = 1e3 * m.EstimateLatencyQuantile(0.5);
     state.counters["latency_p99_ms"] = 1e3 * m.EstimateLatencyQuantile(0.99);
     state.counters["latency_max_ms"] = 1e3 * m.estimate_latency_max_s();
-    state.counters["gateway_latency_p50_ms"] = 1e3 * Quantile(client_latency, 0.5);
-    state.counters["gateway_latency_p99_ms"] = 1e3 * Quantile(client_latency, 0.99);
-    state.counters["gateway_latency_max_ms"] = 1e3 * Quantile(client_latency, 1.0);
-    gateways.clear();
+    state.counters["gateway_latency_p50_ms"] = paced.p50_ms;
+    state.counters["gateway_latency_p99_ms"] = paced.p99_ms;
+    state.counters["gateway_latency_max_ms"] = paced.max_ms;
 
-    // (3) saturation.
-    // Enough streams that the window until the first one finishes is not a few milliseconds.
+    // (3) saturation. Steady state: every stream is opened (its sensor set and calibration
+    // stored in SQLite) before the clock starts; the in-process side has no database to wait
+    // for. Enough streams that the window until the first one finishes is not a few ms.
     const int streams = 16 * workers;
-    const auto all = MakeBatches(static_cast<double>(Data().recording.samples.size()) / kRateHz);
-    const std::uint64_t sat_before = server->metrics().samples();
-    const auto sat_start = Clock::now();
-    for (int i = 0; i < streams; ++i) {
-      gateways.push_back(std::make_unique<Gateway>(stub.get(), &all,
-                                                   "sat-" + engines_csv + "-" + std::to_string(i),
-                                                   engine_names, half_window_s, t0_s));
-      gateways.back()->AllowUpTo(all.size());
-    }
-    // Until the first stream has everything applied: all streams busy all along.
-    double sat_s = 0;
+    double sat_s = 0, sat_server_cpu_s = 0, sat_gateway_cpu_s = 0;
     std::uint64_t sat_samples = 0;
-    for (bool first_done = false; !first_done;) {
-      std::this_thread::sleep_for(std::chrono::milliseconds(5));
-      for (auto& g : gateways) first_done |= g->acked() == all.size();
+    {
+      GatewayProcess gateways(server->listen_address(), engines_csv, "sat-" + engines_csv + "-",
+                              "saturate", streams);
+      gateways.Expect("open");
+      const std::uint64_t sat_before = server->metrics().samples();
+      const double cpu_before_s = ProcessCpuS();
+      const double child_before_s = ChildCpuS(gateways.pid());
+      const auto sat_start = Clock::now();
+      gateways.Go();
+      gateways.Expect("first");
       sat_s = std::chrono::duration<double>(Clock::now() - sat_start).count();
       sat_samples = server->metrics().samples() - sat_before;
+      sat_server_cpu_s = ProcessCpuS() - cpu_before_s;
+      sat_gateway_cpu_s = ChildCpuS(gateways.pid()) - child_before_s;
+      gateways.Expect("done");
+      if (!gateways.error().empty()) {
+        state.SkipWithError(gateways.error().c_str());
+        return;
+      }
     }
-    for (auto& g : gateways) g->Await();
     const double server_rate = static_cast<double>(sat_samples) / sat_s;
-    state.counters["in_process_samples_per_s"] = in_process;
+    const double server_rate_per_cpu_s = static_cast<double>(sat_samples) / sat_server_cpu_s;
+    state.counters["in_process_samples_per_s"] = in_process.samples_per_s;
+    state.counters["in_process_samples_per_cpu_s"] = in_process.samples_per_cpu_s;
     state.counters["server_samples_per_s"] = server_rate;
-    state.counters["service_cost_ratio"] = server_rate / in_process;
+    state.counters["server_samples_per_cpu_s"] = server_rate_per_cpu_s;
+    // Per wall second: the gateways share the cores, so this counts their cost too.
+    state.counters["service_cost_ratio"] = server_rate / in_process.samples_per_s;
+    // Per CPU second of the server alone: what the service layer costs (issue #7).
+    state.counters["service_cost_ratio_cpu"] = server_rate_per_cpu_s / in_process.samples_per_cpu_s;
+    state.counters["saturation_server_cores_busy"] = sat_server_cpu_s / sat_s;
+    state.counters["saturation_gateway_cores_busy"] = sat_gateway_cpu_s / sat_s;
     state.counters["load_average_1m"] = LoadAverage();
     state.SetIterationTime(paced_s + sat_s);
-    gateways.clear();
     server->Shutdown(std::chrono::milliseconds(2000));
     server.reset();
     std::filesystem::remove_all(dir);
@@ -395,3 +602,15 @@ BENCHMARK_CAPTURE(BM_ServiceLoad, rls_ekf_aug, std::string("rls,ekf-aug"))
 
 }  // namespace
 }  // namespace accelpos::server
+
+int main(int argc, char** argv) {
+  if (argc > 1 && std::string(argv[1]) == "--gateway-child") {
+    return accelpos::server::GatewayChild(argc, argv);
+  }
+  benchmark::AddCustomContext("accelpos_build_type", ACCELPOS_BUILD_TYPE);
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}
