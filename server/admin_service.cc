@@ -3,9 +3,8 @@
 #include <filesystem>
 #include <system_error>
 
-#include <spdlog/spdlog.h>
-
 #include "server/authorized_unary.h"
+#include "server/log.h"
 
 namespace accelpos::server {
 namespace {
@@ -76,7 +75,8 @@ grpc::ServerUnaryReactor* AdminServiceImpl::CreateToken(grpc::CallbackServerCont
                               store_->FindTokenBySecretSha256(minted->record.secret_sha256));
     *response->mutable_token() = TokenToProto(stored);
     response->set_secret(minted->secret);
-    spdlog::info("token {} ({}) created by {}", stored.id, stored.scope, p.Name());
+    LogInfo("token created",
+            {{"token", stored.id}, {"scope", stored.scope}, {"principal", p.Name()}});
     return Status::Ok();
   });
 }
@@ -101,7 +101,7 @@ grpc::ServerUnaryReactor* AdminServiceImpl::RevokeToken(grpc::CallbackServerCont
     if (request->id().empty()) return InvalidArgument("id: required (tk-…, see ListTokens)");
     ACCELPOS_ASSIGN_OR_RETURN(const storage::ApiToken t, store_->RevokeToken(request->id()));
     *response->mutable_token() = TokenToProto(t);
-    spdlog::info("token {} revoked by {}", t.id, p.Name());
+    LogInfo("token revoked", {{"token", t.id}, {"principal", p.Name()}});
     return Status::Ok();
   });
 }
@@ -121,7 +121,7 @@ grpc::ServerUnaryReactor* AdminServiceImpl::Backup(grpc::CallbackServerContext* 
     std::error_code ec;
     const auto bytes = std::filesystem::file_size(request->path(), ec);
     response->set_bytes(ec ? 0 : static_cast<std::int64_t>(bytes));
-    spdlog::info("database backed up to {} by {}", request->path(), p.Name());
+    LogInfo("database backed up", {{"path", request->path()}, {"principal", p.Name()}});
     return Status::Ok();
   });
 }

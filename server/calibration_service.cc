@@ -17,6 +17,7 @@
 #include "core/io/sha256.h"
 #include "server/authorized_unary.h"
 #include "server/grpc_status.h"
+#include "server/log.h"
 #include "server/time_fields.h"
 #include "storage/calibration_components.h"
 
@@ -239,7 +240,8 @@ class ComputeReactor final : public grpc::ServerReadReactor<v1::ComputeCalibrati
           status = out.status();
         }
       } catch (const std::exception& e) {
-        spdlog::error("CalibrationService.Compute: unexpected exception: {}", e.what());
+        LogError("unexpected exception",
+                 {{"rpc", "CalibrationService.Compute"}, {"what", e.what()}});
         status = Internal(std::string("Compute: ") + e.what());
       }
       CalibrationServiceImpl* service = service_;

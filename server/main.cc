@@ -4,11 +4,10 @@
 #include <cstdio>
 #include <thread>
 
-#include <spdlog/sinks/stdout_color_sinks.h>
-#include <spdlog/spdlog.h>
 #include <CLI/CLI.hpp>
 
 #include "server/auth.h"
+#include "server/log.h"
 #include "server/server.h"
 
 namespace {
@@ -17,8 +16,6 @@ void OnSignal(int) { g_stop = 1; }
 }  // namespace
 
 int main(int argc, char** argv) {
-  // Logs go to stderr: stdout's first line is the `listening on HOST:PORT` contract.
-  spdlog::set_default_logger(spdlog::stderr_color_mt("accelpos-server"));
   accelpos::server::ServerConfig config;
   CLI::App app{"accelpos-server: accelerometer positioning and calibration service"};
   auto* listen =
@@ -73,6 +70,17 @@ int main(int argc, char** argv) {
   app.add_option("--tls-client-ca", config.tls_client_ca_path,
                  "PEM CA bundle: require and verify client certificates, mutual TLS (env "
                  "ACCELPOS_TLS_CLIENT_CA)");
+  std::string log_format = "text";
+  std::string log_level = "info";
+  app.add_option("--log-format", log_format,
+                 "text, or json: one object per line with ts, level, msg and the event's fields "
+                 "(session, sensor_set, ...) (env ACCELPOS_LOG_FORMAT)")
+      ->envname("ACCELPOS_LOG_FORMAT")
+      ->capture_default_str();
+  app.add_option("--log-level", log_level,
+                 "trace, debug, info, warn, error, critical or off (env ACCELPOS_LOG_LEVEL)")
+      ->envname("ACCELPOS_LOG_LEVEL")
+      ->capture_default_str();
   std::string create_token_scope;
   std::string create_token_description;
   app.add_option("--create-token", create_token_scope,
@@ -82,6 +90,18 @@ int main(int argc, char** argv) {
   app.add_option("--token-description", create_token_description,
                  "description of the --create-token token");
   CLI11_PARSE(app, argc, argv);
+  {
+    const auto format = accelpos::server::ParseLogFormat(log_format);
+    const auto level = accelpos::server::ParseLogLevel(log_level);
+    if (!format.ok() || !level.ok()) {
+      std::fprintf(stderr, "accelpos-server: %s: %s\n",
+                   !format.ok() ? "--log-format" : "--log-level",
+                   (!format.ok() ? format.status() : level.status()).message().c_str());
+      return 2;
+    }
+    // Logs go to stderr: stdout's first line is the `listening on HOST:PORT` contract.
+    accelpos::server::ConfigureLogging(*format, *level);
+  }
   config.ApplyEnvironment(listen->count() > 0, db->count() > 0, metrics->count() > 0);
 
   if (!backup_path.empty()) {
@@ -126,7 +146,7 @@ int main(int argc, char** argv) {
   std::signal(SIGTERM, OnSignal);
   std::signal(SIGINT, OnSignal);
   while (!g_stop) std::this_thread::sleep_for(std::chrono::milliseconds(50));
-  spdlog::info("shutting down (drain deadline {} s)", config.drain_deadline_s);
+  accelpos::server::LogInfo("shutting down", {{"drain_deadline_s", config.drain_deadline_s}});
   (*server)->Shutdown(std::chrono::milliseconds(static_cast<long>(config.drain_deadline_s * 1000)));
   return 0;
 }

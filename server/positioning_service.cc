@@ -21,6 +21,7 @@
 #include "server/auth.h"
 #include "server/grpc_status.h"
 #include "server/live_session.h"
+#include "server/log.h"
 #include "server/sample_batch.h"
 #include "server/session_messages.h"
 
@@ -101,7 +102,7 @@ void CheckpointLocked(storage::Store* store, const std::shared_ptr<LiveSession>&
   Metrics* metrics = s->metrics;
   const auto handed_off = std::chrono::steady_clock::now();
   store->WriteCheckpointAsync(
-      std::move(c), [weak, seq, done, metrics, handed_off](const Status& st) {
+      std::move(c), [weak, id = s->id, seq, done, metrics, handed_off](const Status& st) {
         if (metrics) {
           if (st.ok()) {
             metrics->CheckpointCommitted(std::chrono::steady_clock::now() - handed_off);
@@ -116,7 +117,7 @@ void CheckpointLocked(storage::Store* store, const std::shared_ptr<LiveSession>&
             }
           }
         } else {
-          spdlog::error("checkpoint at seq {} failed: {}", seq, st.message());
+          LogError("checkpoint failed", {{"session", id}, {"seq", seq}, {"error", st.message()}});
         }
         if (done) done(st);
       });
@@ -139,19 +140,20 @@ void FinalizeSessionLocked(storage::Store* store, LiveSession* s, v1::SessionClo
         FinalResultOf(s->id, s->pipeline->last_t_s(), outcome.run.result);
     if (auto added = store->AddResult(stored); !added.ok()) {
       if (s->metrics) s->metrics->DatabaseError();
-      spdlog::error("session {}: storing the {} result failed: {}", s->id, r->engine(),
-                    added.status().message());
+      LogError("storing a result failed",
+               {{"session", s->id}, {"engine", r->engine()}, {"error", added.status().message()}});
     }
   }
   if (Status st = store->SetSessionState(s->id, storage::SessionState::kClosed); !st.ok()) {
     if (s->metrics) s->metrics->DatabaseError();
-    spdlog::error("session {}: closing in the store failed: {}", s->id, st.message());
+    LogError("closing in the store failed", {{"session", s->id}, {"error", st.message()}});
   }
   s->closed = true;
   v1::ServerMessage closed;
   *closed.mutable_closed() = *out;
   s->observers.NotifyClosed(closed);
-  spdlog::info("session {} closed after seq {}", s->id, s->applied_seq);
+  LogInfo("session closed",
+          {{"session", s->id}, {"sensor_set", s->sensor_set}, {"seq", s->applied_seq}});
 }
 
 namespace {
@@ -292,7 +294,7 @@ class StreamState final : public session::SessionSink,
     service_->store()->AddResultsAsync({PeriodicResultOf(id, e)}, [metrics, id](const Status& st) {
       if (st.ok()) return;
       metrics->DatabaseError();
-      spdlog::error("session {}: storing a periodic result failed: {}", id, st.message());
+      LogError("storing a periodic result failed", {{"session", id}, {"error", st.message()}});
     });
   }
   void OnConvergence(const session::ConvergenceEvent& e) override {
@@ -561,7 +563,7 @@ class StreamState final : public session::SessionSink,
       LinkLocked(s);
     }
     session_ = s;
-    spdlog::info("session {} opened for sensor set {}", s->id, s->sensor_set);
+    LogInfo("session opened", {{"session", s->id}, {"sensor_set", s->sensor_set}});
     SendOpened(false);
     return grpc::Status::OK;
   }
@@ -845,8 +847,8 @@ PositioningServiceImpl::PositioningServiceImpl(storage::Store* store, Positionin
       }
     });
   }
-  spdlog::info("positioning: {} session workers, idle timeout {} s", workers_->size(),
-               limits_.idle_timeout_s);
+  LogInfo("positioning service ready",
+          {{"workers", workers_->size()}, {"idle_timeout_s", limits_.idle_timeout_s}});
 }
 
 PositioningServiceImpl::~PositioningServiceImpl() {
@@ -896,11 +898,13 @@ int PositioningServiceImpl::ExpireIdleSessions() {
       }
       if (Status st = store_->SetSessionState(s->id, storage::SessionState::kExpired); !st.ok()) {
         metrics_->DatabaseError();
-        spdlog::error("session {}: marking it expired failed: {}", s->id, st.message());
+        LogError("marking a session expired failed", {{"session", s->id}, {"error", st.message()}});
       }
       Forget(s->id);
-      spdlog::info("session {} expired after {} s without a batch (checkpoint at seq {})", s->id,
-                   limits_.idle_timeout_s, seq);
+      LogInfo("session expired idle", {{"session", s->id},
+                                       {"sensor_set", s->sensor_set},
+                                       {"idle_timeout_s", limits_.idle_timeout_s},
+                                       {"checkpoint_seq", seq}});
       const std::string why = fmt::format(
           "session '{}' had no batch for {} s (idle timeout): it was checkpointed at seq {} "
           "and expired; resume it to go on",
@@ -977,7 +981,9 @@ void PositioningServiceImpl::CheckpointAll() {
     CheckpointLocked(store_, s, [promise](const Status& st) { promise->set_value(st); });
   }
   for (auto& f : pending) {
-    if (Status st = f.get(); !st.ok()) spdlog::error("shutdown checkpoint: {}", st.message());
+    if (Status st = f.get(); !st.ok()) {
+      LogError("shutdown checkpoint failed", {{"error", st.message()}});
+    }
   }
 }
 
@@ -1019,8 +1025,8 @@ Result<std::shared_ptr<LiveSession>> PositioningServiceImpl::RestoreSession(cons
     }
   }
   s->attached = false;  // the resuming stream attaches itself
-  spdlog::info("session {} restored at seq {}{}", id, s->applied_seq,
-               was_expired ? " (it had expired idle)" : "");
+  LogInfo("session restored",
+          {{"session", id}, {"seq", s->applied_seq}, {"had_expired_idle", was_expired}});
   return s;
 }
 

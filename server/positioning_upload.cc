@@ -6,6 +6,7 @@
 // final results and the streaming engines' convergence history ("periodic" results) in the
 // store, in one transaction.
 #include "server/positioning_upload.h"
+#include "server/log.h"
 
 #include <algorithm>
 #include <atomic>
@@ -208,7 +209,8 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::UploadChunk> {
           status = out.status();
         }
       } catch (const std::exception& e) {
-        spdlog::error("PositioningService.Upload: unexpected exception: {}", e.what());
+        LogError("unexpected exception",
+                 {{"rpc", "PositioningService.Upload"}, {"what", e.what()}});
         status = Internal(std::string("Upload: ") + e.what());
       }
       if (!status.ok()) metrics->UploadFailed();
@@ -377,9 +379,11 @@ Result<v1::UploadResult> ProcessUpload(storage::Store* store, const v1::UploadSt
   }
   ACCELPOS_RETURN_IF_ERROR(store->AddResults(rows));
   ACCELPOS_RETURN_IF_ERROR(store->SetSessionState(record.id, storage::SessionState::kClosed));
-  spdlog::info("upload {} ({} samples, {}) stored as session {} of sensor set {}",
-               start.file_name().empty() ? "-" : start.file_name(), recording.samples.size(),
-               out.recording_sha256().substr(0, 12), record.id, set->id);
+  LogInfo("upload stored", {{"session", record.id},
+                            {"sensor_set", set->id},
+                            {"file", start.file_name()},
+                            {"samples", recording.samples.size()},
+                            {"recording_sha256", out.recording_sha256()}});
   return out;
 }
 

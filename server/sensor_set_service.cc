@@ -4,8 +4,6 @@
 #include <exception>
 #include <string>
 
-#include <spdlog/spdlog.h>
-
 #include "server/authorized_unary.h"
 
 namespace accelpos::server {

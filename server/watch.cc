@@ -14,6 +14,7 @@
 #include "server/auth.h"
 #include "server/grpc_status.h"
 #include "server/live_session.h"
+#include "server/log.h"
 #include "server/positioning_service.h"
 
 namespace accelpos::server {
@@ -80,7 +81,7 @@ class WatchReactor final : public grpc::ServerWriteReactor<v1::ServerMessage> {
     if (!session_->observers.Add(watcher_, &closed)) {
       watcher_->Deliver(closed, false);
     }
-    spdlog::info("session {}: watcher attached", session_->id);
+    LogInfo("watcher attached", {{"session", session_->id}, {"sensor_set", session_->sensor_set}});
   }
 
   // Ends the call without attaching (Finish goes through the watcher: exactly once).

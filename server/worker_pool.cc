@@ -4,7 +4,7 @@
 #include <cstdint>
 #include <future>
 
-#include <spdlog/spdlog.h>
+#include "server/log.h"
 
 namespace accelpos::server {
 namespace {
@@ -79,7 +79,7 @@ void WorkerPool::Run(int index) {
     try {
       task();
     } catch (const std::exception& e) {
-      spdlog::error("session worker {}: unexpected exception: {}", index, e.what());
+      LogError("unexpected exception", {{"worker", index}, {"what", e.what()}});
     }
   }
 }

@@ -17,6 +17,9 @@ data:
   ACCELPOS_TLS_CERT: "/etc/accelpos/tls/tls.crt"
   ACCELPOS_TLS_KEY: "/etc/accelpos/tls/tls.key"
   # For client certificates (mutual TLS) add:  ACCELPOS_TLS_CLIENT_CA: "/etc/accelpos/tls/ca.crt"
+  # One JSON object per log line (ts, level, msg, session, sensor_set, ...) for the cluster's
+  # log collector.
+  ACCELPOS_LOG_FORMAT: "json"
   # The probes' `accelpos health` inside the pod: the certificate must name "localhost".
   ACCELPOS_SERVER: "localhost:50061"
   ACCELPOS_CA: "/etc/accelpos/tls/ca.crt"

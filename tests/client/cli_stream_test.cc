@@ -15,6 +15,7 @@
 #include <sstream>
 #include <string>
 #include <thread>
+#include <vector>
 
 #include <sys/wait.h>
 #include <unistd.h>
@@ -207,3 +208,58 @@ TEST(CliStreamNoServer, UnreachableServerExitsWithThree) {
 }
 
 }  // namespace
+
+// `accelpos-server --log-format json`: every stderr line of a session's life is one JSON
+// object with ts, level, msg, and the session's events carry its id and sensor set.
+TEST_F(CliStream, ServerLogsOneJsonObjectPerLineWithTheSessionId) {
+  StopServer();
+  const std::string log = (dir_ / "server.log").string();
+  server_.set_stderr_path(log);
+  ASSERT_NO_FATAL_FAILURE(StartServer({"--log-format", "json"}));
+  const std::string sim = (dir_ / "sim").string();
+  ASSERT_EQ(RunCli("sim --scenario thesis --seed 4 --duration 10 --out " + sim).exit_code, 0);
+  const CliRun run =
+      RunCli("stream " + sim + "/recording.csv --sensor-set logged --server " + address_ +
+             " --speed max --create-sensor-set --json --calibration " + sim + "/calibration.json");
+  ASSERT_EQ(run.exit_code, 0) << run.out;
+  const CliRun sessions = RunCli("sessions list --sensor-set logged --json --server " + address_);
+  ASSERT_EQ(sessions.exit_code, 0) << sessions.out;
+  const std::string id =
+      nlohmann::json::parse(LastLine(sessions.out)).at("session_id").get<std::string>();
+  StopServer();  // SIGTERM: the shutdown line is written too
+
+  std::istringstream lines(accelpos::cli_testing::ReadFileBytes(log));
+  std::vector<std::string> messages;
+  for (std::string line; std::getline(lines, line);) {
+    const auto event = nlohmann::json::parse(line, nullptr, /*allow_exceptions=*/false);
+    ASSERT_TRUE(event.is_object()) << "not a JSON object: " << line;
+    ASSERT_TRUE(event.contains("ts") && event.contains("level") && event.contains("msg")) << line;
+    // RFC 3339 UTC with milliseconds: 2026-12-14T04:36:51.123Z.
+    const std::string ts = event.at("ts").get<std::string>();
+    EXPECT_EQ(ts.size(), 24u) << ts;
+    EXPECT_EQ(ts.back(), 'Z') << ts;
+    const std::string msg = event.at("msg").get<std::string>();
+    messages.push_back(msg);
+    if (msg == "session opened" || msg == "session closed") {
+      EXPECT_EQ(event.value("session", ""), id) << line;
+      EXPECT_EQ(event.value("sensor_set", ""), "logged") << line;
+    }
+  }
+  for (const char* expected : {"session opened", "session closed", "shutting down"}) {
+    EXPECT_NE(std::find(messages.begin(), messages.end(), expected), messages.end())
+        << expected << " was not logged";
+  }
+}
+
+TEST_F(CliStream, ServerRefusesAnUnknownLogFormatNamingTheFlag) {
+  const std::string command =
+      accelpos::cli_testing::ServerPath() + " --log-format xml --db " + (dir_ / "x.db").string();
+  std::string out;
+  std::array<char, 512> buf{};
+  std::FILE* p = popen((command + " 2>&1").c_str(), "r");
+  ASSERT_NE(p, nullptr);
+  while (std::fgets(buf.data(), buf.size(), p)) out += buf.data();
+  const int status = pclose(p);
+  EXPECT_EQ(WEXITSTATUS(status), 2) << out;
+  EXPECT_NE(out.find("--log-format: 'xml' is not text or json"), std::string::npos) << out;
+}

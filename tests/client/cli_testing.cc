@@ -8,6 +8,7 @@
 
 #include <csignal>
 
+#include <fcntl.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -82,6 +83,10 @@ bool ServerProcess::Start(const std::string& listen, const std::string& db,
   if (pid_ == 0) {
     dup2(out_pipe[1], STDOUT_FILENO);
     close(out_pipe[0]);
+    if (!stderr_path_.empty()) {
+      const int err = open(stderr_path_.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
+      if (err >= 0) dup2(err, STDERR_FILENO);
+    }
     execv(server.c_str(), argv.data());
     _exit(127);
   }

@@ -48,9 +48,12 @@ class ServerProcess {
   // SIGKILL: a crash, no drain, no final checkpoint (what was not durable is lost).
   void Kill();
   const std::string& address() const { return address_; }
+  // The next Start()s write the server's stderr (its log) to `path` (empty: inherited).
+  void set_stderr_path(std::string path) { stderr_path_ = std::move(path); }
 
  private:
   int pid_ = -1;
+  std::string stderr_path_;
   std::FILE* out_ = nullptr;
   std::string address_;
 };
