@@ -147,7 +147,8 @@ int RunStatus(const AdminOptions& o) {
                   {"mutual_tls", response.mutual_tls()},
                   {"tokens_required", response.tokens_required()},
                   {"principal", response.principal()},
-                  {"scope", response.scope()}};
+                  {"scope", response.scope()},
+                  {"client_certificate", response.client_certificate()}};
   if (o.json) {
     std::printf("%s\n", j.dump().c_str());
   } else {

@@ -51,6 +51,7 @@ grpc::ServerUnaryReactor* AdminServiceImpl::GetServerStatus(grpc::CallbackServer
         ACCELPOS_ASSIGN_OR_RETURN(const bool any, store_->AnyTokenExists());
         response->set_tokens_required(any);
         response->set_principal(p.Name());
+        response->set_client_certificate(p.client_certificate);
         response->set_scope(ScopeName(p.scope));
         return Status::Ok();
       });

@@ -143,9 +143,22 @@ std::string ScopeName(const Scope& scope) {
 }
 
 std::string Principal::Name() const {
-  if (token_id.empty()) return "anonymous (no tokens configured)";
-  if (description.empty()) return "token " + token_id;
-  return "token " + token_id + " (" + description + ")";
+  std::string name = token_id.empty()      ? "anonymous (no tokens configured)"
+                     : description.empty() ? "token " + token_id
+                                           : "token " + token_id + " (" + description + ")";
+  if (!client_certificate.empty()) name += ", client certificate \"" + client_certificate + "\"";
+  return name;
+}
+
+std::string ClientCertificateName(const grpc::ServerContextBase& context) {
+  const auto auth = context.auth_context();
+  // Authenticated means the TLS handshake verified the peer's chain against --tls-client-ca.
+  if (!auth || !auth->IsPeerAuthenticated()) return {};
+  for (const char* property : {"x509_common_name", "x509_subject_alternative_name"}) {
+    const auto values = auth->FindPropertyValues(property);
+    if (!values.empty()) return std::string(values.front().data(), values.front().size());
+  }
+  return {};
 }
 
 std::string HashTokenSecret(std::string_view secret) {
@@ -188,12 +201,13 @@ Result<Principal> Authenticate(storage::Store* store, const grpc::ServerContextB
         return Unauthenticated(fmt::format("token {} was revoked", token->id));
       }
       ACCELPOS_ASSIGN_OR_RETURN(const Scope scope, ParseScope(token->scope));
-      return Principal{token->id, token->description, scope};
+      return Principal{token->id, token->description, scope, ClientCertificateName(context)};
     }
     if (token.status().code() != StatusCode::kNotFound) return token.status();
   }
   ACCELPOS_ASSIGN_OR_RETURN(const bool any, store->AnyTokenExists());
-  if (!any) return Principal{"", "", Scope{Scope::Kind::kAdmin, ""}};
+  if (!any)
+    return Principal{"", "", Scope{Scope::Kind::kAdmin, ""}, ClientCertificateName(context)};
   if (!has_header) {
     return Unauthenticated(
         "this server requires a token: send `authorization: Bearer <token>` (accelpos --token "

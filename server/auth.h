@@ -101,10 +101,19 @@ struct Principal {
   std::string token_id;  // empty: the anonymous admin of a server without tokens
   std::string description;
   Scope scope;
+  // Under mutual TLS, the verified client certificate's subject common name (its first DNS or
+  // URI subject alternative name when it has no CN); empty otherwise. It identifies the
+  // machine, the token grants the scope: a certificate alone authorises nothing.
+  std::string client_certificate;
   // Who did it, for provenance (`by`, created_by, accepted_by) and logs:
-  // "token tk-0123456789abcdef (ops laptop)", or "anonymous (no tokens configured)".
+  // "token tk-0123456789abcdef (ops laptop)", or "anonymous (no tokens configured)", plus
+  // `, client certificate "gw-7"` under mutual TLS.
   std::string Name() const;
 };
+
+// The verified client certificate's name on this call (Principal::client_certificate), or
+// empty when the peer presented none or the listener has no TLS.
+std::string ClientCertificateName(const grpc::ServerContextBase& context);
 
 // The caller of `context` (rules above). No store error is hidden: a database failure while
 // looking a token up is UNAVAILABLE-ish (the store's code), never a silent admin.

@@ -91,12 +91,12 @@ TEST(AuthScope, ParsesTheThreeScopesAndRefusesOthers) {
 }
 
 TEST(AuthPermit, DeniedCallsNameTheScopeNeeded) {
-  const Principal reader{"tk-r", "dashboards", Scope{Scope::Kind::kReader, ""}};
+  const Principal reader{"tk-r", "dashboards", Scope{Scope::Kind::kReader, ""}, ""};
   const Status s = Permit(reader, Rpc::kCalibrationPut, "rig");
   EXPECT_EQ(s.code(), StatusCode::kPermissionDenied);
   EXPECT_THAT(s.message(), HasSubstr("admin"));
   EXPECT_THAT(s.message(), HasSubstr("CalibrationService/Put"));
-  const Principal gateway{"tk-g", "", Scope{Scope::Kind::kGateway, "rig"}};
+  const Principal gateway{"tk-g", "", Scope{Scope::Kind::kGateway, "rig"}, ""};
   const Status g = Permit(gateway, Rpc::kStream, "other");
   EXPECT_EQ(g.code(), StatusCode::kPermissionDenied);
   EXPECT_THAT(g.message(), HasSubstr("gateway:other"));
@@ -689,6 +689,45 @@ TEST_F(TlsServerTest, MutualTlsRequiresAClientCertificateFromTheClientCa) {
   EXPECT_TRUE(status.mutual_tls());
   EXPECT_EQ(StatusCall(Tls("ca.pem")).error_code(), grpc::StatusCode::UNAVAILABLE);
   EXPECT_EQ(StatusCall(Tls("ca.pem", "rogue-client")).error_code(), grpc::StatusCode::UNAVAILABLE);
+}
+
+// Under mutual TLS the principal names the verified certificate as well as the token; the
+// certificate grants nothing by itself (tokens are still required once one exists).
+TEST_F(TlsServerTest, MutualTlsPrincipalNamesTheClientCertificate) {
+  Start(/*mutual=*/true);
+  const auto creds = Tls("ca.pem", "client");
+  v1::GetServerStatusResponse status;
+  ASSERT_TRUE(StatusCall(creds, "", &status).ok());
+  EXPECT_EQ(status.client_certificate(), "gateway test client");  // make_test_certs.sh's CN
+  EXPECT_EQ(status.principal(),
+            "anonymous (no tokens configured), client certificate \"gateway test client\"");
+  std::string reader;
+  {
+    auto channel = grpc::CreateChannel(server_->listen_address(), creds);
+    grpc::ClientContext context;
+    Prepare(&context, "");
+    v1::CreateTokenRequest r;
+    r.set_scope("reader");
+    r.set_description("lab");
+    v1::CreateTokenResponse out;
+    ASSERT_TRUE(v1::AdminService::NewStub(channel)->CreateToken(&context, r, &out).ok());
+    reader = out.secret();
+    // The token's provenance records the certificate of its creator too.
+    EXPECT_THAT(out.token().created_by(), HasSubstr("client certificate \"gateway test client\""));
+  }
+  EXPECT_EQ(StatusCall(creds).error_code(), grpc::StatusCode::UNAUTHENTICATED);
+  ASSERT_TRUE(StatusCall(creds, reader, &status).ok());
+  EXPECT_THAT(status.principal(), HasSubstr("(lab), client certificate \"gateway test client\""));
+  EXPECT_EQ(status.scope(), "reader");
+}
+
+TEST_F(TlsServerTest, WithoutMutualTlsThereIsNoClientCertificate) {
+  Start(/*mutual=*/false);
+  v1::GetServerStatusResponse status;
+  // A client certificate the server did not ask for is not verified, so it names nothing.
+  ASSERT_TRUE(StatusCall(Tls("ca.pem", "client"), "", &status).ok());
+  EXPECT_EQ(status.client_certificate(), "");
+  EXPECT_EQ(status.principal(), "anonymous (no tokens configured)");
 }
 
 TEST_F(TlsServerTest, TokensAreCheckedTheSameWayOverTls) {
