@@ -15,11 +15,16 @@ generated from the protos (never committed), e.g.:
   scripts/gateway.py --stubs STUBS --server 127.0.0.1:50061 --sensor-set demo \
       --recording out/thesis/recording.csv --calibration out/thesis/calibration.json
 
+Security as the CLI's: --token SECRET (or ACCELPOS_TOKEN) is sent as `authorization: Bearer
+SECRET` metadata (a gateway token has scope gateway:SENSOR_SET); --ca FILE (or ACCELPOS_CA)
+turns on TLS with that CA, --cert/--key add a client certificate (mutual TLS).
+
 Exit codes (as the CLI's): 0 ok, 1 failed, 2 usage, 3 server unreachable, 4 refused.
 """
 import argparse
 import csv
 import math
+import os
 import re
 import statistics
 import sys
@@ -88,7 +93,17 @@ def main():
     p.add_argument("--engine", action="append", default=[], help="rls, ekf-aug, ekf, analytic")
     p.add_argument("--create-sensor-set", action="store_true", help="create it when unknown")
     p.add_argument("--stubs", help="directory holding the generated accelpos/v1/*_pb2*.py")
+    p.add_argument("--token", default=os.environ.get("ACCELPOS_TOKEN", ""),
+                   help="bearer token (env ACCELPOS_TOKEN)")
+    p.add_argument("--ca", default=os.environ.get("ACCELPOS_CA", ""),
+                   help="PEM CA of the server's certificate: use TLS (env ACCELPOS_CA)")
+    p.add_argument("--cert", help="PEM client certificate for mutual TLS (with --key)")
+    p.add_argument("--key", help="PEM private key of --cert")
     args = p.parse_args()
+    if bool(args.cert) != bool(args.key):
+        p.error("--cert and --key go together")
+    if args.cert and not args.ca:
+        p.error("--cert needs --ca (a client certificate is only sent over TLS)")
     if not 1 <= args.batch <= 10000:
         p.error("--batch must be in [1, 10000]")
     if args.stubs:
@@ -104,6 +119,10 @@ def main():
     try:
         metadata, columns = read_recording(args.recording)
         calibration = open(args.calibration).read() if args.calibration else ""
+        tls = None
+        if args.ca:
+            read = lambda path: open(path, "rb").read() if path else None
+            tls = (read(args.ca), read(args.key), read(args.cert))
     except (OSError, RecordingError) as e:
         print(f"gateway: {e}", file=sys.stderr)
         return EXIT_FAILED
@@ -122,13 +141,24 @@ def main():
         create_sensor_set=args.create_sensor_set)
 
     # Keepalive as the CLI's (the server's enforcement policy permits these pings).
-    channel = grpc.insecure_channel(args.server, options=[
-        ("grpc.keepalive_time_ms", 20000), ("grpc.keepalive_timeout_ms", 10000)])
+    options = [("grpc.keepalive_time_ms", 20000), ("grpc.keepalive_timeout_ms", 10000)]
+    if tls:
+        credentials = grpc.ssl_channel_credentials(
+            root_certificates=tls[0], private_key=tls[1], certificate_chain=tls[2])
+        channel = grpc.secure_channel(args.server, credentials, options=options)
+    else:
+        channel = grpc.insecure_channel(args.server, options=options)
+    # The token as plain metadata on both kinds of channel: the server reads it from the
+    # request metadata in one place (service.md "Auth"), and gRPC Python sends call
+    # credentials only over TLS.
+    call_metadata = [("x-accelpos-sensor-set", args.sensor_set)]
+    if args.token:
+        call_metadata.append(("authorization", "Bearer " + args.token))
     stub = positioning_pb2_grpc.PositioningServiceStub(channel)
     closed, rejected = None, 0
     try:
         for m in stub.Stream(requests(pb, open_message, columns, args.batch),
-                             metadata=[("x-accelpos-sensor-set", args.sensor_set)]):
+                             metadata=call_metadata):
             kind = m.WhichOneof("kind")
             if kind == "opened":
                 print(f"session {m.opened.session_id} opened")

@@ -98,6 +98,26 @@ rc=0
   >"$tmp/unknown.out" 2>"$tmp/unknown.err" || rc=$?
 [ "$rc" -eq 4 ] || fail "unknown sensor set: gateway exited $rc, expected 4"
 
+# Tokens: once one exists the gateway needs one; gateway:SET lets it stream into SET only.
+"$cli" admin token create --scope gateway:py-token --description "python gateway" \
+  --server "$addr" --json >"$tmp/token.out" 2>"$tmp/token.err" || fail "admin token create"
+secret=$("$py" -c 'import json,sys; print(json.loads(open(sys.argv[1]).read().splitlines()[-1])["secret"])' "$tmp/token.out")
+[ -n "$secret" ] || fail "no secret in the token create output"
+rc=0
+"${gateway[@]}" --sensor-set py-token --create-sensor-set \
+  --calibration "$tmp/sim/calibration.json" >"$tmp/notoken.out" 2>"$tmp/notoken.err" || rc=$?
+[ "$rc" -eq 4 ] || fail "no token: gateway exited $rc, expected 4 (UNAUTHENTICATED)"
+grep -q "requires a token" "$tmp/notoken.err" || fail "no token: the reason is not printed"
+rc=0
+ACCELPOS_TOKEN=$secret "${gateway[@]}" --sensor-set py-token --create-sensor-set \
+  --calibration "$tmp/sim/calibration.json" >"$tmp/token-ok.out" 2>"$tmp/token-ok.err" || rc=$?
+[ "$rc" -eq 0 ] || fail "gateway:py-token into py-token: exited $rc, expected 0"
+rc=0
+"${gateway[@]}" --token "$secret" --sensor-set py-gateway \
+  --calibration "$tmp/sim/calibration.json" >"$tmp/token-other.out" 2>"$tmp/token-other.err" \
+  || rc=$?
+[ "$rc" -eq 4 ] || fail "gateway:py-token into py-gateway: exited $rc, expected 4 (PERMISSION_DENIED)"
+
 # No server on the port any more: exit 3 (unreachable).
 kill "$server_pid"
 wait "$server_pid" 2>/dev/null || true
@@ -105,5 +125,32 @@ server_pid=
 rc=0
 "${gateway[@]}" --sensor-set py-gateway >"$tmp/down.out" 2>"$tmp/down.err" || rc=$?
 [ "$rc" -eq 3 ] || fail "stopped server: gateway exited $rc, expected 3"
+
+# TLS with a client certificate (mutual TLS), throw-away certificates as the C++ tests'.
+bash "$src/tests/data/tls/make_test_certs.sh" "$tmp/tls" >"$tmp/certs.out" 2>&1 \
+  || fail "make_test_certs.sh (openssl)"
+: >"$tmp/server.out"
+"$server" --listen 127.0.0.1:0 --db "$tmp/tls.sqlite" --tls-cert "$tmp/tls/server.pem" \
+  --tls-key "$tmp/tls/server.key" --tls-client-ca "$tmp/tls/ca.pem" \
+  >"$tmp/server.out" 2>"$tmp/server.err" &
+server_pid=$!
+addr=
+for _ in $(seq 300); do
+  addr=$(sed -n '1s/^listening on //p' "$tmp/server.out")
+  [ -n "$addr" ] && break
+  kill -0 "$server_pid" 2>/dev/null || fail "the TLS server exited before listening"
+  sleep 0.2
+done
+[ -n "$addr" ] || fail "no 'listening on' line from the TLS server"
+tls_gateway=("$py" "$src/scripts/gateway.py" --stubs "$tmp/stubs" --server "localhost:${addr##*:}"
+  --recording "$tmp/sim/recording.csv" --sensor-set py-tls --create-sensor-set
+  --calibration "$tmp/sim/calibration.json" --ca "$tmp/tls/ca.pem")
+rc=0
+"${tls_gateway[@]}" --cert "$tmp/tls/client.pem" --key "$tmp/tls/client.key" \
+  >"$tmp/tls.out" 2>"$tmp/tls.err" || rc=$?
+[ "$rc" -eq 0 ] || fail "mutual TLS gateway exited $rc, expected 0"
+rc=0
+"${tls_gateway[@]}" >"$tmp/tls-nocert.out" 2>"$tmp/tls-nocert.err" || rc=$?
+[ "$rc" -eq 3 ] || fail "TLS gateway without a client certificate exited $rc, expected 3 (handshake refused)"
 
 echo "PASS"
