@@ -342,10 +342,16 @@ class StreamState final : public session::SessionSink,
   }
 
   // Starts the next read unless one is outstanding, the call ended, the input ended or closed,
-  // or max_queued_batches are waiting for the worker (resumed when the worker drains).
-  void MaybeReadLocked() {
+  // or max_queued_batches are waiting for the worker. A read paused on a full queue resumes
+  // (`from_worker`) only once the worker has drained it to half: one StartRead from the worker
+  // per max/2 batches instead of one per batch (each costs a poller wake-up on the worker's
+  // thread: a fifth of the server's CPU at saturation with rls); the reads in between chain
+  // from OnReadDone, and the half still queued keeps the worker busy meanwhile.
+  void MaybeReadLocked(bool from_worker = false) {
     if (reading_ || ended_ || input_ended_ || closing_read_ || reactor_ == nullptr) return;
-    if (queued_ >= service_->limits().max_queued_batches) return;
+    const size_t max_queued = service_->limits().max_queued_batches;
+    if (queued_ >= max_queued) return;
+    if (from_worker && queued_ > max_queued / 2) return;
     if (free_.empty()) {
       in_ = std::make_shared<v1::GatewayMessage>();
     } else {
@@ -390,7 +396,7 @@ class StreamState final : public session::SessionSink,
     std::lock_guard<std::mutex> lock(mu_);
     --queued_;
     Recycle(m);
-    MaybeReadLocked();
+    MaybeReadLocked(/*from_worker=*/true);
   }
 
   // The worker: the gateway half-closed after everything queued before it was processed.
