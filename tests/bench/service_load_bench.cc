@@ -6,9 +6,10 @@
 // 1. In-process pipeline throughput: `workers` threads (one per core, as the server's pool)
 //    each pushing the recording through fresh SessionPipelines, batches of 50; samples/s.
 // 2. Paced load: N sessions at 1 kHz in batches of 50 (one batch per 50 ms each, the streams'
-//    phases spread over the 50 ms) for D seconds. Reports rejected batches (target 0) and the
-//    sample-to-estimate latency per service.md "Measures" (the server's own histogram: receipt
-//    of the batch holding the estimate's sample to the estimate's write, minus half the SG
+//    phases spread over the 50 ms, their start in the recording spread over 10 offsets, or all
+//    the same in the `_synchronized` variant) for D seconds. Reports rejected batches (target 0)
+//    and the sample-to-estimate latency per service.md "Measures" (the server's own histogram:
+//    receipt of the batch holding the estimate's sample to the estimate's write, minus half the SG
 //    window; p50/p99 interpolated in the histogram's buckets, max exact; target p99 < 50 ms),
 //    and the same measured by the gateways (send of that batch to the estimate's arrival,
 //    minus the half window; raw values, exact quantiles).
@@ -81,6 +82,13 @@ int Seconds() { return EnvInt("ACCELPOS_LOAD_SECONDS", Quick() ? 5 : 60); }
 // enough that session start-up (SG coefficients, the sensor set's calibration row) is a small
 // part of the window, and the same data on both sides of the ratio.
 int SaturationSeconds() { return Quick() ? 30 : 60; }
+// Paced streams start at one of kStartGroups offsets into the recording, Seconds()/kStartGroups
+// apart (unless synchronized): gateways connect at any moment of a link's motion, so the few
+// costly batches of a session (an EKF warm start at a hold: ~1 ms against ~0.1 ms) do not fall
+// on every session in the same 50 ms. The synchronized variant (every stream the same samples
+// at the same time) is the worst case and is measured too.
+constexpr int kStartGroups = 10;
+double StartOffsetS(int group) { return group * static_cast<double>(Seconds()) / kStartGroups; }
 
 const sim::SimulationOutput& Data() {
   static const sim::SimulationOutput out = [] {
@@ -88,20 +96,22 @@ const sim::SimulationOutput& Data() {
     o.name = "thesis";
     o.seed = 1;
     // 10 s: the simulator's minimum.
-    o.duration_s =
-        std::max({10.0, static_cast<double>(Seconds()), static_cast<double>(SaturationSeconds())});
+    o.duration_s = std::max({10.0, static_cast<double>(Seconds()) + StartOffsetS(kStartGroups - 1),
+                             static_cast<double>(SaturationSeconds())});
     auto s = sim::Simulate(o);
     return s.ok() ? std::move(s).value() : sim::SimulationOutput{};
   }();
   return out;
 }
 
-// Batches 1..B of the recording's first `seconds` (shared by every stream: same seqs).
-std::vector<v1::GatewayMessage> MakeBatches(double seconds) {
+// Batches 1..B of `seconds` of the recording from `offset_s` on (shared by the streams that
+// start there: same seqs).
+std::vector<v1::GatewayMessage> MakeBatches(double seconds, double offset_s = 0.0) {
   const auto& samples = Data().recording.samples;
-  const size_t n = std::min(samples.size(), static_cast<size_t>(seconds * kRateHz));
+  const size_t first = static_cast<size_t>(offset_s * kRateHz);
+  const size_t n = std::min(samples.size(), first + static_cast<size_t>(seconds * kRateHz));
   std::vector<v1::GatewayMessage> out;
-  for (size_t begin = 0; begin + kBatch <= n; begin += kBatch) {
+  for (size_t begin = first; begin + kBatch <= n; begin += kBatch) {
     v1::GatewayMessage m;
     v1::SampleBatch* b = m.mutable_batch();
     b->set_seq(out.size() + 1);
@@ -328,19 +338,26 @@ double LoadAverage() {
 // MAX" (gateway latencies, ms) when every stream has ended.
 int GatewayChild(int argc, char** argv) {
   if (argc != 7) {
-    std::fprintf(stderr, "usage: %s --gateway-child ADDRESS ENGINES PREFIX paced|saturate N\n",
+    std::fprintf(stderr,
+                 "usage: %s --gateway-child ADDRESS ENGINES PREFIX "
+                 "paced|paced-synchronized|saturate N\n",
                  argv[0]);
     return 2;
   }
   const std::string address = argv[2];
   const std::vector<std::string> engine_names = Split(argv[3]);
   const std::string prefix = argv[4];
-  const bool saturate = std::string(argv[5]) == "saturate";
+  const std::string mode = argv[5];
+  const bool saturate = mode == "saturate";
   const int count = std::atoi(argv[6]);
-  const auto& sim = Data();
   const double half_window_s = 0.5 * (positioning::EngineRunOptions{}.sg_window_s - 1 / kRateHz);
-  const double t0_s = sim.recording.samples.front().t_s;
-  const auto batches = MakeBatches(saturate ? SaturationSeconds() : Seconds());
+  const int groups = mode == "paced" ? kStartGroups : 1;
+  std::vector<std::vector<v1::GatewayMessage>> batches_of_group;
+  for (int g = 0; g < groups; ++g) {
+    batches_of_group.push_back(
+        MakeBatches(saturate ? SaturationSeconds() : Seconds(), StartOffsetS(g)));
+  }
+  const auto& batches = batches_of_group.front();  // every group has as many
 
   grpc::ChannelArguments args;
   args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
@@ -348,8 +365,10 @@ int GatewayChild(int argc, char** argv) {
   auto stub = v1::PositioningService::NewStub(channel);
   std::vector<std::unique_ptr<Gateway>> gateways;
   for (int i = 0; i < count; ++i) {
-    gateways.push_back(std::make_unique<Gateway>(stub.get(), &batches, prefix + std::to_string(i),
-                                                 engine_names, half_window_s, t0_s));
+    const int g = i % groups;
+    gateways.push_back(std::make_unique<Gateway>(
+        stub.get(), &batches_of_group[g], prefix + std::to_string(i), engine_names, half_window_s,
+        batches_of_group[g].front().batch().t_s(0)));
   }
   for (bool all_open = false; !all_open;) {
     std::this_thread::sleep_for(std::chrono::milliseconds(2));
@@ -477,7 +496,7 @@ ChildSummary ParseDone(const std::string& line) {
   return c;
 }
 
-void BM_ServiceLoad(benchmark::State& state, const std::string& engines_csv) {
+void BM_ServiceLoad(benchmark::State& state, const std::string& engines_csv, bool synchronized) {
   spdlog::set_level(spdlog::level::warn);  // no line per session
   const auto& sim = Data();
   if (sim.recording.samples.empty()) {
@@ -514,7 +533,7 @@ void BM_ServiceLoad(benchmark::State& state, const std::string& engines_csv) {
     ChildSummary paced;
     {
       GatewayProcess gateways(server->listen_address(), engines_csv, "load-" + engines_csv + "-",
-                              "paced", sessions);
+                              synchronized ? "paced-synchronized" : "paced", sessions);
       gateways.Expect("open");
       const std::uint64_t samples_before = server->metrics().samples();
       const double cpu_before_s = ProcessCpuS();
@@ -591,11 +610,16 @@ void BM_ServiceLoad(benchmark::State& state, const std::string& engines_csv) {
   }
 }
 
-BENCHMARK_CAPTURE(BM_ServiceLoad, rls, std::string("rls"))
+BENCHMARK_CAPTURE(BM_ServiceLoad, rls, std::string("rls"), false)
     ->Iterations(1)
     ->UseManualTime()
     ->Unit(benchmark::kSecond);
-BENCHMARK_CAPTURE(BM_ServiceLoad, rls_ekf_aug, std::string("rls,ekf-aug"))
+BENCHMARK_CAPTURE(BM_ServiceLoad, rls_ekf_aug, std::string("rls,ekf-aug"), false)
+    ->Iterations(1)
+    ->UseManualTime()
+    ->Unit(benchmark::kSecond);
+// The worst case: every stream sends the same samples in the same 50 ms.
+BENCHMARK_CAPTURE(BM_ServiceLoad, rls_ekf_aug_synchronized, std::string("rls,ekf-aug"), true)
     ->Iterations(1)
     ->UseManualTime()
     ->Unit(benchmark::kSecond);
