@@ -4,6 +4,7 @@
 #include <atomic>
 #include <chrono>
 #include <cstdint>
+#include <functional>
 #include <limits>
 #include <memory>
 #include <mutex>
@@ -155,8 +156,16 @@ struct LiveSession {
   }
 };
 
-// The final results of every engine into `out`, stored as final results; the session's state
-// becomes closed in the store. Caller holds s->mu and removes the session from the registry.
-void FinalizeSessionLocked(storage::Store* store, LiveSession* s, accelpos::v1::SessionClosed* out);
+// Ends `s`: the final results of every engine into a SessionClosed, then queues them and the
+// closed state in one store transaction (Store::CloseSessionAsync: the caller's thread, a
+// session worker, never waits for the fsync). `stored` runs on the storage writer thread once
+// that transaction committed (or failed: logged and counted, the results are still in the
+// message), after the session's watchers got the message; it must only queue (send the
+// message to the gateway, finish a call). Caller holds s->mu and removes the session from the
+// registry.
+using SessionClosedCallback =
+    std::function<void(const Status& stored, const accelpos::v1::ServerMessage& closed)>;
+void FinalizeSessionLocked(storage::Store* store, const std::shared_ptr<LiveSession>& s,
+                           SessionClosedCallback stored);
 
 }  // namespace accelpos::server

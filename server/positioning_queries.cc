@@ -123,13 +123,19 @@ grpc::ServerUnaryReactor* PositioningServiceImpl::CloseSession(
                                       "`close` on its stream",
                                       s->id)});
   }
+  // Answered once the results are stored (the storage writer thread finishes the call).
+  grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
   {
     std::lock_guard<std::mutex> lock(s->mu);
-    FinalizeSessionLocked(store_, s.get(), response);
+    FinalizeSessionLocked(store_, s,
+                          [reactor, response](const Status&, const v1::ServerMessage& closed) {
+                            *response = closed.closed();
+                            reactor->Finish(grpc::Status::OK);
+                          });
   }
   Forget(s->id);
   s->attached = false;
-  return Done(context, grpc::Status::OK);
+  return reactor;
 }
 
 grpc::ServerUnaryReactor* PositioningServiceImpl::GetResults(grpc::CallbackServerContext* context,

@@ -125,35 +125,38 @@ void CheckpointLocked(storage::Store* store, const std::shared_ptr<LiveSession>&
 
 }  // namespace
 
-void FinalizeSessionLocked(storage::Store* store, LiveSession* s, v1::SessionClosed* out) {
-  out->set_session_id(s->id);
-  out->set_applied_seq(s->applied_seq);
+void FinalizeSessionLocked(storage::Store* store, const std::shared_ptr<LiveSession>& s,
+                           SessionClosedCallback stored) {
+  auto message = std::make_shared<v1::ServerMessage>();
+  v1::SessionClosed* closed = message->mutable_closed();
+  closed->set_session_id(s->id);
+  closed->set_applied_seq(s->applied_seq);
+  std::vector<storage::StoredResult> finals;
   for (const auto& outcome : s->pipeline->Results()) {
-    v1::EngineResult* r = out->add_results();
+    v1::EngineResult* r = closed->add_results();
     r->set_engine(EngineKindName(outcome.engine));
     if (!outcome.status.ok()) {
       r->set_error(outcome.status.message());
       continue;
     }
     r->set_result_json(PositioningResultToJsonLine(outcome.run.result));
-    const storage::StoredResult stored =
-        FinalResultOf(s->id, s->pipeline->last_t_s(), outcome.run.result);
-    if (auto added = store->AddResult(stored); !added.ok()) {
-      if (s->metrics) s->metrics->DatabaseError();
-      LogError("storing a result failed",
-               {{"session", s->id}, {"engine", r->engine()}, {"error", added.status().message()}});
-    }
-  }
-  if (Status st = store->SetSessionState(s->id, storage::SessionState::kClosed); !st.ok()) {
-    if (s->metrics) s->metrics->DatabaseError();
-    LogError("closing in the store failed", {{"session", s->id}, {"error", st.message()}});
+    finals.push_back(FinalResultOf(s->id, s->pipeline->last_t_s(), outcome.run.result));
   }
   s->closed = true;
-  v1::ServerMessage closed;
-  *closed.mutable_closed() = *out;
-  s->observers.NotifyClosed(closed);
-  LogInfo("session closed",
-          {{"session", s->id}, {"sensor_set", s->sensor_set}, {"seq", s->applied_seq}});
+  store->CloseSessionAsync(s->id, std::move(finals),
+                           [s, message, stored = std::move(stored)](const Status& st) {
+                             if (!st.ok()) {
+                               if (s->metrics) s->metrics->DatabaseError();
+                               LogError("storing the final results failed",
+                                        {{"session", s->id}, {"error", st.message()}});
+                             }
+                             s->observers.NotifyClosed(*message);
+                             LogInfo("session closed", {{"session", s->id},
+                                                        {"sensor_set", s->sensor_set},
+                                                        {"seq", message->closed().applied_seq()},
+                                                        {"stored", st.ok()}});
+                             if (stored) stored(st, *message);
+                           });
 }
 
 namespace {
@@ -388,8 +391,6 @@ class StreamState final : public session::SessionSink,
         if (!st.ok()) {
           Detach();
           End(st);
-        } else if (closing_) {
-          End(grpc::Status::OK);
         }
       }
     }
@@ -690,16 +691,21 @@ class StreamState final : public session::SessionSink,
     AckApplied(b.seq());
   }
 
+  // The closed message goes out, and the call ends, once the results are stored: a gateway
+  // that saw `closed` finds them in GetResults. Nothing else is read after a close, so the
+  // stream only waits for that commit (on the storage writer thread, not this worker).
   void Close() {
-    v1::ServerMessage m;
     {
       std::lock_guard<std::mutex> lock(session_->mu);
-      FinalizeSessionLocked(service_->store(), session_.get(), m.mutable_closed());
+      FinalizeSessionLocked(
+          service_->store(), session_,
+          [self = shared_from_this()](const Status&, const v1::ServerMessage& closed) {
+            self->Enqueue(closed, false);
+            self->End(grpc::Status::OK);
+          });
       session_->writer.reset();
     }
     service_->Forget(session_->id);
-    Enqueue(std::move(m), false);
-    closing_ = true;
   }
 
   // The stream holds `session_` from now on: the idle sweeper may tell it the session expired,
@@ -791,7 +797,6 @@ class StreamState final : public session::SessionSink,
   // Worker-side (and the first message's gRPC thread, before any other message is read).
   std::shared_ptr<LiveSession> session_;
   std::vector<Sample> samples_;  // reused batch buffer
-  bool closing_ = false;
   std::chrono::steady_clock::time_point received_{};
   std::array<Receipt, kReceipts> receipts_{};
   size_t receipts_n_ = 0;

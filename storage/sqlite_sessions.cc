@@ -170,18 +170,23 @@ Result<std::vector<SessionRecord>> SqliteStore::ListSessions(const std::string& 
   return out;
 }
 
+namespace {
+Status UpdateSessionState(Connection& c, const std::string& id, SessionState state, TimeUs now) {
+  ACCELPOS_ASSIGN_OR_RETURN(
+      Statement stmt,
+      c.Prepare("UPDATE sessions SET state = ?2, updated_us = ?3 WHERE id = ?1 RETURNING id"));
+  stmt.Bind(1, id).Bind(2, SessionStateName(state)).Bind(3, now);
+  ACCELPOS_ASSIGN_OR_RETURN(const bool found, stmt.Step());
+  if (!found) return NotFound("session '" + id + "' does not exist");
+  return stmt.Run();
+}
+}  // namespace
+
 Status SqliteStore::SetSessionState(const std::string& id, SessionState state) {
   ACCELPOS_RETURN_IF_ERROR(CheckWritable("change a session's state"));
   const TimeUs now = Now();
-  return writer_->Run([&](Connection& c) -> Status {
-    ACCELPOS_ASSIGN_OR_RETURN(
-        Statement stmt,
-        c.Prepare("UPDATE sessions SET state = ?2, updated_us = ?3 WHERE id = ?1 RETURNING id"));
-    stmt.Bind(1, id).Bind(2, SessionStateName(state)).Bind(3, now);
-    ACCELPOS_ASSIGN_OR_RETURN(const bool found, stmt.Step());
-    if (!found) return NotFound("session '" + id + "' does not exist");
-    return stmt.Run();
-  });
+  return writer_->Run(
+      [&](Connection& c) -> Status { return UpdateSessionState(c, id, state, now); });
 }
 
 void SqliteStore::WriteCheckpointAsync(Checkpoint checkpoint,
@@ -321,6 +326,25 @@ void SqliteStore::AddResultsAsync(std::vector<StoredResult> results,
   writer_->Submit([rows, texts, now_us](
                       Connection& c) -> Status { return InsertResults(c, *rows, *texts, now_us); },
                   std::move(done));
+}
+
+void SqliteStore::CloseSessionAsync(const std::string& session_id, std::vector<StoredResult> finals,
+                                    std::function<void(const Status&)> done) {
+  if (Status s = CheckWritable("close a session"); !s.ok()) {
+    done(s);
+    return;
+  }
+  auto rows = std::make_shared<std::vector<StoredResult>>(std::move(finals));
+  auto texts = std::make_shared<std::vector<std::string>>(ResultJsonTexts(*rows));
+  const TimeUs now_us = Now();
+  // The state first: an unknown session fails before any result is inserted (and the job's
+  // savepoint undoes whatever it did on any error).
+  writer_->Submit(
+      [id = session_id, rows, texts, now_us](Connection& c) -> Status {
+        ACCELPOS_RETURN_IF_ERROR(UpdateSessionState(c, id, SessionState::kClosed, now_us));
+        return rows->empty() ? Status::Ok() : InsertResults(c, *rows, *texts, now_us);
+      },
+      std::move(done));
 }
 
 Result<std::vector<StoredResult>> SqliteStore::ResultsForSensorSet(const std::string& sensor_set,

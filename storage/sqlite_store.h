@@ -95,6 +95,8 @@ class SqliteStore final : public Store {
   Status AddResults(const std::vector<StoredResult>& results) override;
   void AddResultsAsync(std::vector<StoredResult> results,
                        std::function<void(const Status&)> done) override;
+  void CloseSessionAsync(const std::string& session_id, std::vector<StoredResult> finals,
+                         std::function<void(const Status&)> done) override;
   Result<std::vector<StoredResult>> ResultsForSensorSet(const std::string& sensor_set,
                                                         TimeUs from_us, TimeUs to_us,
                                                         bool final_only) override;

@@ -119,6 +119,12 @@ class Store {
   // commit); `done` runs on the storage writer thread as WriteCheckpointAsync's does.
   virtual void AddResultsAsync(std::vector<StoredResult> results,
                                std::function<void(const Status&)> done) = 0;
+  // A live session's end, queued: its final results stored and its state set to closed in one
+  // transaction (both or neither), so the session worker never waits for the fsync. `done`
+  // runs on the storage writer thread as WriteCheckpointAsync's does; an unknown session ->
+  // kNotFound and nothing stored.
+  virtual void CloseSessionAsync(const std::string& session_id, std::vector<StoredResult> finals,
+                                 std::function<void(const Status&)> done) = 0;
   // Results of a sensor set with from_us <= t_us <= to_us, by time.
   virtual Result<std::vector<StoredResult>> ResultsForSensorSet(const std::string& sensor_set,
                                                                 TimeUs from_us, TimeUs to_us,

@@ -384,6 +384,49 @@ TEST_F(SqliteStoreTest, SessionCheckpointAndResultRoundTrip) {
   EXPECT_TRUE(store_->AddResults({}).ok());
 }
 
+// A live session's end: the finals and the closed state in one queued transaction.
+TEST_F(SqliteStoreTest, CloseSessionAsyncStoresTheFinalsAndTheStateTogether) {
+  ASSERT_TRUE(store_->StoreCalibration(ExampleCalibration("rig"), {true, "", "", ""}).ok());
+  SessionRecord s;
+  s.id = "s-1";
+  s.sensor_set = "rig";
+  ASSERT_TRUE(store_->CreateSession(s).ok());
+  StoredResult final_rls;
+  final_rls.session_id = "s-1";
+  final_rls.kind = ResultKind::kFinal;
+  final_rls.result.method = "rls";
+  final_rls.result.l_in_a1 = Vec2(0.4360, -0.0591);
+  final_rls.result.r_in_a1 = Vec2(0.2180, 0.6225);
+  final_rls.result.DeriveFromLR();
+  StoredResult final_ekf = final_rls;
+  final_ekf.result.method = "ekf-aug";
+  auto Close = [&](const std::string& id, std::vector<StoredResult> finals) {
+    std::promise<Status> done;
+    auto f = done.get_future();
+    store_->CloseSessionAsync(id, std::move(finals),
+                              [&done](const Status& st) { done.set_value(st); });
+    return f.get();
+  };
+  // Unknown session: NOT_FOUND and nothing stored (the finals name s-1, the call s-9).
+  EXPECT_EQ(Close("s-9", {final_rls}).code(), StatusCode::kNotFound);
+  EXPECT_TRUE(store_->ResultsForSession("s-1")->empty());
+  EXPECT_EQ(store_->GetSession("s-1")->state, SessionState::kOpen);
+  // A bad final (unknown session in a row) takes the state change back with it.
+  StoredResult stray = final_rls;
+  stray.session_id = "s-9";
+  EXPECT_EQ(Close("s-1", {final_rls, stray}).code(), StatusCode::kNotFound);
+  EXPECT_TRUE(store_->ResultsForSession("s-1")->empty());
+  EXPECT_EQ(store_->GetSession("s-1")->state, SessionState::kOpen);
+
+  ASSERT_TRUE(Close("s-1", {final_rls, final_ekf}).ok());
+  EXPECT_EQ(store_->GetSession("s-1")->state, SessionState::kClosed);
+  const auto stored = store_->ResultsForSession("s-1");
+  ASSERT_TRUE(stored.ok());
+  ASSERT_EQ(stored->size(), 2u);
+  EXPECT_EQ((*stored)[0].result.method, "rls");
+  EXPECT_EQ((*stored)[1].result.method, "ekf-aug");
+}
+
 TEST_F(SqliteStoreTest, QueuedCheckpointsOfOneSessionCoalesceAndAllComplete) {
   ASSERT_TRUE(store_->CreateSession({"s", "rig", {}, SessionState::kOpen, {}, 0, 0, 0, 0}).ok());
   ASSERT_TRUE(store_->CreateSession({"t", "rig", {}, SessionState::kOpen, {}, 0, 0, 0, 0}).ok());
