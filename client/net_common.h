@@ -47,8 +47,13 @@ inline grpc::ChannelArguments DefaultChannelArguments() {
   // every retry inside that second would fail at once).
   args.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, 100);
   args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, 1000);
+  // Keepalive: a ping every 20 s while a call is open, data or not (a `watch` of an idle
+  // session), answered within 10 s or the connection is dropped and the call fails
+  // UNAVAILABLE (then retried or resumed). The server permits pings every 10 s
+  // (ServerConfig::min_client_ping_interval_s).
   args.SetInt(GRPC_ARG_KEEPALIVE_TIME_MS, 20000);
   args.SetInt(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 10000);
+  args.SetInt(GRPC_ARG_HTTP2_MAX_PINGS_WITHOUT_DATA, 0);
   args.SetMaxSendMessageSize(8 * 1024 * 1024);
   args.SetMaxReceiveMessageSize(64 * 1024 * 1024);
   return args;

@@ -141,7 +141,8 @@ def main():
         create_sensor_set=args.create_sensor_set)
 
     # Keepalive as the CLI's (the server's enforcement policy permits these pings).
-    options = [("grpc.keepalive_time_ms", 20000), ("grpc.keepalive_timeout_ms", 10000)]
+    options = [("grpc.keepalive_time_ms", 20000), ("grpc.keepalive_timeout_ms", 10000),
+               ("grpc.http2.max_pings_without_data", 0)]
     if tls:
         credentials = grpc.ssl_channel_credentials(
             root_certificates=tls[0], private_key=tls[1], certificate_chain=tls[2])

@@ -53,6 +53,16 @@ int main(int argc, char** argv) {
                  "seconds without a batch after which a session is checkpointed and expired "
                  "(resumable; 0: never)")
       ->capture_default_str();
+  app.add_option("--keepalive-time", config.keepalive_time_s,
+                 "seconds of silence after which the server pings a connection")
+      ->capture_default_str();
+  app.add_option("--keepalive-timeout", config.keepalive_timeout_s,
+                 "seconds to wait for the ping's ack before dropping the connection")
+      ->capture_default_str();
+  app.add_option("--min-client-ping-interval", config.min_client_ping_interval_s,
+                 "seconds a client must leave between keepalive pings without data (faster: "
+                 "GOAWAY); the CLI pings every 20 s")
+      ->capture_default_str();
   app.add_option("--max-upload-bytes", config.max_upload_bytes,
                  "recording bytes one Upload may send")
       ->capture_default_str();

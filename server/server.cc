@@ -1,6 +1,7 @@
 #include "server/server.h"
 
 #include <chrono>
+#include <cmath>
 #include <filesystem>
 
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
@@ -75,6 +76,14 @@ Result<std::unique_ptr<AccelposServer>> AccelposServer::Start(const ServerConfig
   builder.RegisterService(self->services_->sensor_sets.get());
   // A batch is at most PositioningLimits::max_batch_samples × 8 columns of doubles (640 kB).
   builder.SetMaxReceiveMessageSize(4 * 1024 * 1024);
+  // Keepalive (ServerConfig): our pings, and the enforcement policy for the clients'.
+  const auto ms = [](double s) { return static_cast<int>(std::lround(s * 1000.0)); };
+  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIME_MS, ms(config.keepalive_time_s));
+  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, ms(config.keepalive_timeout_s));
+  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 1);
+  builder.AddChannelArgument(GRPC_ARG_HTTP2_MAX_PINGS_WITHOUT_DATA, 0);  // keep pinging idle ones
+  builder.AddChannelArgument(GRPC_ARG_HTTP2_MIN_RECV_PING_INTERVAL_WITHOUT_DATA_MS,
+                             ms(config.min_client_ping_interval_s));
   self->server_ = builder.BuildAndStart();
   if (!self->server_ || self->port_ == 0) {
     return Unavailable("could not listen on " + config.listen_address +

@@ -75,6 +75,16 @@ Status ServerConfig::Validate() const {
   if (max_batch_samples < 1) return InvalidArgument("--max-batch-samples must be >= 1");
   if (workers < 0) return InvalidArgument("--workers must be >= 0 (0: one per core)");
   if (!(idle_timeout_s >= 0.0)) return InvalidArgument("--idle-timeout must be >= 0 (0: never)");
+  // Whole milliseconds for gRPC, and a policy that can be met.
+  if (!(keepalive_time_s >= 0.001 && keepalive_time_s <= 86400.0)) {
+    return InvalidArgument("--keepalive-time must be in [0.001, 86400] s");
+  }
+  if (!(keepalive_timeout_s >= 0.001 && keepalive_timeout_s <= 3600.0)) {
+    return InvalidArgument("--keepalive-timeout must be in [0.001, 3600] s");
+  }
+  if (!(min_client_ping_interval_s >= 0.0 && min_client_ping_interval_s <= 86400.0)) {
+    return InvalidArgument("--min-client-ping-interval must be in [0, 86400] s");
+  }
   if (max_upload_bytes < 1) return InvalidArgument("--max-upload-bytes must be >= 1");
   if (!metrics_address.empty()) {
     const auto c = metrics_address.rfind(':');

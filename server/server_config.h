@@ -27,6 +27,15 @@ struct ServerConfig {
   double idle_timeout_s = 300.0;
   // Recording bytes one PositioningService.Upload may send (512 MiB).
   std::int64_t max_upload_bytes = std::int64_t{512} << 20;
+  // Keepalive (issue #7 "Operations"): the server pings a connection idle this long and drops
+  // it when the ack is not back within keepalive_timeout_s (a gateway whose network vanished
+  // without a FIN frees its session within 40 s, not at the idle timeout). It accepts client
+  // pings as often as every min_client_ping_interval_s even when no data flows (an idle
+  // `watch`); a client pinging faster is sent GOAWAY after two strikes. The CLI pings every
+  // 20 s (client/net_common.h), twice this floor.
+  double keepalive_time_s = 30.0;
+  double keepalive_timeout_s = 10.0;
+  double min_client_ping_interval_s = 10.0;
   // HOST:PORT of the Prometheus `/metrics` listener (port 0: any free port); empty: none.
   // Off unless asked for (--metrics or ACCELPOS_METRICS; production uses service.md's
   // 127.0.0.1:9461), so that tests starting many servers never contend for one port.

@@ -137,5 +137,48 @@ TEST(AccelposServerBinary, BackupCopiesTheDatabase) {
   ASSERT_TRUE(reopened.ok()) << reopened.status().ToString();
 }
 
+// The keepalive enforcement policy is the server's configured one: a client pinging as fast
+// as gRPC lets it (keepalive 200 ms; the client still spaces pings 1 s apart) on an idle call
+// (health Watch: one message, then silence) keeps its connection when the server permits
+// that, and gets GOAWAY (too many pings, UNAVAILABLE) after two strikes when it does not. The
+// production values (the CLI's 20 s against the server's 10 s floor) are the same relation.
+TEST(AccelposServer, KeepalivePolicyPermitsClientPingsDownToTheConfiguredInterval) {
+  for (const bool permissive : {true, false}) {
+    SCOPED_TRACE(permissive ? "server floor 50 ms" : "server floor 10 s");
+    ServerConfig config;
+    config.listen_address = "127.0.0.1:0";
+    config.database_path = TempDbPath(permissive ? "keepalive-ok" : "keepalive-strict");
+    config.min_client_ping_interval_s = permissive ? 0.05 : 10.0;
+    auto server = AccelposServer::Start(config);
+    ASSERT_TRUE(server.ok()) << server.status().ToString();
+    grpc::ChannelArguments args;
+    args.SetInt(GRPC_ARG_KEEPALIVE_TIME_MS, 200);
+    args.SetInt(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 1000);
+    args.SetInt(GRPC_ARG_HTTP2_MAX_PINGS_WITHOUT_DATA, 0);
+    args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
+    auto channel = grpc::CreateCustomChannel((*server)->listen_address(),
+                                             grpc::InsecureChannelCredentials(), args);
+    auto health = grpc::health::v1::Health::NewStub(channel);
+    grpc::ClientContext context;
+    // Permissive: 3 pings, all accepted. Strict: GOAWAY at the third strike, ~4 s in; 8 s
+    // leaves a loaded machine room.
+    const auto idle = std::chrono::milliseconds(permissive ? 3000 : 8000);
+    context.set_deadline(std::chrono::system_clock::now() + idle);
+    auto reader = health->Watch(&context, grpc::health::v1::HealthCheckRequest());
+    grpc::health::v1::HealthCheckResponse response;
+    ASSERT_TRUE(reader->Read(&response));
+    EXPECT_EQ(response.status(), grpc::health::v1::HealthCheckResponse::SERVING);
+    while (reader->Read(&response)) {
+    }
+    const grpc::Status st = reader->Finish();
+    if (permissive) {
+      EXPECT_EQ(st.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED) << st.error_message();
+    } else {
+      EXPECT_EQ(st.error_code(), grpc::StatusCode::UNAVAILABLE) << st.error_message();
+    }
+    (*server)->Shutdown(std::chrono::milliseconds(200));
+  }
+}
+
 }  // namespace
 }  // namespace accelpos::server
