@@ -112,6 +112,12 @@ Status EngineRunner::PushSamples(const Sample* samples, size_t n) {
     if (!std::isfinite(s.gyro) || !s.accel[0].allFinite() || !s.accel[1].allFinite()) {
       return InvalidArgument(fmt::format("engine: sample at t = {} s lacks gyro, a1 or a2", s.t_s));
     }
+    const double prev_t_s = anchored_             ? bridge_prev_t_
+                            : static_raw_.empty() ? s.t_s
+                                                  : static_raw_.back().t_s;
+    if ((!anchored_ || have_bridge_prev_) && s.t_s - prev_t_s > options_.gap_factor * dt_s_) {
+      BeginStretch();
+    }
     if (anchored_) {
       ProcessRaw(s);
       continue;
@@ -156,6 +162,26 @@ void EngineRunner::Anchor() {
   static_raw_.shrink_to_fit();
 }
 
+void EngineRunner::BeginStretch() {
+  ++gaps_;
+  if (!anchored_) {  // the initial static block must be gap-free: collect it afresh
+    static_raw_.clear();
+    return;
+  }
+  sg_->Reset();
+  for (auto& f : rls_sg_) f.Reset();
+  rls_outputs_ = 0;
+  rls_latest_ready_ = false;
+  // A hold cannot span a gap: the running one is dropped unused.
+  hold_n_ = 0;
+  hold_sum_m_.setZero();
+  hold_sum_d_.setZero();
+  hold_sum_psi_ = hold_sum_w_ = 0.0;
+  hold_start_ = HoldSums{};
+  for (HoldSums& h : hold_snap_) h = HoldSums{};
+  stretch_start_ = true;
+}
+
 void EngineRunner::ProcessRaw(const Sample& raw) {
   const int slots = static_cast<int>(delay_.size());
   Converted& c = delay_[raw_count_ % slots];
@@ -163,6 +189,15 @@ void EngineRunner::ProcessRaw(const Sample& raw) {
   c.omega = conv_->OmegaRadPerS(raw.gyro, raw.t_s) - gyro_offset_;
   c.f1 = conv_->SpecificForceInA1(0, raw.accel[0]);
   c.f2 = conv_->SpecificForceInA1(1, raw.accel[1]);
+  {
+    // The smoother's input rate integrated at the raw rate, across gaps by one trapezoid.
+    const double w = c.omega - omega_correction_;
+    if (have_bridge_prev_) psi_bridge_ += 0.5 * (w + bridge_prev_omega_) * (c.t_s - bridge_prev_t_);
+    have_bridge_prev_ = true;
+    bridge_prev_t_ = c.t_s;
+    bridge_prev_omega_ = w;
+    c.psi_bridge = psi_bridge_;
+  }
   if (!rls_sg_.empty()) ProcessRawForRls(c);
   signal::SavitzkyGolayEstimate est;
   const bool ready = sg_->Push(c.omega - omega_correction_, &est);
@@ -177,7 +212,15 @@ void EngineRunner::ProcessRaw(const Sample& raw) {
   s.omega_gyro_rad_s = old.omega - omega_correction_;
   s.f1_in_a1 = old.f1 - (m_correction_ - 0.5 * d_correction_);
   s.f2_in_a1 = old.f2 - (m_correction_ + 0.5 * d_correction_);
-  if (have_prev_) psi_ += 0.5 * (est.value + prev_omega_) * (old.t_s - prev_t_);
+  if (stretch_start_) {
+    // The first output after a gap: psi_ goes on by the raw integral since the last output
+    // before it (the smoothed rates' trapezoid would span the gap and both half windows).
+    psi_ += old.psi_bridge - last_output_psi_bridge_;
+    stretch_start_ = false;
+  } else if (have_prev_) {
+    psi_ += 0.5 * (est.value + prev_omega_) * (old.t_s - prev_t_);
+  }
+  last_output_psi_bridge_ = old.psi_bridge;
   have_prev_ = true;
   prev_omega_ = est.value;
   prev_t_ = old.t_s;
@@ -358,8 +401,10 @@ void EngineRunner::ProcessAligned(const EngineSample& s) {
     has_score = true;
   }
   last_sample_ = s;
-  const double dt = s.t_s - last_t_s_;
+  double dt = s.t_s - last_t_s_;
   last_t_s_ = s.t_s;
+  // Across a gap the monitor (excitation integrals) counts one period, not the missing time.
+  if (dt > options_.gap_factor * dt_s_) dt = dt_s_;
   const bool use = options_.detect_slips && has_score;
   const bool fired =
       monitor_->PushSample(s, dt, use ? step.nis : -1.0, use ? &step.score_l : nullptr,
@@ -484,6 +529,7 @@ void EngineRunner::Save(ArchiveWriter* w) const {
     w->F64(c.omega);
     w->Matrix(c.f1);
     w->Matrix(c.f2);
+    w->F64(c.psi_bridge);
   }
   w->I64(raw_count_);
   sg_->Save(w);
@@ -537,6 +583,12 @@ void EngineRunner::Save(ArchiveWriter* w) const {
   };
   save_sums(hold_start_);
   for (const HoldSums& h : hold_snap_) save_sums(h);
+  for (double v : {psi_bridge_, bridge_prev_t_, bridge_prev_omega_, last_output_psi_bridge_}) {
+    w->F64(v);
+  }
+  w->Bool(have_bridge_prev_);
+  w->Bool(stretch_start_);
+  w->I64(gaps_);
 }
 
 Status EngineRunner::Load(ArchiveReader* r) {
@@ -566,6 +618,7 @@ Status EngineRunner::Load(ArchiveReader* r) {
     ACCELPOS_RETURN_IF_ERROR(r->F64(&c.omega, "delay line"));
     ACCELPOS_RETURN_IF_ERROR(r->Matrix(&c.f1, "delay line"));
     ACCELPOS_RETURN_IF_ERROR(r->Matrix(&c.f2, "delay line"));
+    ACCELPOS_RETURN_IF_ERROR(r->F64(&c.psi_bridge, "delay line"));
   }
   std::int64_t raw_count = 0;
   ACCELPOS_RETURN_IF_ERROR(r->I64(&raw_count, "raw count"));
@@ -669,6 +722,14 @@ Status EngineRunner::Load(ArchiveReader* r) {
   };
   ACCELPOS_RETURN_IF_ERROR(load_sums(&hold_start_));
   for (HoldSums& h : hold_snap_) ACCELPOS_RETURN_IF_ERROR(load_sums(&h));
+  for (double* v : {&psi_bridge_, &bridge_prev_t_, &bridge_prev_omega_, &last_output_psi_bridge_}) {
+    ACCELPOS_RETURN_IF_ERROR(r->F64(v, "gap bridge"));
+  }
+  ACCELPOS_RETURN_IF_ERROR(r->Bool(&have_bridge_prev_, "gap bridge"));
+  ACCELPOS_RETURN_IF_ERROR(r->Bool(&stretch_start_, "gap bridge"));
+  std::int64_t gaps = 0;
+  ACCELPOS_RETURN_IF_ERROR(r->I64(&gaps, "gaps"));
+  gaps_ = gaps;
   return Status::Ok();
 }
 

@@ -78,6 +78,16 @@ struct EngineRunOptions {
   double hold_strict_rad_s = 0.01;
   double offset_memory_s = 60.0;
   double hold_edge_s = 0.3;  // dropped at both ends of a hold (≥ the smoother's half window)
+  // Gaps (formats.md: the two sides of a gap are separate stretches). A step of t longer than
+  // gap_factor nominal periods (SessionPipeline sets its max_period_factor) starts a new
+  // stretch: the smoothers restart (their windows
+  // would straddle the gap; the last half window before it gets no output), a hold in progress
+  // ends, the rls front end's derivative restarts, and the engines keep their state (the EKFs
+  // predict across the gap with its real dt). The gravity angle is carried across by the
+  // trapezoid of the raw rates on both sides, an error of gap³·|ω''|/12: 0.1 s of gap at the
+  // thesis motion's ω'' ≈ 10 rad/s³ is 1 mrad, 0.3 s already 20 mrad. SessionPipeline refuses
+  // longer gaps (SessionOptions::max_bridged_gap_s).
+  double gap_factor = 2.0;
   Status Validate() const;
 };
 
@@ -118,6 +128,8 @@ class EngineRunner {
   EngineEstimate CurrentEstimate() const { return last_estimate_; }
   // Estimates taken so far (one every options.estimate_every engine samples).
   long long estimates() const { return estimates_; }
+  // Gaps bridged so far (EngineRunOptions::gap_factor).
+  long long gaps() const { return gaps_; }
   // The last time-aligned sample the engine consumed (omega, alpha, t of the estimate).
   const EngineSample& last_sample() const { return last_sample_; }
   EngineKind kind() const { return kind_; }
@@ -144,12 +156,15 @@ class EngineRunner {
     double t_s = 0.0;
     double omega = 0.0;
     Vec2 f1 = Vec2::Zero(), f2 = Vec2::Zero();
+    double psi_bridge = 0.0;  // psi_bridge_ at this sample (used across gaps only)
   };
   void ProcessAligned(const EngineSample& s);
   // Accumulates a strict-static sample, or ends a hold (options_.reanchor_at_holds).
   void HoldStep(const EngineSample& s);
   void ProcessRaw(const Sample& raw);
   void Anchor();
+  // A step of t beyond gap_factor periods: a new stretch (EngineRunOptions::gap_factor).
+  void BeginStretch();
   // The rls front end (rls_engine.h): every §3 term through the same smoother.
   void ProcessRawForRls(const Converted& c);
   void RlsStep(double omega_smoothed, double t_s);
@@ -224,6 +239,15 @@ class EngineRunner {
   double rls_latest_[5] = {0, 0, 0, 0, 0};          // the five smoothers' newest outputs
   bool rls_latest_ready_ = false;
   double rls_alpha_n_ = 0.0, rls_alpha_sum_ = 0.0, rls_alpha_sum_sq_ = 0.0;
+
+  // Gaps: the raw-rate trapezoid integral of the smoother's input rate (rad), kept at every
+  // raw sample so that the first output after a gap continues psi_ by the integral between it
+  // and the last output before (BeginStretch); the previous raw sample's time and rate.
+  double psi_bridge_ = 0.0, bridge_prev_t_ = 0.0, bridge_prev_omega_ = 0.0;
+  bool have_bridge_prev_ = false;
+  double last_output_psi_bridge_ = 0.0;  // psi_bridge of the last smoothed output's sample
+  bool stretch_start_ = false;           // the next smoothed output is a stretch's first
+  long long gaps_ = 0;
 };
 
 // Offline: the whole recording through one engine.

@@ -26,6 +26,9 @@ Status SessionOptions::Validate() const {
     return InvalidArgument("session: estimate_every_samples must be >= 1");
   }
   if (!(max_period_factor > 1.0)) return InvalidArgument("session: max_period_factor must be > 1");
+  if (!(max_bridged_gap_s >= 0.0)) {
+    return InvalidArgument("session: max_bridged_gap_s must be >= 0");
+  }
   return engine.Validate();
 }
 
@@ -44,6 +47,7 @@ Result<std::unique_ptr<SessionPipeline>> SessionPipeline::Create(const Calibrati
   p->nominal_period_s_ = 1.0 / nominal_rate_hz;
   positioning::EngineRunOptions ro = options.engine;
   ro.estimate_every = options.estimate_every_samples;
+  ro.gap_factor = options.max_period_factor;  // what Validate lets through as a gap
   for (EngineKind kind : options.engines) {
     ACCELPOS_ASSIGN_OR_RETURN(auto runner,
                               positioning::EngineRunner::Create(calibration, units, channels,
@@ -81,10 +85,18 @@ Status SessionPipeline::Validate(const Sample* samples, size_t n) const {
         return InvalidArgument(
             fmt::format("sample {}: t_s = {} s does not increase (previous {} s)", i, s.t_s, prev));
       }
-      if (dt < lo || dt > hi) {
+      if (dt < lo) {
         return InvalidArgument(fmt::format(
-            "sample {}: t_s step {} s is far from the nominal period {} s (gap or wrong rate)", i,
-            dt, nominal_period_s_));
+            "sample {}: t_s step {:.6g} s is far below the nominal period {:.6g} s (duplicate or "
+            "wrong rate)",
+            i, dt, nominal_period_s_));
+      }
+      if (dt > hi && dt > options_.max_bridged_gap_s) {
+        return InvalidArgument(fmt::format(
+            "sample {}: a gap of {:.6g} s after t = {:.6f} s, longer than the {:.6g} s the "
+            "streaming engines bridge (nominal period {:.6g} s; split the recording there, or "
+            "solve it with batch-ls)",
+            i, dt, prev, options_.max_bridged_gap_s, nominal_period_s_));
       }
     }
     prev = s.t_s;
@@ -138,7 +150,8 @@ Status SessionPipeline::Push(const Sample* samples, size_t n, SessionSink* sink)
 
 namespace {
 constexpr char kCheckpointMagic[4] = {'A', 'P', 'C', 'K'};
-constexpr std::uint32_t kCheckpointVersion = 1;
+// 2: the engine runners' gap bridge (psi across gaps).
+constexpr std::uint32_t kCheckpointVersion = 2;
 }  // namespace
 
 std::string SessionPipeline::Checkpoint() const {

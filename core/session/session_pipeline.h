@@ -31,8 +31,12 @@ struct SessionOptions {
   std::vector<positioning::EngineKind> engines = {positioning::EngineKind::kRls,
                                                   positioning::EngineKind::kEkfAugmented};
   int estimate_every_samples = 500;
-  // A step of t outside [1/f, f] × the nominal period is refused (gap, duplicate, wrong rate).
+  // A step of t below 1/f × the nominal period is refused (duplicate, wrong rate); one above
+  // f × the period is a gap: bridged up to max_bridged_gap_s (the engines start a new stretch
+  // and keep their state, EngineRunOptions::gap_factor), refused beyond (the gravity angle
+  // carried across would be off by gap³·|ω''|/12: 1 mrad for 0.1 s on the thesis motion).
   double max_period_factor = 2.0;
+  double max_bridged_gap_s = 0.1;
   positioning::EngineRunOptions engine;  // estimate_every is replaced by the above
   Status Validate() const;
 };

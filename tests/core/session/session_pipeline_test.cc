@@ -3,8 +3,11 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <random>
+#include <utility>
+#include <vector>
 
 #include "core/sim/simulator.h"
 
@@ -103,12 +106,91 @@ TEST(SessionPipeline, RefusesTimeGoingBackAndGaps) {
   Status st = p->Push(s.data() + 4, 2, nullptr);
   EXPECT_EQ(st.code(), StatusCode::kInvalidArgument);
   EXPECT_NE(st.message().find("does not increase"), std::string::npos) << st.message();
-  // A gap of 10 periods.
+  // A gap of 0.2 s: longer than the 0.1 s the streaming engines bridge.
   std::vector<Sample> gap = {s[5]};
-  gap[0].t_s += 0.010;
+  gap[0].t_s += 0.2;
   st = p->Push(gap.data(), 1, nullptr);
-  EXPECT_NE(st.message().find("nominal period"), std::string::npos) << st.message();
+  EXPECT_EQ(st.code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(st.message().find("a gap of"), std::string::npos) << st.message();
+  EXPECT_NE(st.message().find("longer than the 0.1 s"), std::string::npos) << st.message();
+  EXPECT_NE(st.message().find("a gap of 0.201 s"), std::string::npos) << st.message();
+  // A step far below the period: a duplicate or a wrong rate.
+  std::vector<Sample> fast = {s[5]};
+  fast[0].t_s = s[4].t_s + 0.0001;
+  st = p->Push(fast.data(), 1, nullptr);
+  EXPECT_NE(st.message().find("far below the nominal period"), std::string::npos) << st.message();
   EXPECT_EQ(p->samples(), 5);
+}
+
+// The thesis recording with three 50 ms dropouts in motion (a gateway losing a batch at 1 kHz):
+// the streaming engines bridge them (formats.md: separate stretches, engine state kept) and
+// still meet the accuracy they meet without gaps: 0.5 % for rls with the true calibration on
+// 60 s (rls_engine_test.cc says why), 2 % for ekf-aug (measured without gaps on seeds 1-5:
+// up to 1.2 %; with these gaps the results move by at most 0.02 points for rls and 0.16 for
+// ekf-aug). Estimates go on after the last gap.
+TEST(SessionPipeline, BridgesShortGapsKeepingEachEnginesAccuracy) {
+  const auto sim = SimulateThesis(60.0);
+  Recording cut = sim.recording;
+  for (const double at_s : {50.0, 35.0, 20.0}) {  // from the end, so indices stay valid
+    const auto first = std::lower_bound(cut.samples.begin(), cut.samples.end(), at_s,
+                                        [](const Sample& s, double t) { return s.t_s < t; });
+    cut.samples.erase(first, first + 50);
+  }
+  SessionOptions options;
+  options.engines = {EngineKind::kRls, EngineKind::kEkfAugmented};
+  Recorder rec;
+  auto out = RunSessionOnRecording(cut, sim.true_calibration, options, &rec);
+  ASSERT_TRUE(out.ok()) << out.status().ToString();
+  ASSERT_EQ(out->size(), 2u);
+  const double truth = sim.truth.at("distance_a1_a2_m").get<double>();
+  for (const auto& [engine, tolerance] : {std::pair{0, 0.005}, std::pair{1, 0.02}}) {
+    const auto& o = (*out)[static_cast<size_t>(engine)];
+    ASSERT_TRUE(o.status.ok()) << o.status.ToString();
+    EXPECT_NEAR(o.run.result.distance_a1_a2_m, truth, tolerance * truth) << o.run.result.method;
+  }
+  double last_estimate_t_s = 0.0;
+  for (const auto& e : rec.estimates) last_estimate_t_s = std::max(last_estimate_t_s, e.t_s);
+  EXPECT_GT(last_estimate_t_s, 55.0);
+
+  // Without bridging the same recording is refused at the first gap, naming it.
+  options.max_bridged_gap_s = 0.0;
+  auto refused = RunSessionOnRecording(cut, sim.true_calibration, options, nullptr);
+  ASSERT_FALSE(refused.ok());
+  EXPECT_NE(refused.status().message().find("a gap of"), std::string::npos)
+      << refused.status().message();
+}
+
+// A checkpoint taken just after a gap (the smoothers refilling, the angle's bridge pending)
+// restores into a pipeline that continues bit-identically.
+TEST(SessionPipeline, CheckpointJustAfterAGapContinuesBitIdentically) {
+  const auto sim = SimulateThesis(30.0);
+  std::vector<Sample> samples = sim.recording.samples;
+  const auto gap_at = std::lower_bound(samples.begin(), samples.end(), 20.0,
+                                       [](const Sample& s, double t) { return s.t_s < t; });
+  const size_t gap_index = static_cast<size_t>(gap_at - samples.begin());
+  samples.erase(gap_at, gap_at + 40);
+  Recorder whole;
+  auto reference = MakePipeline(sim);
+  ASSERT_TRUE(reference->Push(samples.data(), samples.size(), &whole).ok());
+  const auto final_reference = reference->Results();
+  for (const size_t cut : {gap_index + 1, gap_index + 100}) {
+    SCOPED_TRACE(cut);
+    Recorder before, after;
+    auto first = MakePipeline(sim);
+    ASSERT_TRUE(first->Push(samples.data(), cut, &before).ok());
+    auto second = MakePipeline(sim);
+    ASSERT_TRUE(second->Restore(first->Checkpoint()).ok());
+    ASSERT_TRUE(second->Push(samples.data() + cut, samples.size() - cut, &after).ok());
+    ASSERT_EQ(before.estimates.size() + after.estimates.size(), whole.estimates.size());
+    for (size_t i = 0; i < after.estimates.size(); ++i) {
+      ASSERT_EQ(after.estimates[i].estimate.l_in_a1,
+                whole.estimates[before.estimates.size() + i].estimate.l_in_a1);
+    }
+    const auto final_restored = second->Results();
+    for (size_t e = 0; e < final_reference.size(); ++e) {
+      EXPECT_EQ(final_restored[e].run.result, final_reference[e].run.result);
+    }
+  }
 }
 
 TEST(SessionPipeline, OptionsRefuseDuplicateEngines) {
