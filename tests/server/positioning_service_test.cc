@@ -166,6 +166,28 @@ TEST_F(PositioningServiceTest, OpenErrorsNameTheField) {
             grpc::StatusCode::INVALID_ARGUMENT);  // routing metadata mismatch
 }
 
+// A gateway that lost 60 ms of samples (a dropped packet upstream): the session bridges the
+// time gap (SessionOptions::max_bridged_gap_s) instead of refusing every later batch; a gap
+// longer than that is refused with its length, and the batches after it go on being refused
+// while the session keeps what it had.
+TEST_F(PositioningServiceTest, ShortTimeGapsAreBridgedLongOnesRefusedNamingTheGap) {
+  std::vector<v1::GatewayMessage> in = {OpenMessage("gaps"), BatchMessage(1, 0, 50),
+                                        BatchMessage(2, 50, 50),
+                                        BatchMessage(3, 160, 50),   // 60 samples missing
+                                        BatchMessage(4, 710, 50)};  // 500: refused
+  in.push_back(GatewayClose());
+  const Exchange ex = Run(in);
+  ASSERT_TRUE(ex.status.ok()) << ex.status.error_message();
+  std::vector<std::string> reasons;
+  for (const auto& m : ex.messages) {
+    if (m.has_rejected()) reasons.push_back(m.rejected().message());
+  }
+  ASSERT_EQ(reasons.size(), 1u);
+  EXPECT_NE(reasons[0].find("a gap of 0.501 s"), std::string::npos) << reasons[0];
+  ASSERT_NE(ex.closed(), nullptr);
+  EXPECT_EQ(ex.closed()->applied_seq(), 3u);
+}
+
 // Bad batches are rejected inside the stream with their seq; the session goes on, and what was
 // accepted before is kept.
 TEST_F(PositioningServiceTest, BadBatchesAreRejectedInTheStream) {
