@@ -99,6 +99,14 @@ int main(int argc, char** argv) {
                  "server)");
   app.add_option("--token-description", create_token_description,
                  "description of the --create-token token");
+  // Precedence (CLI11): the command line, then the config file, then ACCELPOS_* variables.
+  app.set_config("--config", "",
+                 "TOML file of flags: `name = value` per line, names without the dashes "
+                 "(listen = \"0.0.0.0:50061\", db = \"/var/lib/accelpos/a.sqlite\", "
+                 "idle-timeout = 600); the command line wins over it, it over ACCELPOS_* "
+                 "variables (env ACCELPOS_CONFIG)")
+      ->envname("ACCELPOS_CONFIG");
+  app.allow_config_extras(false);  // a misspelt key is an error, not silently ignored
   CLI11_PARSE(app, argc, argv);
   {
     const auto format = accelpos::server::ParseLogFormat(log_format);

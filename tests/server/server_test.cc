@@ -137,6 +137,35 @@ TEST(AccelposServerBinary, BackupCopiesTheDatabase) {
   ASSERT_TRUE(reopened.ok()) << reopened.status().ToString();
 }
 
+// --config FILE (TOML): its keys are the flags; the command line wins over it; a misspelt key
+// is refused (nothing runs) rather than ignored.
+TEST(AccelposServerBinary, ConfigFileSetsFlagsTheCommandLineWinsAndTyposAreRefused) {
+  const std::string server = BinaryDir() + "/server/accelpos-server";
+  const std::string db = TempDbPath("config_db");
+  const std::string other_db = TempDbPath("config_other_db");
+  const std::string copy = TempDbPath("config_copy");
+  const std::string other_copy = TempDbPath("config_other_copy");
+  ASSERT_TRUE(OpenStore(db).ok());
+  ASSERT_TRUE(OpenStore(other_db).ok());
+  const std::string config = TempDbPath("config") + ".toml";
+  std::ofstream(config) << "# accelpos-server flags\ndb = \"" << db << "\"\nbackup = \"" << copy
+                        << "\"\nidle-timeout = 600\n";
+  ASSERT_EQ(std::system((server + " --config " + config + " > /dev/null").c_str()), 0);
+  EXPECT_TRUE(std::filesystem::exists(copy));
+  // The command line's --db and --backup win over the file's.
+  ASSERT_EQ(std::system((server + " --config " + config + " --db " + other_db + " --backup " +
+                         other_copy + " > /dev/null")
+                            .c_str()),
+            0);
+  EXPECT_TRUE(std::filesystem::exists(other_copy));
+  const std::string typo = TempDbPath("config_typo") + ".toml";
+  std::ofstream(typo) << "db = \"" << db << "\"\nidle-timout = 600\n";
+  // timeout: a server that did start would never return.
+  const int rc =
+      std::system(("timeout 10 " + server + " --config " + typo + " > /dev/null 2>&1").c_str());
+  EXPECT_TRUE(WIFEXITED(rc) && WEXITSTATUS(rc) != 0) << "a misspelt key must not start a server";
+}
+
 // The keepalive enforcement policy is the server's configured one: a client pinging as fast
 // as gRPC lets it (keepalive 200 ms; the client still spaces pings 1 s apart) on an idle call
 // (health Watch: one message, then silence) keeps its connection when the server permits
