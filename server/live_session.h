@@ -21,8 +21,9 @@
 namespace accelpos::server {
 
 // A read-only watcher of a live session (PositioningService.Watch). Deliver is called with the
-// session's `mu` held (estimates and convergence changes from the pipeline, `closed` from
-// FinalizeSessionLocked) and must only queue: never block, never write to the network inline.
+// session's `mu` held (estimates and convergence changes from the pipeline) or on the storage
+// writer thread (`closed`, once FinalizeSessionLocked's results committed), and must only
+// queue: never block, never write to the network inline.
 class SessionObserver {
  public:
   virtual ~SessionObserver() = default;
