@@ -172,14 +172,17 @@ void EngineRunner::BeginStretch() {
   for (auto& f : rls_sg_) f.Reset();
   rls_outputs_ = 0;
   rls_latest_ready_ = false;
-  // A hold cannot span a gap: the running one is dropped unused.
+  ResetHold();  // a hold cannot span a gap: the running one is dropped unused
+  stretch_start_ = true;
+}
+
+void EngineRunner::ResetHold() {
   hold_n_ = 0;
   hold_sum_m_.setZero();
   hold_sum_d_.setZero();
   hold_sum_psi_ = hold_sum_w_ = 0.0;
   hold_start_ = HoldSums{};
   for (HoldSums& h : hold_snap_) h = HoldSums{};
-  stretch_start_ = true;
 }
 
 void EngineRunner::ProcessRaw(const Sample& raw) {
@@ -277,12 +280,7 @@ void EngineRunner::HoldStep(const EngineSample& s) {
     omega_correction_ = pool_sum_w_ / pool_n_;
     ++holds_used_;
   }
-  hold_n_ = 0;
-  hold_sum_m_.setZero();
-  hold_sum_d_.setZero();
-  hold_sum_psi_ = hold_sum_w_ = 0.0;
-  hold_start_ = HoldSums{};
-  for (HoldSums& h : hold_snap_) h = HoldSums{};
+  ResetHold();
 }
 
 void EngineRunner::ProcessRawForRls(const Converted& c) {

@@ -161,6 +161,8 @@ class EngineRunner {
   void ProcessAligned(const EngineSample& s);
   // Accumulates a strict-static sample, or ends a hold (options_.reanchor_at_holds).
   void HoldStep(const EngineSample& s);
+  // Forgets the running hold (its sums and snapshots).
+  void ResetHold();
   void ProcessRaw(const Sample& raw);
   void Anchor();
   // A step of t beyond gap_factor periods: a new stretch (EngineRunOptions::gap_factor).

@@ -73,6 +73,14 @@ class PositioningServiceTest : public ::testing::Test {
       for (const auto& m : messages) n += m.kind_case() == k;
       return n;
     }
+    // The reasons of the in-stream batch rejections, in order.
+    std::vector<std::string> RejectionReasons() const {
+      std::vector<std::string> reasons;
+      for (const auto& m : messages) {
+        if (m.has_rejected()) reasons.push_back(m.rejected().message());
+      }
+      return reasons;
+    }
   };
   Exchange Run(const std::vector<v1::GatewayMessage>& in, const std::string& routed = "") {
     grpc::ClientContext context;
@@ -178,10 +186,7 @@ TEST_F(PositioningServiceTest, ShortTimeGapsAreBridgedLongOnesRefusedNamingTheGa
   in.push_back(GatewayClose());
   const Exchange ex = Run(in);
   ASSERT_TRUE(ex.status.ok()) << ex.status.error_message();
-  std::vector<std::string> reasons;
-  for (const auto& m : ex.messages) {
-    if (m.has_rejected()) reasons.push_back(m.rejected().message());
-  }
+  const std::vector<std::string> reasons = ex.RejectionReasons();
   ASSERT_EQ(reasons.size(), 1u);
   EXPECT_NE(reasons[0].find("a gap of 0.501 s"), std::string::npos) << reasons[0];
   ASSERT_NE(ex.closed(), nullptr);
@@ -207,10 +212,7 @@ TEST_F(PositioningServiceTest, BadBatchesAreRejectedInTheStream) {
   in.push_back(GatewayClose());
   const Exchange ex = Run(in);
   ASSERT_TRUE(ex.status.ok()) << ex.status.error_message();
-  std::vector<std::string> reasons;
-  for (const auto& m : ex.messages) {
-    if (m.has_rejected()) reasons.push_back(m.rejected().message());
-  }
+  const std::vector<std::string> reasons = ex.RejectionReasons();
   ASSERT_EQ(reasons.size(), 4u);
   EXPECT_NE(reasons[0].find("a2y"), std::string::npos) << reasons[0];
   EXPECT_NE(reasons[1].find("gap"), std::string::npos) << reasons[1];

@@ -46,16 +46,22 @@ mkdir -p "$tmp/stubs"
   --plugin=protoc-gen-grpc="$plugin" -I proto \
   proto/accelpos/v1/common.proto proto/accelpos/v1/positioning.proto) || fail "protoc"
 
-"$server" --listen 127.0.0.1:0 --db "$tmp/x.sqlite" >"$tmp/server.out" 2>"$tmp/server.err" &
-server_pid=$!
-addr=
-for _ in $(seq 300); do  # up to 60 s for the first line (sanitizer builds start slowly)
-  addr=$(sed -n '1s/^listening on //p' "$tmp/server.out")
-  [ -n "$addr" ] && break
-  kill -0 "$server_pid" 2>/dev/null || fail "the server exited before listening"
-  sleep 0.2
-done
-[ -n "$addr" ] || fail "no 'listening on' line from the server"
+# start_server ARGS...: the server in the background on 127.0.0.1:0; sets server_pid and addr
+# (HOST:PORT from its `listening on` line).
+start_server() {
+  "$server" --listen 127.0.0.1:0 "$@" >"$tmp/server.out" 2>"$tmp/server.err" &
+  server_pid=$!
+  addr=
+  for _ in $(seq 300); do  # up to 60 s for the first line (sanitizer builds start slowly)
+    addr=$(sed -n '1s/^listening on //p' "$tmp/server.out")
+    [ -n "$addr" ] && break
+    kill -0 "$server_pid" 2>/dev/null || fail "the server ($*) exited before listening"
+    sleep 0.2
+  done
+  [ -n "$addr" ] || fail "no 'listening on' line from the server ($*)"
+}
+
+start_server --db "$tmp/x.sqlite"
 
 "$cli" sim --scenario thesis --seed 1 --duration 30 --out "$tmp/sim" >"$tmp/sim.out" 2>&1 \
   || fail "accelpos sim"
@@ -129,19 +135,8 @@ rc=0
 # TLS with a client certificate (mutual TLS), throw-away certificates as the C++ tests'.
 bash "$src/tests/data/tls/make_test_certs.sh" "$tmp/tls" >"$tmp/certs.out" 2>&1 \
   || fail "make_test_certs.sh (openssl)"
-: >"$tmp/server.out"
-"$server" --listen 127.0.0.1:0 --db "$tmp/tls.sqlite" --tls-cert "$tmp/tls/server.pem" \
-  --tls-key "$tmp/tls/server.key" --tls-client-ca "$tmp/tls/ca.pem" \
-  >"$tmp/server.out" 2>"$tmp/server.err" &
-server_pid=$!
-addr=
-for _ in $(seq 300); do
-  addr=$(sed -n '1s/^listening on //p' "$tmp/server.out")
-  [ -n "$addr" ] && break
-  kill -0 "$server_pid" 2>/dev/null || fail "the TLS server exited before listening"
-  sleep 0.2
-done
-[ -n "$addr" ] || fail "no 'listening on' line from the TLS server"
+start_server --db "$tmp/tls.sqlite" --tls-cert "$tmp/tls/server.pem" \
+  --tls-key "$tmp/tls/server.key" --tls-client-ca "$tmp/tls/ca.pem"
 tls_gateway=("$py" "$src/scripts/gateway.py" --stubs "$tmp/stubs" --server "localhost:${addr##*:}"
   --recording "$tmp/sim/recording.csv" --sensor-set py-tls --create-sensor-set
   --calibration "$tmp/sim/calibration.json" --ca "$tmp/tls/ca.pem")
