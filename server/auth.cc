@@ -206,8 +206,9 @@ Result<Principal> Authenticate(storage::Store* store, const grpc::ServerContextB
     if (token.status().code() != StatusCode::kNotFound) return token.status();
   }
   ACCELPOS_ASSIGN_OR_RETURN(const bool any, store->AnyTokenExists());
-  if (!any)
+  if (!any) {
     return Principal{"", "", Scope{Scope::Kind::kAdmin, ""}, ClientCertificateName(context)};
+  }
   if (!has_header) {
     return Unauthenticated(
         "this server requires a token: send `authorization: Bearer <token>` (accelpos --token "

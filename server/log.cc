@@ -5,7 +5,6 @@
 #include <memory>
 
 #include <grpc/support/log.h>
-#include <spdlog/pattern_formatter.h>
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 
@@ -90,10 +89,8 @@ std::string FormatLogEvent(LogFormat format, spdlog::level::level_enum level,
       out += ' ';
       out += key;
       out += '=';
-      if (value.is_string()) {
-        const auto& s = value.get_ref<const std::string&>();
-        out += NeedsQuotes(s) ? value.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace)
-                              : s;
+      if (value.is_string() && !NeedsQuotes(value.get_ref<const std::string&>())) {
+        out += value.get_ref<const std::string&>();
       } else {
         out += value.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
       }

@@ -316,32 +316,31 @@ Status SqliteStore::AddResults(const std::vector<StoredResult>& results) {
 
 void SqliteStore::AddResultsAsync(std::vector<StoredResult> results,
                                   std::function<void(const Status&)> done) {
-  if (Status s = CheckWritable("store results"); !s.ok()) {
+  SubmitResults("store results", std::move(results), /*close_session_id=*/"", std::move(done));
+}
+
+void SqliteStore::CloseSessionAsync(const std::string& session_id, std::vector<StoredResult> finals,
+                                    std::function<void(const Status&)> done) {
+  SubmitResults("close a session", std::move(finals), session_id, std::move(done));
+}
+
+void SqliteStore::SubmitResults(const char* operation, std::vector<StoredResult> results,
+                                const std::string& close_session_id,
+                                std::function<void(const Status&)> done) {
+  if (Status s = CheckWritable(operation); !s.ok()) {
     done(s);
     return;
   }
   auto rows = std::make_shared<std::vector<StoredResult>>(std::move(results));
   auto texts = std::make_shared<std::vector<std::string>>(ResultJsonTexts(*rows));
   const TimeUs now_us = Now();
-  writer_->Submit([rows, texts, now_us](
-                      Connection& c) -> Status { return InsertResults(c, *rows, *texts, now_us); },
-                  std::move(done));
-}
-
-void SqliteStore::CloseSessionAsync(const std::string& session_id, std::vector<StoredResult> finals,
-                                    std::function<void(const Status&)> done) {
-  if (Status s = CheckWritable("close a session"); !s.ok()) {
-    done(s);
-    return;
-  }
-  auto rows = std::make_shared<std::vector<StoredResult>>(std::move(finals));
-  auto texts = std::make_shared<std::vector<std::string>>(ResultJsonTexts(*rows));
-  const TimeUs now_us = Now();
   // The state first: an unknown session fails before any result is inserted (and the job's
   // savepoint undoes whatever it did on any error).
   writer_->Submit(
-      [id = session_id, rows, texts, now_us](Connection& c) -> Status {
-        ACCELPOS_RETURN_IF_ERROR(UpdateSessionState(c, id, SessionState::kClosed, now_us));
+      [id = close_session_id, rows, texts, now_us](Connection& c) -> Status {
+        if (!id.empty()) {
+          ACCELPOS_RETURN_IF_ERROR(UpdateSessionState(c, id, SessionState::kClosed, now_us));
+        }
         return rows->empty() ? Status::Ok() : InsertResults(c, *rows, *texts, now_us);
       },
       std::move(done));

@@ -131,6 +131,10 @@ class SqliteStore final : public Store {
   Result<ReaderLease> Reader();
   // Refuses writes on a read-only store with a message naming the operation.
   Status CheckWritable(const char* operation) const;
+  // Queues `results` in one transaction, with the session `close_session_id` set closed
+  // first when it is not empty (AddResultsAsync, CloseSessionAsync).
+  void SubmitResults(const char* operation, std::vector<StoredResult> results,
+                     const std::string& close_session_id, std::function<void(const Status&)> done);
   Result<CalibrationVersion> FileVersion(const CalibrationVersion& v, bool accept);
 
   const std::string uri_;

@@ -112,12 +112,12 @@ Status EngineRunner::PushSamples(const Sample* samples, size_t n) {
     if (!std::isfinite(s.gyro) || !s.accel[0].allFinite() || !s.accel[1].allFinite()) {
       return InvalidArgument(fmt::format("engine: sample at t = {} s lacks gyro, a1 or a2", s.t_s));
     }
+    // Anchored, bridge_prev_t_ is the last raw sample's time (Anchor ran ProcessRaw on the
+    // static block); before, the static block's last sample is.
     const double prev_t_s = anchored_             ? bridge_prev_t_
                             : static_raw_.empty() ? s.t_s
                                                   : static_raw_.back().t_s;
-    if ((!anchored_ || have_bridge_prev_) && s.t_s - prev_t_s > options_.gap_factor * dt_s_) {
-      BeginStretch();
-    }
+    if (s.t_s - prev_t_s > options_.gap_factor * dt_s_) BeginStretch();
     if (anchored_) {
       ProcessRaw(s);
       continue;
@@ -163,7 +163,6 @@ void EngineRunner::Anchor() {
 }
 
 void EngineRunner::BeginStretch() {
-  ++gaps_;
   if (!anchored_) {  // the initial static block must be gap-free: collect it afresh
     static_raw_.clear();
     return;
@@ -192,18 +191,16 @@ void EngineRunner::ProcessRaw(const Sample& raw) {
   c.omega = conv_->OmegaRadPerS(raw.gyro, raw.t_s) - gyro_offset_;
   c.f1 = conv_->SpecificForceInA1(0, raw.accel[0]);
   c.f2 = conv_->SpecificForceInA1(1, raw.accel[1]);
-  {
-    // The smoother's input rate integrated at the raw rate, across gaps by one trapezoid.
-    const double w = c.omega - omega_correction_;
-    if (have_bridge_prev_) psi_bridge_ += 0.5 * (w + bridge_prev_omega_) * (c.t_s - bridge_prev_t_);
-    have_bridge_prev_ = true;
-    bridge_prev_t_ = c.t_s;
-    bridge_prev_omega_ = w;
-    c.psi_bridge = psi_bridge_;
-  }
+  // The smoother's input rate, also integrated at the raw rate (across gaps by one trapezoid).
+  const double w = c.omega - omega_correction_;
+  if (have_bridge_prev_) psi_bridge_ += 0.5 * (w + bridge_prev_omega_) * (c.t_s - bridge_prev_t_);
+  have_bridge_prev_ = true;
+  bridge_prev_t_ = c.t_s;
+  bridge_prev_omega_ = w;
+  c.psi_bridge = psi_bridge_;
   if (!rls_sg_.empty()) ProcessRawForRls(c);
   signal::SavitzkyGolayEstimate est;
-  const bool ready = sg_->Push(c.omega - omega_correction_, &est);
+  const bool ready = sg_->Push(w, &est);
   ++raw_count_;
   if (!ready) return;
   // The smoother's output refers to the sample pushed m pushes ago (§3: delay the rest).
@@ -586,7 +583,6 @@ void EngineRunner::Save(ArchiveWriter* w) const {
   }
   w->Bool(have_bridge_prev_);
   w->Bool(stretch_start_);
-  w->I64(gaps_);
 }
 
 Status EngineRunner::Load(ArchiveReader* r) {
@@ -725,9 +721,6 @@ Status EngineRunner::Load(ArchiveReader* r) {
   }
   ACCELPOS_RETURN_IF_ERROR(r->Bool(&have_bridge_prev_, "gap bridge"));
   ACCELPOS_RETURN_IF_ERROR(r->Bool(&stretch_start_, "gap bridge"));
-  std::int64_t gaps = 0;
-  ACCELPOS_RETURN_IF_ERROR(r->I64(&gaps, "gaps"));
-  gaps_ = gaps;
   return Status::Ok();
 }
 

@@ -128,8 +128,6 @@ class EngineRunner {
   EngineEstimate CurrentEstimate() const { return last_estimate_; }
   // Estimates taken so far (one every options.estimate_every engine samples).
   long long estimates() const { return estimates_; }
-  // Gaps bridged so far (EngineRunOptions::gap_factor).
-  long long gaps() const { return gaps_; }
   // The last time-aligned sample the engine consumed (omega, alpha, t of the estimate).
   const EngineSample& last_sample() const { return last_sample_; }
   EngineKind kind() const { return kind_; }
@@ -249,7 +247,6 @@ class EngineRunner {
   bool have_bridge_prev_ = false;
   double last_output_psi_bridge_ = 0.0;  // psi_bridge of the last smoothed output's sample
   bool stretch_start_ = false;           // the next smoothed output is a stretch's first
-  long long gaps_ = 0;
 };
 
 // Offline: the whole recording through one engine.
