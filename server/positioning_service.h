@@ -8,6 +8,13 @@
 // through HTTP/2 flow control instead of buffering; outbound estimates and acks to a slow
 // reader are coalesced (the newest of an engine, the newest ack, replaces a queued older one).
 //
+// Why the callback API: measured against the async one on minimal servers doing the same hot
+// path (tests/bench/stream_api_servers.h, README "Pipeline and service speed"), polling a
+// completion queue on each worker saved 15–18 % of the CPU per sample with the default engines
+// and nothing consistent with `rls`; the saving needs a session's work on the thread of the
+// queue that accepted its stream, while sessions are pinned by id so that resume, restore,
+// idle expiry and checkpoints run in order on one worker.
+//
 // Sessions outlive their stream (a gateway that loses its connection resumes with
 // `resume {session_id}`); the registry enforces one live writer per sensor set.
 #include <atomic>

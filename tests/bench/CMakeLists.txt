@@ -32,6 +32,10 @@ foreach(_b ${_benches})
     target_link_libraries(accelpos_${_name} PRIVATE accelpos_server)
     target_include_directories(accelpos_${_name} PRIVATE "${PROJECT_SOURCE_DIR}")
   endif()
+  # The load benchmark also compares gRPC's callback and async server APIs on minimal servers.
+  if(_name STREQUAL "service_load_bench")
+    target_sources(accelpos_${_name} PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}/stream_api_servers.cc")
+  endif()
   if(_is_storage_bench)
     target_link_libraries(accelpos_${_name} PRIVATE accelpos_storage)
     target_compile_definitions(accelpos_${_name} PRIVATE

@@ -35,6 +35,7 @@
 #include <ctime>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <iostream>
 #include <memory>
 #include <mutex>
@@ -57,6 +58,7 @@
 #include "core/sim/simulator.h"
 #include "server/sample_batch.h"
 #include "server/server.h"
+#include "tests/bench/stream_api_servers.h"
 
 namespace accelpos::server {
 namespace {
@@ -496,19 +498,96 @@ ChildSummary ParseDone(const std::string& line) {
   return c;
 }
 
+// Phases (2) and (3) against a server at `address`; `samples` reads its samples processed.
+struct LoadFigures {
+  ChildSummary paced;
+  double paced_s = 0, paced_samples = 0, paced_server_cpu_s = 0;
+  double sat_s = 0, sat_server_cpu_s = 0, sat_gateway_cpu_s = 0;
+  std::uint64_t sat_samples = 0;
+  std::string error;  // empty when both ran
+};
+LoadFigures RunLoad(const std::string& address, const std::function<std::uint64_t()>& samples,
+                    const std::string& engines_csv, const std::string& prefix, bool synchronized,
+                    int sessions, int streams) {
+  LoadFigures f;
+  {
+    GatewayProcess gateways(address, engines_csv, "load-" + prefix,
+                            synchronized ? "paced-synchronized" : "paced", sessions);
+    gateways.Expect("open");
+    const std::uint64_t samples_before = samples();
+    const double cpu_before_s = ProcessCpuS();
+    const auto paced_start = Clock::now();
+    gateways.Go();
+    f.paced = ParseDone(gateways.Expect("done"));
+    f.paced_s = std::chrono::duration<double>(Clock::now() - paced_start).count();
+    f.paced_server_cpu_s = ProcessCpuS() - cpu_before_s;
+    f.paced_samples = static_cast<double>(samples() - samples_before);
+    if (!gateways.error().empty()) {
+      f.error = gateways.error();
+      return f;
+    }
+  }
+  // (3) saturation. Steady state: every stream is opened (for the real server: its sensor set
+  // and calibration stored in SQLite) before the clock starts; the in-process side has no
+  // database to wait for.
+  GatewayProcess gateways(address, engines_csv, "sat-" + prefix, "saturate", streams);
+  gateways.Expect("open");
+  const std::uint64_t sat_before = samples();
+  const double cpu_before_s = ProcessCpuS();
+  const double child_before_s = ChildCpuS(gateways.pid());
+  const auto sat_start = Clock::now();
+  gateways.Go();
+  gateways.Expect("first");
+  f.sat_s = std::chrono::duration<double>(Clock::now() - sat_start).count();
+  f.sat_samples = samples() - sat_before;
+  f.sat_server_cpu_s = ProcessCpuS() - cpu_before_s;
+  f.sat_gateway_cpu_s = ChildCpuS(gateways.pid()) - child_before_s;
+  gateways.Expect("done");
+  f.error = gateways.error();
+  return f;
+}
+
+// The counters both benchmarks report from a LoadFigures.
+void ReportLoad(benchmark::State& state, const LoadFigures& f, const InProcessRate& in_process) {
+  state.counters["rejected_batches"] = f.paced.rejected;
+  state.counters["failed_streams"] = f.paced.failed;
+  state.counters["paced_samples_per_s"] = f.paced_samples / f.paced_s;
+  state.counters["paced_server_cores_busy"] = f.paced_server_cpu_s / f.paced_s;
+  state.counters["gateway_latency_p50_ms"] = f.paced.p50_ms;
+  state.counters["gateway_latency_p99_ms"] = f.paced.p99_ms;
+  state.counters["gateway_latency_max_ms"] = f.paced.max_ms;
+  const double server_rate = static_cast<double>(f.sat_samples) / f.sat_s;
+  const double server_rate_per_cpu_s = static_cast<double>(f.sat_samples) / f.sat_server_cpu_s;
+  state.counters["in_process_samples_per_s"] = in_process.samples_per_s;
+  state.counters["in_process_samples_per_cpu_s"] = in_process.samples_per_cpu_s;
+  state.counters["server_samples_per_s"] = server_rate;
+  state.counters["server_samples_per_cpu_s"] = server_rate_per_cpu_s;
+  // Per wall second: the gateways share the cores, so this counts their cost too.
+  state.counters["service_cost_ratio"] = server_rate / in_process.samples_per_s;
+  // Per CPU second of the server alone: what the service layer costs (issue #7).
+  state.counters["service_cost_ratio_cpu"] = server_rate_per_cpu_s / in_process.samples_per_cpu_s;
+  state.counters["saturation_server_cores_busy"] = f.sat_server_cpu_s / f.sat_s;
+  state.counters["saturation_gateway_cores_busy"] = f.sat_gateway_cpu_s / f.sat_s;
+  state.counters["load_average_1m"] = LoadAverage();
+  state.SetIterationTime(f.paced_s + f.sat_s);
+}
+
+std::vector<positioning::EngineKind> Engines(const std::string& engines_csv) {
+  std::vector<positioning::EngineKind> engines;
+  for (const auto& e : Split(engines_csv)) engines.push_back(*positioning::ParseEngineKind(e));
+  return engines;
+}
+int Workers() { return std::max(1, static_cast<int>(std::thread::hardware_concurrency())); }
+
 void BM_ServiceLoad(benchmark::State& state, const std::string& engines_csv, bool synchronized) {
   spdlog::set_level(spdlog::level::warn);  // no line per session
-  const auto& sim = Data();
-  if (sim.recording.samples.empty()) {
+  if (Data().recording.samples.empty()) {
     state.SkipWithError("simulation failed");
     return;
   }
-  const std::vector<std::string> engine_names = Split(engines_csv);
-  std::vector<positioning::EngineKind> engines;
-  for (const auto& e : engine_names) engines.push_back(*positioning::ParseEngineKind(e));
+  const auto engines = Engines(engines_csv);
   const int sessions = Sessions();
-  const int seconds = Seconds();
-  const int workers = std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  const int workers = Workers();
 
   for (auto _ : state) {
     const InProcessRate in_process = InProcess(engines, workers, Quick() ? 2.0 : 5.0);
@@ -527,86 +606,68 @@ void BM_ServiceLoad(benchmark::State& state, const std::string& engines_csv, boo
       return;
     }
     auto server = std::move(started).value();
-
-    // (2) paced.
-    double paced_s = 0, paced_samples = 0, paced_server_cpu_s = 0;
-    ChildSummary paced;
-    {
-      GatewayProcess gateways(server->listen_address(), engines_csv, "load-" + engines_csv + "-",
-                              synchronized ? "paced-synchronized" : "paced", sessions);
-      gateways.Expect("open");
-      const std::uint64_t samples_before = server->metrics().samples();
-      const double cpu_before_s = ProcessCpuS();
-      const auto paced_start = Clock::now();
-      gateways.Go();
-      paced = ParseDone(gateways.Expect("done"));
-      paced_s = std::chrono::duration<double>(Clock::now() - paced_start).count();
-      paced_server_cpu_s = ProcessCpuS() - cpu_before_s;
-      paced_samples = static_cast<double>(server->metrics().samples() - samples_before);
-      if (!gateways.error().empty()) {
-        state.SkipWithError(gateways.error().c_str());
-        return;
-      }
+    // Enough saturation streams that the window until the first one finishes is not a few ms.
+    const LoadFigures f = RunLoad(
+        server->listen_address(), [&] { return server->metrics().samples(); }, engines_csv,
+        engines_csv + "-", synchronized, sessions, 16 * workers);
+    if (!f.error.empty()) {
+      state.SkipWithError(f.error.c_str());
+      return;
     }
     const Metrics& m = server->metrics();
     state.counters["sessions"] = sessions;
-    state.counters["seconds"] = seconds;
+    state.counters["seconds"] = Seconds();
     state.counters["workers"] = workers;
-    state.counters["rejected_batches"] = paced.rejected;
-    state.counters["failed_streams"] = paced.failed;
-    state.counters["paced_samples_per_s"] = paced_samples / paced_s;
-    state.counters["paced_server_cores_busy"] = paced_server_cpu_s / paced_s;
+    // The server's own latency histogram (paced phase and the saturation's few estimates).
     state.counters["estimates"] = static_cast<double>(m.estimates_written());
     state.counters["latency_p50_ms"] = 1e3 * m.EstimateLatencyQuantile(0.5);
     state.counters["latency_p99_ms"] = 1e3 * m.EstimateLatencyQuantile(0.99);
     state.counters["latency_max_ms"] = 1e3 * m.estimate_latency_max_s();
-    state.counters["gateway_latency_p50_ms"] = paced.p50_ms;
-    state.counters["gateway_latency_p99_ms"] = paced.p99_ms;
-    state.counters["gateway_latency_max_ms"] = paced.max_ms;
-
-    // (3) saturation. Steady state: every stream is opened (its sensor set and calibration
-    // stored in SQLite) before the clock starts; the in-process side has no database to wait
-    // for. Enough streams that the window until the first one finishes is not a few ms.
-    const int streams = 16 * workers;
-    double sat_s = 0, sat_server_cpu_s = 0, sat_gateway_cpu_s = 0;
-    std::uint64_t sat_samples = 0;
-    {
-      GatewayProcess gateways(server->listen_address(), engines_csv, "sat-" + engines_csv + "-",
-                              "saturate", streams);
-      gateways.Expect("open");
-      const std::uint64_t sat_before = server->metrics().samples();
-      const double cpu_before_s = ProcessCpuS();
-      const double child_before_s = ChildCpuS(gateways.pid());
-      const auto sat_start = Clock::now();
-      gateways.Go();
-      gateways.Expect("first");
-      sat_s = std::chrono::duration<double>(Clock::now() - sat_start).count();
-      sat_samples = server->metrics().samples() - sat_before;
-      sat_server_cpu_s = ProcessCpuS() - cpu_before_s;
-      sat_gateway_cpu_s = ChildCpuS(gateways.pid()) - child_before_s;
-      gateways.Expect("done");
-      if (!gateways.error().empty()) {
-        state.SkipWithError(gateways.error().c_str());
-        return;
-      }
-    }
-    const double server_rate = static_cast<double>(sat_samples) / sat_s;
-    const double server_rate_per_cpu_s = static_cast<double>(sat_samples) / sat_server_cpu_s;
-    state.counters["in_process_samples_per_s"] = in_process.samples_per_s;
-    state.counters["in_process_samples_per_cpu_s"] = in_process.samples_per_cpu_s;
-    state.counters["server_samples_per_s"] = server_rate;
-    state.counters["server_samples_per_cpu_s"] = server_rate_per_cpu_s;
-    // Per wall second: the gateways share the cores, so this counts their cost too.
-    state.counters["service_cost_ratio"] = server_rate / in_process.samples_per_s;
-    // Per CPU second of the server alone: what the service layer costs (issue #7).
-    state.counters["service_cost_ratio_cpu"] = server_rate_per_cpu_s / in_process.samples_per_cpu_s;
-    state.counters["saturation_server_cores_busy"] = sat_server_cpu_s / sat_s;
-    state.counters["saturation_gateway_cores_busy"] = sat_gateway_cpu_s / sat_s;
-    state.counters["load_average_1m"] = LoadAverage();
-    state.SetIterationTime(paced_s + sat_s);
+    ReportLoad(state, f, in_process);
     server->Shutdown(std::chrono::milliseconds(2000));
     server.reset();
     std::filesystem::remove_all(dir);
+  }
+}
+
+// (4) The API comparison (stream_api_servers.h): the same phases against a minimal server on
+// the callback or the async API, doing only the hot path's work. Latencies are the gateways'.
+void BM_StreamApi(benchmark::State& state, bench::StreamApi api, const std::string& engines_csv) {
+  if (Data().recording.samples.empty()) {
+    state.SkipWithError("simulation failed");
+    return;
+  }
+  const auto engines = Engines(engines_csv);
+  const int workers = Workers();
+  session::SessionOptions options;
+  options.engines = engines;
+  bench::PipelineFactory factory = [options](const v1::SessionOpen&) {
+    const auto& sim = Data();
+    return session::SessionPipeline::Create(sim.true_calibration, sim.recording.header.units,
+                                            sim.recording.header.channels, kRateHz, options);
+  };
+  for (auto _ : state) {
+    const InProcessRate in_process = InProcess(engines, workers, Quick() ? 2.0 : 5.0);
+    auto started = bench::StartStreamApiServer(api, workers, factory);
+    if (!started.ok()) {
+      state.SkipWithError(started.status().message().c_str());
+      return;
+    }
+    auto server = std::move(started).value();
+    const std::string prefix =
+        std::string(api == bench::StreamApi::kAsync ? "async-" : "callback-") + engines_csv + "-";
+    const LoadFigures f = RunLoad(
+        server->address(), [&] { return server->samples(); }, engines_csv, prefix,
+        /*synchronized=*/false, Sessions(), 16 * workers);
+    if (!f.error.empty()) {
+      state.SkipWithError(f.error.c_str());
+      return;
+    }
+    state.counters["sessions"] = Sessions();
+    state.counters["seconds"] = Seconds();
+    state.counters["workers"] = workers;
+    ReportLoad(state, f, in_process);
+    server->Shutdown();
   }
 }
 
@@ -620,6 +681,25 @@ BENCHMARK_CAPTURE(BM_ServiceLoad, rls_ekf_aug, std::string("rls,ekf-aug"), false
     ->Unit(benchmark::kSecond);
 // The worst case: every stream sends the same samples in the same 50 ms.
 BENCHMARK_CAPTURE(BM_ServiceLoad, rls_ekf_aug_synchronized, std::string("rls,ekf-aug"), true)
+    ->Iterations(1)
+    ->UseManualTime()
+    ->Unit(benchmark::kSecond);
+
+BENCHMARK_CAPTURE(BM_StreamApi, callback_rls, bench::StreamApi::kCallback, std::string("rls"))
+    ->Iterations(1)
+    ->UseManualTime()
+    ->Unit(benchmark::kSecond);
+BENCHMARK_CAPTURE(BM_StreamApi, async_rls, bench::StreamApi::kAsync, std::string("rls"))
+    ->Iterations(1)
+    ->UseManualTime()
+    ->Unit(benchmark::kSecond);
+BENCHMARK_CAPTURE(BM_StreamApi, callback_rls_ekf_aug, bench::StreamApi::kCallback,
+                  std::string("rls,ekf-aug"))
+    ->Iterations(1)
+    ->UseManualTime()
+    ->Unit(benchmark::kSecond);
+BENCHMARK_CAPTURE(BM_StreamApi, async_rls_ekf_aug, bench::StreamApi::kAsync,
+                  std::string("rls,ekf-aug"))
     ->Iterations(1)
     ->UseManualTime()
     ->Unit(benchmark::kSecond);
