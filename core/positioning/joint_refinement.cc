@@ -15,6 +15,21 @@
 #include "core/signal/savitzky_golay.h"
 
 namespace accelpos::positioning {
+
+Status JointRefinementOptions::Validate() const {
+  if (!(sg_window_s > 0.0)) return InvalidArgument("joint refinement: sg_window_s must be > 0");
+  if (sg_order < 2) return InvalidArgument("joint refinement: sg_order must be >= 2");
+  if (!(min_excitation_rad2_s2 >= 0.0)) {
+    return InvalidArgument("joint refinement: min_excitation_rad2_s2 must be >= 0");
+  }
+  if (stride < 1) return InvalidArgument("joint refinement: stride must be >= 1");
+  if (weight_passes < 1) return InvalidArgument("joint refinement: weight_passes must be >= 1");
+  if (max_iterations < 1) return InvalidArgument("joint refinement: max_iterations must be >= 1");
+  if (!(tolerance > 0.0)) return InvalidArgument("joint refinement: tolerance must be > 0");
+  if (!(huber_k > 0.0)) return InvalidArgument("joint refinement: huber_k must be > 0");
+  return Status::Ok();
+}
+
 namespace {
 
 using calibration::Hold;
@@ -23,8 +38,13 @@ using calibration::RefinementProblem;
 
 // Scale of the position unknowns in the LM (m): a millimetre is a small step for any geometry.
 constexpr double kPositionScaleM = 1e-3;
-// Columns one dynamic row touches: O (2), S (3), delta, o, o', s, psi_j, p (2) = 12.
-constexpr int kMaxRowColumns = 12;
+// Holds whose angle one dynamic row can depend on: the smoothed gravity direction mixes the
+// samples of one window (0.3 s), whose psi is anchored to the hold before each; the anchor
+// changes only where a hold begins, and holds last longer than a window (static_detector.h),
+// so 2 in practice; 4 leaves room, and more is refused rather than dropped.
+constexpr int kMaxPsiPerRow = 4;
+// Columns one dynamic row touches: O (2), S (3), delta, o, o', s, psi (≤ 4), p (2).
+constexpr int kMaxRowColumns = 11 + kMaxPsiPerRow;
 using RowJacobian = Eigen::Matrix<double, 2, kMaxRowColumns>;
 
 Mat2 SymS(double xx, double xy, double yy) {
@@ -52,6 +72,16 @@ struct DynamicData {
   double var_alpha = 0.0;                  // raw alpha noise variance (holds)
 };
 
+// d SG(sin psi, cos psi)(t_i) / d theta for one dynamic row: through the smoother, since psi
+// varies inside its window (the derivative of the raw direction at t_i alone is off by up to
+// a quarter on the psi columns, measured by joint_refinement_test's central differences).
+struct RowDirectionDerivative {
+  Vec2 d_offset = Vec2::Zero(), d_drift = Vec2::Zero(), d_scale = Vec2::Zero();
+  std::array<int, kMaxPsiPerRow> hold{};  // psi_j columns (hold index), `holds` of them
+  std::array<Vec2, kMaxPsiPerRow> d_psi{};
+  int holds = 0;
+};
+
 struct Evaluation {
   double cost = 0.0;                            // EIV-corrected
   Eigen::MatrixXd h;                            // J'J (corrected), raw parameters
@@ -59,26 +89,45 @@ struct Evaluation {
   std::array<std::vector<double>, 4> residual;  // unweighted dynamic residuals (a1x, a1y, a2x, a2y)
 };
 
-}  // namespace
+// Everything the cost needs that the parameters do not change, and the evaluation's scratch.
+struct Prepared {
+  const Calibration* stored = nullptr;
+  calibration::SessionRefinementInput in;
+  calibration::SessionRefinementOptions ropt;
+  RefinementProblem problem;
+  int nh = 0, np_cal = 0, np = 0;
+  int ip = 0;  // p_1 at ip, p_2 at ip + 2
+  double t_ref = 0.0, grav = 0.0, w_centre = 0.0;
+  Eigen::Index n = 0;
+  int window = 0;
+  signal::SavitzkyGolayOptions sg;
+  DynamicData dd;
+  Eigen::VectorXd x0, scale;                                  // starting point, LM scales
+  std::array<Vec2, 2> inv_sigma{Vec2::Ones(), Vec2::Ones()};  // per accel, per axis
+  std::array<std::vector<double>, 2> row_weight;              // Huber, per accel and row
+  double eiv = 0.0;                                           // var_a, or 0 without EIV
+  Eigen::VectorXd psi, ux, uy;                                // per sample, last evaluation
+  // The smoother as the linear map it is (SciPy mode='interp'): column pos holds the 'dot'
+  // coefficients giving the output at window position pos (m in the interior, 0..m−1 and
+  // m+1..W−1 for the first and last half window).
+  Eigen::MatrixXd sg_dot;
+  std::vector<RowDirectionDerivative> row_direction;  // per dynamic row, last evaluation
+};
 
-Status JointRefinementOptions::Validate() const {
-  if (!(sg_window_s > 0.0)) return InvalidArgument("joint refinement: sg_window_s must be > 0");
-  if (sg_order < 2) return InvalidArgument("joint refinement: sg_order must be >= 2");
-  if (!(min_excitation_rad2_s2 >= 0.0)) {
-    return InvalidArgument("joint refinement: min_excitation_rad2_s2 must be >= 0");
-  }
-  if (stride < 1) return InvalidArgument("joint refinement: stride must be >= 1");
-  if (weight_passes < 1) return InvalidArgument("joint refinement: weight_passes must be >= 1");
-  if (max_iterations < 1) return InvalidArgument("joint refinement: max_iterations must be >= 1");
-  if (!(tolerance > 0.0)) return InvalidArgument("joint refinement: tolerance must be > 0");
-  return Status::Ok();
+Result<Eigen::VectorXd> Smooth(const signal::SavitzkyGolayOptions& sg, const Eigen::VectorXd& v) {
+  ACCELPOS_ASSIGN_OR_RETURN(auto r, signal::SavitzkyGolayFilter(v, sg, 0));
+  return std::move(r.output);
 }
 
-Result<JointRefinementResult> RefineCalibrationAndGeometry(
-    const Recording& recording, const Calibration& stored,
-    const calibration::RecordingRefinementResult& holds_in, const PositioningResult& start,
-    const JointRefinementOptions& options) {
+// Everything before the iterations: the problem, the starting point, the parameter-free
+// per-sample data and the row selection.
+Result<Prepared> Prepare(const Recording& recording, const Calibration& stored,
+                         const calibration::RecordingRefinementResult& holds_in,
+                         const PositioningResult& start, const JointRefinementOptions& options) {
   ACCELPOS_RETURN_IF_ERROR(options.Validate());
+  Prepared pr;
+  pr.stored = &stored;
+
   ChannelSet need;
   need.gyro = true;
   need.accel[0] = need.accel[1] = true;
@@ -87,28 +136,32 @@ Result<JointRefinementResult> RefineCalibrationAndGeometry(
   if (!time_base.gaps.empty()) {
     return FailedPrecondition("joint refinement: the recording has gaps (one stretch needed)");
   }
-  calibration::SessionRefinementInput in;
+  calibration::SessionRefinementInput& in = pr.in;
   in.holds = holds_in.holds;
   in.steps = holds_in.steps;
-  const calibration::SessionRefinementOptions& ropt = holds_in.options_used;
+  pr.ropt = holds_in.options_used;
+  const calibration::SessionRefinementOptions& ropt = pr.ropt;
   if (in.holds.size() < 2 || in.steps.size() + 1 != in.holds.size()) {
     return FailedPrecondition("joint refinement: needs >= 2 holds with the gyro steps between");
   }
-  ACCELPOS_ASSIGN_OR_RETURN(const RefinementProblem problem,
-                            calibration::MakeRefinementProblem(in, stored, ropt));
+  ACCELPOS_ASSIGN_OR_RETURN(pr.problem, calibration::MakeRefinementProblem(in, stored, ropt));
+  const RefinementProblem& problem = pr.problem;
   const RefinementLayout& lay = problem.layout;
   if (!lay.gyro || lay.accels.size() < 2 || lay.accels[1] != 1) {
     return FailedPrecondition("joint refinement: needs the gyro and a1, a2 in every hold");
   }
-  const int nh = lay.holds;
-  const int np_cal = lay.size;
-  const int np = np_cal + 4;  // + p_1, p_2
-  const double t_ref = problem.t_ref_s;
-  const double grav = stored.gravity_mps2;
+  const int nh = pr.nh = lay.holds;
+  const int np_cal = pr.np_cal = lay.size;
+  const int np = pr.np = np_cal + 4;  // + p_1, p_2
+  pr.t_ref = problem.t_ref_s;
+  pr.grav = stored.gravity_mps2;
 
   // Starting point: the holds' solution when accepted, else the stored calibration; the
   // holds' refined angles either way; the geometry from `start`.
-  Eigen::VectorXd x(np), scale(np);
+  Eigen::VectorXd& x = pr.x0;
+  Eigen::VectorXd& scale = pr.scale;
+  x.resize(np);
+  scale.resize(np);
   x.head(np_cal) = problem.x_prior;
   scale.head(np_cal) = problem.scale;
   const auto& hr = holds_in.refinement;
@@ -118,27 +171,24 @@ Result<JointRefinementResult> RefineCalibrationAndGeometry(
   if (static_cast<int>(hr.psi_rad.size()) == nh) {
     for (int j = 0; j < nh; ++j) x(lay.psi0 + j) = hr.psi_rad[static_cast<std::size_t>(j)];
   }
-  const int ip = np_cal;  // p_1 at ip, p_2 at ip + 2
+  const int ip = pr.ip = np_cal;
   x.segment<2>(ip) = start.r_in_a1 - 0.5 * start.l_in_a1;
   x.segment<2>(ip + 2) = start.r_in_a1 + 0.5 * start.l_in_a1;
   scale.segment<4>(ip).setConstant(kPositionScaleM);
 
   // --- Parameter-free preparation -------------------------------------------------------
   const auto& samples = recording.samples;
-  const Eigen::Index n = static_cast<Eigen::Index>(samples.size());
+  const Eigen::Index n = pr.n = static_cast<Eigen::Index>(samples.size());
   const double dt = time_base.median_dt_s;
-  int window = static_cast<int>(std::lround(options.sg_window_s / dt)) | 1;
+  int& window = pr.window;
+  window = static_cast<int>(std::lround(options.sg_window_s / dt)) | 1;
   if (window <= options.sg_order + 1) window = options.sg_order + 2 + (options.sg_order % 2 == 0);
   if (n < 3 * window) return FailedPrecondition("joint refinement: recording too short");
-  signal::SavitzkyGolayOptions sg;
-  sg.window_length = window;
-  sg.polynomial_order = options.sg_order;
-  sg.delta_s = dt;
-  auto smooth = [&](const Eigen::VectorXd& v) -> Result<Eigen::VectorXd> {
-    ACCELPOS_ASSIGN_OR_RETURN(auto r, signal::SavitzkyGolayFilter(v, sg, 0));
-    return std::move(r.output);
-  };
-  DynamicData dd;
+  pr.sg.window_length = window;
+  pr.sg.polynomial_order = options.sg_order;
+  pr.sg.delta_s = dt;
+  auto smooth = [&](const Eigen::VectorXd& v) { return Smooth(pr.sg, v); };
+  DynamicData& dd = pr.dd;
   dd.t.resize(n);
   Eigen::VectorXd w(n), w2(n);
   std::array<Eigen::VectorXd, 2> vx_raw, vy_raw;
@@ -157,7 +207,7 @@ Result<JointRefinementResult> RefineCalibrationAndGeometry(
     }
   }
   // Squares of raw values near 2.5 V: centre them first so SG(w²) keeps its precision.
-  const double w_centre = x(lay.gyro_offset);
+  const double w_centre = pr.w_centre = x(lay.gyro_offset);
   for (Eigen::Index i = 0; i < n; ++i) w2[i] = (w[i] - w_centre) * (w[i] - w_centre);
   ACCELPOS_ASSIGN_OR_RETURN(dd.gs, smooth(w));
   ACCELPOS_ASSIGN_OR_RETURN(dd.g2s, smooth(w2));  // SG((w − c)²)
@@ -202,7 +252,7 @@ Result<JointRefinementResult> RefineCalibrationAndGeometry(
   {
     int j = -1;  // last hold whose begin <= i
     for (Eigen::Index i = 0; i < n; ++i) {
-      while (j + 1 < nh && in.holds[static_cast<std::size_t>(j + 1)].begin_index <= i) ++j;
+      while (j + 1 < nh && in.holds[static_cast<std::size_t>(j) + 1].begin_index <= i) ++j;
       const std::size_t si = static_cast<std::size_t>(i);
       if (j < 0) {
         dd.anchor_hold[si] = 0;
@@ -236,180 +286,269 @@ Result<JointRefinementResult> RefineCalibrationAndGeometry(
         fmt::format("joint refinement: insufficient excitation ({} rows)", dd.rows.size()));
   }
 
-  // --- Evaluation -----------------------------------------------------------------------
+  pr.eiv = options.errors_in_variables_correction ? dd.var_alpha : 0.0;
+  pr.sg_dot.resize(window, window);
+  for (int pos = 0; pos < window; ++pos) {
+    ACCELPOS_ASSIGN_OR_RETURN(const Eigen::VectorXd c,
+                              signal::SavitzkyGolayCoefficients(pr.sg, 0, pos));
+    pr.sg_dot.col(pos) = c;
+  }
+  pr.row_direction.resize(dd.rows.size());
+  for (auto& w : pr.row_weight) w.assign(dd.rows.size(), 1.0);
+  pr.psi.resize(n);
+  pr.ux.resize(n);
+  pr.uy.resize(n);
+  return pr;
+}
+
+// The corrected cost at `xv`, its GN normal matrix and gradient (Evaluation), with the
+// residual weights in pr.inv_sigma; psi and the smoothed gravity direction left in pr.
+Status Evaluate(Prepared& pr, const Eigen::VectorXd& xv, bool want_residuals, Evaluation* ev) {
+  const RefinementProblem& problem = pr.problem;
+  const RefinementLayout& lay = problem.layout;
+  const DynamicData& dd = pr.dd;
+  const Calibration& stored = *pr.stored;
+  const auto& in = pr.in;
+  const auto& ropt = pr.ropt;
+  const int np = pr.np, np_cal = pr.np_cal, ip = pr.ip;
+  const Eigen::Index n = pr.n;
+  const double t_ref = pr.t_ref, grav = pr.grav, w_centre = pr.w_centre, eiv = pr.eiv;
+  const auto& inv_sigma = pr.inv_sigma;
+  Eigen::VectorXd &psi = pr.psi, &ux = pr.ux, &uy = pr.uy;
+  auto smooth = [&](const Eigen::VectorXd& v) { return Smooth(pr.sg, v); };
   const Mat2 jm = J90();
-  std::array<Vec2, 2> inv_sigma{Vec2::Ones(), Vec2::Ones()};  // per accel, per axis
-  const double eiv = options.errors_in_variables_correction ? dd.var_alpha : 0.0;
-  Eigen::VectorXd psi(n), ux(n), uy(n);
-  auto evaluate = [&](const Eigen::VectorXd& xv, bool want_residuals, Evaluation* ev) -> Status {
-    const double o = xv(lay.gyro_offset), od = lay.drift ? xv(lay.gyro_drift) : 0.0;
-    const double s = xv(lay.gyro_scale);
-    // psi(t) on every sample, then the smoothed gravity direction.
-    for (Eigen::Index i = 0; i < n; ++i) {
-      const std::size_t si = static_cast<std::size_t>(i);
-      const double psi_j = xv(lay.psi0 + dd.anchor_hold[si]);
-      const Eigen::Index a = dd.anchor_index[si];
-      if (a < 0) {
-        psi[i] = psi_j;
-        continue;
+  const double o = xv(lay.gyro_offset), od = lay.drift ? xv(lay.gyro_drift) : 0.0;
+  const double s = xv(lay.gyro_scale);
+  // psi(t) on every sample, then the smoothed gravity direction.
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const std::size_t si = static_cast<std::size_t>(i);
+    const double psi_j = xv(lay.psi0 + dd.anchor_hold[si]);
+    const Eigen::Index a = dd.anchor_index[si];
+    if (a < 0) {
+      psi[i] = psi_j;
+      continue;
+    }
+    const double ta = dd.t[a], ti = dd.t[i];
+    const double big_t = ti - ta;
+    const double big_d = 0.5 * ((ti - t_ref) * (ti - t_ref) - (ta - t_ref) * (ta - t_ref));
+    psi[i] = psi_j + (dd.cum[i] - dd.cum[a] - o * big_t - od * big_d) / s;
+  }
+  for (Eigen::Index i = 0; i < n; ++i) {
+    ux[i] = std::sin(psi[i]);
+    uy[i] = std::cos(psi[i]);
+  }
+  ACCELPOS_ASSIGN_OR_RETURN(const Eigen::VectorXd uxs, smooth(ux));
+  ACCELPOS_ASSIGN_OR_RETURN(const Eigen::VectorXd uys, smooth(uy));
+  // The rows' direction derivatives, by the smoother's own coefficients over their window:
+  // d psi_q / d o = −T_q / s, d o' = −D_q / s, d s = −(psi_q − psi_j) / s, d psi_j = 1 for
+  // the samples q anchored to hold j (T, D zero inside a hold).
+  {
+    const int w = pr.window, m = w / 2;
+    for (std::size_t r = 0; r < dd.rows.size(); ++r) {
+      const Eigen::Index i = dd.rows[r];
+      Eigen::Index first = i - m;
+      int pos = m;
+      if (i < m) {
+        first = 0;
+        pos = static_cast<int>(i);
+      } else if (i > n - 1 - m) {
+        first = n - w;
+        pos = static_cast<int>(i - first);
       }
-      const double ta = dd.t[a], ti = dd.t[i];
-      const double big_t = ti - ta;
-      const double big_d = 0.5 * ((ti - t_ref) * (ti - t_ref) - (ta - t_ref) * (ta - t_ref));
-      psi[i] = psi_j + (dd.cum[i] - dd.cum[a] - o * big_t - od * big_d) / s;
-    }
-    for (Eigen::Index i = 0; i < n; ++i) {
-      ux[i] = std::sin(psi[i]);
-      uy[i] = std::cos(psi[i]);
-    }
-    ACCELPOS_ASSIGN_OR_RETURN(const Eigen::VectorXd uxs, smooth(ux));
-    ACCELPOS_ASSIGN_OR_RETURN(const Eigen::VectorXd uys, smooth(uy));
-
-    // Holds, steps (RefineSession's residuals) and priors.
-    Eigen::VectorXd rh;
-    Eigen::MatrixXd jh;
-    calibration::RefinementResiduals(in, stored, ropt, lay, t_ref, xv.head(np_cal), &rh, &jh);
-    ev->h.setZero(np, np);
-    ev->g.setZero(np);
-    ev->h.topLeftCorner(np_cal, np_cal) = jh.transpose() * jh;
-    ev->g.head(np_cal) = jh.transpose() * rh;
-    ev->cost = rh.squaredNorm();
-    for (int p = 0; p < problem.prior_rows; ++p) {
-      const double sp = problem.scale(p);
-      const double rp = (xv(p) - problem.x_prior(p)) / sp;
-      ev->cost += rp * rp;
-      ev->h(p, p) += 1.0 / (sp * sp);
-      ev->g(p) += rp / sp;
-    }
-    for (auto& v : ev->residual) v.clear();
-
-    // Dynamic rows. Row Jacobian over the parameters this accelerometer touches: its block
-    // (O 2, S 3, delta), gyro (o, o', s), psi_anchor, p_k (2): at most 14 columns.
-    std::array<int, kMaxRowColumns> cols{};
-    RowJacobian jr, dv;
-    for (int k = 0; k < 2; ++k) {
-      const int b = lay.AccelBlock(k);
-      const Mat2 sm = SymS(xv(b + 2), xv(b + 3), xv(b + 4));
-      const double delta = k == 0 ? 0.0 : xv(b + 5);
-      const bool mirrored = k == 1 && stored.accelerometers[1]->mirrored;
-      Mat2 am = Rotation2(-delta);
-      if (mirrored) am.row(1) *= -1.0;
-      Mat2 dam = -jm * Rotation2(-delta);
-      if (mirrored) dam.row(1) *= -1.0;
-      const Vec2 p = xv.segment<2>(ip + 2 * k);
-      const Mat2 sa = sm * am;
-      const Vec2 jp = jm * p;
-      const Vec2 isg = inv_sigma[static_cast<std::size_t>(k)];
-      for (Eigen::Index i : dd.rows) {
-        const std::size_t si = static_cast<std::size_t>(i);
-        const int hj = dd.anchor_hold[si];
-        const Eigen::Index a = dd.anchor_index[si];
-        const double ot = o + od * (dd.t[i] - t_ref);
-        const double c = ot - w_centre;
-        const double omega = (dd.gs[i] - ot) / s;
-        const double om2 =
-            (dd.g2s[i] - 2.0 * c * (dd.gs[i] - w_centre) + c * c - dd.var_w) / (s * s);
-        const double al = dd.alpha_raw[i] / s;
-        Mat2 kin;
-        kin << -om2, -al, al, -om2;
-        const Vec2 ubar(uxs[i], uys[i]);
-        const Vec2 m = kin * p / grav + ubar;
-        const Vec2 am_m = am * m;
-        const Vec2 vk(dd.vx[k][i], dd.vy[k][i]);
-        const Vec2 e = vk - xv.segment<2>(b) - sm * am_m;
-        const Vec2 r = e.cwiseProduct(isg);
-        if (want_residuals) {
-          ev->residual[static_cast<std::size_t>(2 * k)].push_back(e.x());
-          ev->residual[static_cast<std::size_t>(2 * k + 1)].push_back(e.y());
-        }
-        // Derivatives of e.
-        jr.setZero();
-        dv.setZero();
-        int c_ = 0;
-        auto col = [&](int param) {
-          cols[static_cast<std::size_t>(c_)] = param;
-          return c_++;
-        };
-        {
-          const int cx = col(b), cy = col(b + 1);
-          jr(0, cx) = -1.0;
-          jr(1, cy) = -1.0;
-        }
-        // v = −S A J p / (s g) (per unit raw alpha noise), before the sigma weights.
-        const Vec2 ajp = am * jp / (s * grav);
-        const Vec2 v = -sm * ajp;
-        {
-          const int cxx = col(b + 2), cxy = col(b + 3), cyy = col(b + 4);
-          jr(0, cxx) = -am_m.x();
-          jr(0, cxy) = -am_m.y();
-          jr(1, cxy) = -am_m.x();
-          jr(1, cyy) = -am_m.y();
-          dv(0, cxx) = -ajp.x();
-          dv(0, cxy) = -ajp.y();
-          dv(1, cxy) = -ajp.x();
-          dv(1, cyy) = -ajp.y();
-        }
-        if (k == 1) {
-          const int cd = col(b + 5);
-          jr.col(cd) = -sm * (dam * m);
-          dv.col(cd) = -sm * (dam * jp) / (s * grav);
-        }
-        // Through omega², alpha, psi.
-        const Vec2 dm_dom2 = -p / grav;
-        const Vec2 dm_dal = jp / grav;
-        const Vec2 dm_dpsi(std::cos(psi[i]), -std::sin(psi[i]));
-        double big_t = 0.0, big_d = 0.0, dpsi = 0.0;
-        if (a >= 0) {
-          const double ta = dd.t[a], ti = dd.t[i];
-          big_t = ti - ta;
-          big_d = 0.5 * ((ti - t_ref) * (ti - t_ref) - (ta - t_ref) * (ta - t_ref));
-          dpsi = psi[i] - xv(lay.psi0 + hj);
-        }
-        {
-          const int co = col(lay.gyro_offset);
-          const Vec2 dm = dm_dom2 * (-2.0 * omega / s) + dm_dpsi * (-big_t / s);
-          jr.col(co) = -sa * dm;
-        }
-        if (lay.drift) {
-          const int cod = col(lay.gyro_drift);
-          const Vec2 dm = dm_dom2 * (-2.0 * omega / s * (dd.t[i] - t_ref)) + dm_dpsi * (-big_d / s);
-          jr.col(cod) = -sa * dm;
-        }
-        {
-          const int cs = col(lay.gyro_scale);
-          const Vec2 dm = dm_dom2 * (-2.0 * om2 / s) + dm_dal * (-al / s) + dm_dpsi * (-dpsi / s);
-          jr.col(cs) = -sa * dm;
-          dv.col(cs) = -v / s;
-        }
-        {
-          const int cpsi = col(lay.psi0 + hj);
-          jr.col(cpsi) = -sa * dm_dpsi;
-        }
-        {
-          const int cp = col(ip + 2 * k);
-          col(ip + 2 * k + 1);
-          jr.block<2, 2>(0, cp) = -sa * kin / grav;
-          dv.block<2, 2>(0, cp) = -sa * jm / (s * grav);
-        }
-        // Weighted accumulation (rows scaled by 1/sigma).
-        const int nc = c_;
-        const RowJacobian jw = isg.asDiagonal() * jr;
-        const RowJacobian vw = isg.asDiagonal() * dv;
-        const Vec2 vvw = v.cwiseProduct(isg);
-        const Eigen::Matrix<double, kMaxRowColumns, kMaxRowColumns> hh =
-            jw.transpose() * jw - eiv * (vw.transpose() * vw);
-        const Eigen::Matrix<double, kMaxRowColumns, 1> gg =
-            jw.transpose() * r - eiv * (vw.transpose() * vvw);
-        for (int u = 0; u < nc; ++u) {
-          ev->g(cols[static_cast<std::size_t>(u)]) += gg(u);
-          for (int q = 0; q < nc; ++q) {
-            ev->h(cols[static_cast<std::size_t>(u)], cols[static_cast<std::size_t>(q)]) += hh(u, q);
+      RowDirectionDerivative& d = pr.row_direction[r];
+      d = RowDirectionDerivative{};
+      for (int k = 0; k < w; ++k) {
+        const Eigen::Index q = first + k;
+        const std::size_t sq = static_cast<std::size_t>(q);
+        const Vec2 du = pr.sg_dot(k, pos) * Vec2(uy[q], -ux[q]);  // c_k d(sin, cos)/d psi
+        const int hq = dd.anchor_hold[sq];
+        int slot = 0;
+        while (slot < d.holds && d.hold[static_cast<std::size_t>(slot)] != hq) ++slot;
+        if (slot == d.holds) {
+          if (d.holds == kMaxPsiPerRow) {
+            return Internal(
+                fmt::format("joint refinement: the window of sample {} spans more than {} holds", i,
+                            kMaxPsiPerRow));
           }
+          d.hold[static_cast<std::size_t>(slot)] = hq;
+          d.d_psi[static_cast<std::size_t>(slot)] = Vec2::Zero();
+          ++d.holds;
         }
-        ev->cost += r.squaredNorm() - eiv * vvw.squaredNorm();
+        d.d_psi[static_cast<std::size_t>(slot)] += du;
+        const Eigen::Index a = dd.anchor_index[sq];
+        if (a < 0) continue;
+        const double ta = dd.t[a], tq = dd.t[q];
+        const double big_t = tq - ta;
+        const double big_d = 0.5 * ((tq - t_ref) * (tq - t_ref) - (ta - t_ref) * (ta - t_ref));
+        d.d_offset -= du * (big_t / s);
+        d.d_drift -= du * (big_d / s);
+        d.d_scale -= du * ((psi[q] - xv(lay.psi0 + hq)) / s);
       }
     }
-    return Status::Ok();
+  }
+
+  // Holds, steps (RefineSession's residuals) and priors.
+  Eigen::VectorXd rh;
+  Eigen::MatrixXd jh;
+  calibration::RefinementResiduals(in, stored, ropt, lay, t_ref, xv.head(np_cal), &rh, &jh);
+  ev->h.setZero(np, np);
+  ev->g.setZero(np);
+  ev->h.topLeftCorner(np_cal, np_cal) = jh.transpose() * jh;
+  ev->g.head(np_cal) = jh.transpose() * rh;
+  ev->cost = rh.squaredNorm();
+  for (int p = 0; p < problem.prior_rows; ++p) {
+    const double sp = problem.scale(p);
+    const double rp = (xv(p) - problem.x_prior(p)) / sp;
+    ev->cost += rp * rp;
+    ev->h(p, p) += 1.0 / (sp * sp);
+    ev->g(p) += rp / sp;
+  }
+  for (auto& v : ev->residual) v.clear();
+
+  // Dynamic rows. Row Jacobian over the parameters this accelerometer touches: its block
+  // (O 2, S 3, delta), gyro (o, o', s), the psi_j its window sees, p_k (2).
+  std::array<int, kMaxRowColumns> cols{};
+  RowJacobian jr, dv;
+  for (int k = 0; k < 2; ++k) {
+    const int b = lay.AccelBlock(k);
+    const Mat2 sm = SymS(xv(b + 2), xv(b + 3), xv(b + 4));
+    const double delta = k == 0 ? 0.0 : xv(b + 5);
+    const bool mirrored = k == 1 && stored.accelerometers[1]->mirrored;
+    Mat2 am = Rotation2(-delta);
+    if (mirrored) am.row(1) *= -1.0;
+    Mat2 dam = -jm * Rotation2(-delta);
+    if (mirrored) dam.row(1) *= -1.0;
+    const Vec2 p = xv.segment<2>(ip + 2 * k);
+    const Mat2 sa = sm * am;
+    const Vec2 jp = jm * p;
+    const Vec2 isg = inv_sigma[static_cast<std::size_t>(k)];
+    for (std::size_t row = 0; row < dd.rows.size(); ++row) {
+      const Eigen::Index i = dd.rows[row];
+      const RowDirectionDerivative& du = pr.row_direction[row];
+      const double ot = o + od * (dd.t[i] - t_ref);
+      const double c = ot - w_centre;
+      const double omega = (dd.gs[i] - ot) / s;
+      const double om2 = (dd.g2s[i] - 2.0 * c * (dd.gs[i] - w_centre) + c * c - dd.var_w) / (s * s);
+      const double al = dd.alpha_raw[i] / s;
+      Mat2 kin;
+      kin << -om2, -al, al, -om2;
+      const Vec2 ubar(uxs[i], uys[i]);
+      const Vec2 m = kin * p / grav + ubar;
+      const Vec2 am_m = am * m;
+      const Vec2 vk(dd.vx[k][i], dd.vy[k][i]);
+      const Vec2 e = vk - xv.segment<2>(b) - sm * am_m;
+      // The row's weight: 1/sigma per axis times the square root of its Huber weight, on
+      // the residual, its Jacobian and its errors-in-variables term alike.
+      const Vec2 isgw = isg * std::sqrt(pr.row_weight[static_cast<std::size_t>(k)][row]);
+      const Vec2 r = e.cwiseProduct(isgw);
+      if (want_residuals) {
+        ev->residual[2 * static_cast<std::size_t>(k)].push_back(e.x());
+        ev->residual[2 * static_cast<std::size_t>(k) + 1].push_back(e.y());
+      }
+      // Derivatives of e.
+      jr.setZero();
+      dv.setZero();
+      int c_ = 0;
+      auto col = [&](int param) {
+        cols[static_cast<std::size_t>(c_)] = param;
+        return c_++;
+      };
+      {
+        const int cx = col(b), cy = col(b + 1);
+        jr(0, cx) = -1.0;
+        jr(1, cy) = -1.0;
+      }
+      // v = −S A J p / (s g) (per unit raw alpha noise), before the sigma weights.
+      const Vec2 ajp = am * jp / (s * grav);
+      const Vec2 v = -sm * ajp;
+      {
+        const int cxx = col(b + 2), cxy = col(b + 3), cyy = col(b + 4);
+        jr(0, cxx) = -am_m.x();
+        jr(0, cxy) = -am_m.y();
+        jr(1, cxy) = -am_m.x();
+        jr(1, cyy) = -am_m.y();
+        dv(0, cxx) = -ajp.x();
+        dv(0, cxy) = -ajp.y();
+        dv(1, cxy) = -ajp.x();
+        dv(1, cyy) = -ajp.y();
+      }
+      if (k == 1) {
+        const int cd = col(b + 5);
+        jr.col(cd) = -sm * (dam * m);
+        dv.col(cd) = -sm * (dam * jp) / (s * grav);
+      }
+      // Through omega², alpha, psi.
+      const Vec2 dm_dom2 = -p / grav;
+      const Vec2 dm_dal = jp / grav;
+      {
+        const int co = col(lay.gyro_offset);
+        const Vec2 dm = dm_dom2 * (-2.0 * omega / s) + du.d_offset;
+        jr.col(co) = -sa * dm;
+      }
+      if (lay.drift) {
+        const int cod = col(lay.gyro_drift);
+        const Vec2 dm = dm_dom2 * (-2.0 * omega / s * (dd.t[i] - t_ref)) + du.d_drift;
+        jr.col(cod) = -sa * dm;
+      }
+      {
+        const int cs = col(lay.gyro_scale);
+        const Vec2 dm = dm_dom2 * (-2.0 * om2 / s) + dm_dal * (-al / s) + du.d_scale;
+        jr.col(cs) = -sa * dm;
+        dv.col(cs) = -v / s;
+      }
+      for (int h = 0; h < du.holds; ++h) {
+        const int cpsi = col(lay.psi0 + du.hold[static_cast<std::size_t>(h)]);
+        jr.col(cpsi) = -sa * du.d_psi[static_cast<std::size_t>(h)];
+      }
+      {
+        const int cp = col(ip + 2 * k);
+        col(ip + 2 * k + 1);
+        jr.block<2, 2>(0, cp) = -sa * kin / grav;
+        dv.block<2, 2>(0, cp) = -sa * jm / (s * grav);
+      }
+      // Weighted accumulation.
+      const int nc = c_;
+      const RowJacobian jw = isgw.asDiagonal() * jr;
+      const RowJacobian vw = isgw.asDiagonal() * dv;
+      const Vec2 vvw = v.cwiseProduct(isgw);
+      const Eigen::Matrix<double, kMaxRowColumns, kMaxRowColumns> hh =
+          jw.transpose() * jw - eiv * (vw.transpose() * vw);
+      const Eigen::Matrix<double, kMaxRowColumns, 1> gg =
+          jw.transpose() * r - eiv * (vw.transpose() * vvw);
+      for (int u = 0; u < nc; ++u) {
+        ev->g(cols[static_cast<std::size_t>(u)]) += gg(u);
+        for (int q = 0; q < nc; ++q) {
+          ev->h(cols[static_cast<std::size_t>(u)], cols[static_cast<std::size_t>(q)]) += hh(u, q);
+        }
+      }
+      ev->cost += r.squaredNorm() - eiv * vvw.squaredNorm();
+    }
+  }
+  return Status::Ok();
+}
+
+}  // namespace
+
+Result<JointRefinementResult> RefineCalibrationAndGeometry(
+    const Recording& recording, const Calibration& stored,
+    const calibration::RecordingRefinementResult& holds_in, const PositioningResult& start,
+    const JointRefinementOptions& options) {
+  ACCELPOS_ASSIGN_OR_RETURN(Prepared pr, Prepare(recording, stored, holds_in, start, options));
+  const RefinementLayout& lay = pr.problem.layout;
+  const auto& hr = holds_in.refinement;
+  const auto& in = pr.in;
+  const auto& ropt = pr.ropt;
+  const auto& problem = pr.problem;
+  const DynamicData& dd = pr.dd;
+  const int nh = pr.nh, np_cal = pr.np_cal, np = pr.np, ip = pr.ip;
+  const double t_ref = pr.t_ref;
+  const int window = pr.window;
+  Eigen::VectorXd x = pr.x0;
+  const Eigen::VectorXd& scale = pr.scale;
+  const Eigen::VectorXd& psi = pr.psi;
+  auto& inv_sigma = pr.inv_sigma;
+  auto evaluate = [&](const Eigen::VectorXd& xv, bool want_residuals, Evaluation* ev) {
+    return Evaluate(pr, xv, want_residuals, ev);
   };
 
   JointRefinementResult out;
@@ -429,11 +568,25 @@ Result<JointRefinementResult> RefineCalibrationAndGeometry(
     // Rows strided by `stride` keep a correlation of tau_rows rows each: inflate by it.
     sum.tau_int_samples = tau_rows * options.stride;
     for (int k = 0; k < 2; ++k) {
-      const Vec2 sg_k(RobustSigma(ev.residual[static_cast<std::size_t>(2 * k)]),
-                      RobustSigma(ev.residual[static_cast<std::size_t>(2 * k + 1)]));
+      const Vec2 sg_k(RobustSigma(ev.residual[2 * static_cast<std::size_t>(k)]),
+                      RobustSigma(ev.residual[2 * static_cast<std::size_t>(k) + 1]));
       sum.dynamic_sigma_raw[k] = sg_k;
       inv_sigma[static_cast<std::size_t>(k)] =
           (sg_k * std::sqrt(tau_rows)).cwiseMax(1e-12).cwiseInverse();
+      // Huber weights (IRLS, fixed for the pass) on the row's standardised residual, as
+      // batch-ls weighs its rows: a knock, a cable tug or a spike in a stretch of motion
+      // bends the fit by at most huber_k sigmas' worth per row.
+      const auto& ex = ev.residual[2 * static_cast<std::size_t>(k)];
+      const auto& ey = ev.residual[2 * static_cast<std::size_t>(k) + 1];
+      auto& weight = pr.row_weight[static_cast<std::size_t>(k)];
+      const Vec2 inv_robust = sg_k.cwiseMax(1e-12).cwiseInverse();
+      if (k == 0) sum.downweighted_rows = 0;
+      for (std::size_t row = 0; row < weight.size(); ++row) {
+        const double u =
+            Vec2(ex[row] * inv_robust.x(), ey[row] * inv_robust.y()).norm() / std::sqrt(2.0);
+        weight[row] = u <= options.huber_k ? 1.0 : options.huber_k / u;
+        if (weight[row] < 1.0) ++sum.downweighted_rows;
+      }
     }
     ACCELPOS_RETURN_IF_ERROR(evaluate(x, false, &ev));
     double lambda = 1e-3;
@@ -525,11 +678,45 @@ Result<JointRefinementResult> RefineCalibrationAndGeometry(
                   small(*res.sigma.distance_joint_a1_m, res.distance_joint_a1_m) &&
                   small(*res.sigma.distance_joint_a2_m, res.distance_joint_a2_m);
   sum.message = fmt::format(
-      "joint calibration + geometry: {} rows per accelerometer (stride {}), tau_int {:.0f} "
-      "samples, {} iterations{}",
-      sum.dynamic_rows, options.stride, sum.tau_int_samples, sum.iterations,
+      "joint calibration + geometry: {} rows per accelerometer (stride {}, {} down-weighted), "
+      "tau_int {:.0f} samples, {} iterations{}",
+      sum.dynamic_rows, options.stride, sum.downweighted_rows, sum.tau_int_samples, sum.iterations,
       sum.converged ? "" : " (not converged)");
   return out;
+}
+
+struct JointRefinementCost::Impl {
+  Prepared pr;
+};
+
+JointRefinementCost::JointRefinementCost(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+JointRefinementCost::JointRefinementCost(JointRefinementCost&&) noexcept = default;
+JointRefinementCost& JointRefinementCost::operator=(JointRefinementCost&&) noexcept = default;
+JointRefinementCost::~JointRefinementCost() = default;
+
+Result<JointRefinementCost> JointRefinementCost::Create(
+    const Recording& recording, const Calibration& stored,
+    const calibration::RecordingRefinementResult& holds, const PositioningResult& start,
+    const JointRefinementOptions& options) {
+  ACCELPOS_ASSIGN_OR_RETURN(Prepared pr, Prepare(recording, stored, holds, start, options));
+  auto impl = std::make_unique<Impl>();
+  impl->pr = std::move(pr);
+  return JointRefinementCost(std::move(impl));
+}
+
+const Eigen::VectorXd& JointRefinementCost::start() const { return impl_->pr.x0; }
+const Eigen::VectorXd& JointRefinementCost::scale() const { return impl_->pr.scale; }
+
+Result<double> JointRefinementCost::Evaluate(const Eigen::VectorXd& x,
+                                             Eigen::VectorXd* half_gradient) {
+  if (x.size() != impl_->pr.np) {
+    return InvalidArgument(
+        fmt::format("joint refinement cost: {} parameters, not {}", x.size(), impl_->pr.np));
+  }
+  Evaluation ev;
+  ACCELPOS_RETURN_IF_ERROR(positioning::Evaluate(impl_->pr, x, false, &ev));
+  if (half_gradient) *half_gradient = ev.g;
+  return ev.cost;
 }
 
 }  // namespace accelpos::positioning

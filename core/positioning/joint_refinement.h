@@ -26,7 +26,9 @@
 //     over the whole session;
 //     sigma per accelerometer and axis: the robust rms of these residuals times
 //     sqrt(tau_int / stride) (tau_int the integrated autocorrelation time of the full-rate
-//     residual series: the smoother makes neighbours dependent), re-estimated once.
+//     residual series: the smoother makes neighbours dependent), re-estimated once;
+//     each row further weighted by Huber's w = min(1, k / u), u its residual in robust sigmas
+//     (IRLS: the weights fixed within a pass, re-estimated with the sigmas).
 // Errors in variables (§10): alpha's noise (variance var_a, raw, pooled over the holds)
 // enters the residual as eps·v(θ), v = −S A J p / (s g sigma). The corrected cost
 //   Σ |r|² − var_a Σ |v(θ)|²
@@ -35,8 +37,11 @@
 //
 // Memory: 7 doubles per sample of the recording plus a few per hold (batch engine).
 
+#include <memory>
 #include <optional>
 #include <string>
+
+#include <Eigen/Core>
 
 #include "core/calibration/session_refinement.h"
 #include "core/common/calibration.h"
@@ -54,7 +59,14 @@ struct JointRefinementOptions {
   // ≈ a tenth of the 301-sample window, so 10 loses little; the weights account for it.
   int stride = 10;
   bool errors_in_variables_correction = true;
-  int weight_passes = 2;  // residual sigmas re-estimated after each pass
+  int weight_passes = 2;  // residual sigmas and Huber weights re-estimated before each pass
+  // Huber threshold on a dynamic row's residual in robust sigmas; infinity turns the
+  // down-weighting off. 3, not batch-ls's 1.345: it is meant for gross errors (knocks, spikes:
+  // tens of sigmas) only. Under Gaussian residuals u > 3 has probability e^-9 ≈ 1e-4, so the
+  // fit keeps its efficiency; 1.345 (16 % of the rows down-weighted on clean data) moved the
+  // worst of 5 seeds by 0.1–0.2 points on `noisy` and `long_arm` (measured: 0.90 → 1.01 %,
+  // 0.70 → 0.91 %), 3 by nothing.
+  double huber_k = 3.0;
   int max_iterations = 50;
   double tolerance = 1e-10;  // on the scaled step norm
   Status Validate() const;
@@ -64,6 +76,7 @@ struct JointRefinementSummary {
   bool converged = false;
   int iterations = 0;
   int dynamic_rows = 0;                   // per accelerometer
+  int downweighted_rows = 0;              // Huber weight < 1, both accelerometers (last pass)
   double tau_int_samples = 0.0;           // of the dynamic residuals (last pass)
   double alpha_noise_variance_raw = 0.0;  // (raw/s)², pooled over the holds
   // Range of psi over the holds and the dynamic rows: with at least the refinement's
@@ -88,5 +101,31 @@ Result<JointRefinementResult> RefineCalibrationAndGeometry(
     const Recording& recording, const Calibration& stored,
     const calibration::RecordingRefinementResult& holds, const PositioningResult& start,
     const JointRefinementOptions& options = {});
+
+// The joint problem's cost as RefineCalibrationAndGeometry minimises it, opened for the test
+// of its derivatives against central differences (joint_refinement_test.cc). Unit weights on
+// the dynamic rows (the solver's first pass); parameters in the solver's order (RefineSession's
+// layout, then p_1, p_2).
+class JointRefinementCost {
+ public:
+  static Result<JointRefinementCost> Create(const Recording& recording, const Calibration& stored,
+                                            const calibration::RecordingRefinementResult& holds,
+                                            const PositioningResult& start,
+                                            const JointRefinementOptions& options = {});
+  JointRefinementCost(JointRefinementCost&&) noexcept;
+  JointRefinementCost& operator=(JointRefinementCost&&) noexcept;
+  ~JointRefinementCost();
+
+  const Eigen::VectorXd& start() const;  // the solver's starting point
+  const Eigen::VectorXd& scale() const;  // its per-parameter scales (prior sigmas, 1 mm)
+  // The EIV-corrected cost at `x`; `half_gradient` (optional) gets what the Gauss–Newton step
+  // uses, J'r − var_a Σ v_θ' v, which is ½ ∇cost when the Jacobian is exact.
+  Result<double> Evaluate(const Eigen::VectorXd& x, Eigen::VectorXd* half_gradient = nullptr);
+
+ private:
+  struct Impl;
+  explicit JointRefinementCost(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
 
 }  // namespace accelpos::positioning

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <limits>
 
 #include "core/positioning/refined_solve.h"
 #include "core/sim/simulator.h"
@@ -106,10 +107,96 @@ TEST(JointRefinement, NoisyThesisMeetsTheTargetAndItsSigmasCoverTheError) {
   EXPECT_EQ(*joint->solve.result.delta_rad, joint->calibration_used.accelerometers[1]->delta_rad);
 }
 
+// The Gauss–Newton gradient against central differences of the cost, every parameter, at the
+// solver's starting point on noisy data (where the gradient is large and every term of the
+// model is active: gyro offset, drift and scale through omega², alpha and psi; the holds'
+// angles; S, O, delta; p_1, p_2). Compared in scaled units (d cost / d(x_j / scale_j), scale a
+// prior sigma or 1 mm), where every parameter counts alike. Step 1e-5 of the scale: at 1e-3
+// the truncation error (h² f''' / 6) of the stiff gyro-scale direction alone was 1e-3 of the
+// gradient's norm. Measured agreement: ≤ 2.1e-6 of the norm per parameter (rounding in the
+// smoother's sums); bound 2e-5. The derivative of the raw gravity direction at the row's own
+// sample, which the solver used before its derivative through the smoother, missed by 1.6e-3
+// overall and by up to a quarter on the psi columns.
+constexpr double kGradientTolerance = 2e-5;
+
+TEST(JointRefinementCost, GradientMatchesCentralDifferences) {
+  const auto sim = Simulate("thesis", 2, /*ideal=*/false);
+  RefinedSolveOptions two_step;
+  two_step.joint = false;
+  auto plain = SolveBatchLsRefined(sim.recording, sim.perturbed_calibration, two_step);
+  ASSERT_TRUE(plain.ok() && plain->refinement) << plain.status().ToString();
+  auto cost = JointRefinementCost::Create(sim.recording, sim.perturbed_calibration,
+                                          *plain->refinement, plain->solve.result);
+  ASSERT_TRUE(cost.ok()) << cost.status().ToString();
+  const Eigen::VectorXd x = cost->start();
+  Eigen::VectorXd g;
+  ASSERT_TRUE(cost->Evaluate(x, &g).ok());
+  const Eigen::VectorXd& scale = cost->scale();
+  const Eigen::VectorXd analytic = 2.0 * g.cwiseProduct(scale);
+  Eigen::VectorXd numeric(x.size());
+  for (Eigen::Index j = 0; j < x.size(); ++j) {
+    const double h = 1e-5 * scale[j];
+    Eigen::VectorXd xp = x, xm = x;
+    xp[j] += h;
+    xm[j] -= h;
+    auto cp = cost->Evaluate(xp), cm = cost->Evaluate(xm);
+    ASSERT_TRUE(cp.ok() && cm.ok());
+    numeric[j] = (*cp - *cm) / (2.0 * h) * scale[j];
+  }
+  const double norm = numeric.norm();
+  ASSERT_GT(norm, 0.0);
+  for (Eigen::Index j = 0; j < x.size(); ++j) {
+    EXPECT_NEAR(analytic[j], numeric[j], kGradientTolerance * norm) << "parameter " << j;
+  }
+  EXPECT_FALSE(cost->Evaluate(Eigen::VectorXd::Zero(3)).ok());  // wrong size: refused
+}
+
+// Knocks in the motion (a bump on the link, a cable tug): 25 bursts of 30 ms, +0.5 g on both
+// axes of a2, spread over the moving stretches (|omega| > 0.5 rad/s by the true calibration).
+// The smoothed channels carry each burst over a window, so a few per cent of the rows sit
+// far outside the noise.
+Recording WithKnocks(const sim::SimulationOutput& sim) {
+  Recording r = sim.recording;
+  const GyroCalibration& gc = *sim.true_calibration.gyro;
+  const Vec2 knock_raw = sim.true_calibration.accelerometers[1]->sensitivity_per_g * Vec2(0.5, 0.5);
+  const std::size_t n = r.samples.size(), burst = 30;
+  int placed = 0;
+  for (std::size_t i = n / 100; i + burst < n && placed < 25; i += n / 100) {
+    const double omega = (r.samples[i].gyro - gc.offset) / gc.sensitivity_per_rad_s;
+    if (std::abs(omega) < 0.5) continue;
+    for (std::size_t k = i; k < i + burst; ++k) r.samples[k].accel[1] += knock_raw;
+    ++placed;
+  }
+  EXPECT_EQ(placed, 25);
+  return r;
+}
+
+// Without the Huber weights the knocks take the joint solve past the 0.5 % target on the
+// thesis (the test's premise, checked); with them it stays within it. Measured, seed 3: 1.01 %
+// without, 0.10 % with (huber_k 3; 0.19 % with 1.345).
+TEST(JointRefinement, HuberWeightsKeepKnocksFromBendingTheFit) {
+  const auto sim = Simulate("thesis", 3, /*ideal=*/false);
+  const Recording knocked = WithKnocks(sim);
+  RefinedSolveOptions robust, plain;
+  plain.joint_options.huber_k = std::numeric_limits<double>::infinity();
+  auto with = SolveBatchLsRefined(knocked, sim.perturbed_calibration, robust);
+  auto without = SolveBatchLsRefined(knocked, sim.perturbed_calibration, plain);
+  ASSERT_TRUE(with.ok() && without.ok());
+  ASSERT_TRUE(with->joint.has_value()) << with->joint_status.ToString();
+  ASSERT_TRUE(without->joint.has_value()) << without->joint_status.ToString();
+  EXPECT_GT(with->joint->downweighted_rows, 0);
+  EXPECT_EQ(without->joint->downweighted_rows, 0);
+  EXPECT_GT(DistanceErrors(without->solve.result, sim.truth).worst, kNoisyThesisTolerance);
+  EXPECT_LT(DistanceErrors(with->solve.result, sim.truth).worst, kNoisyThesisTolerance);
+}
+
 TEST(JointRefinement, OptionsAreValidated) {
   JointRefinementOptions o;
   EXPECT_TRUE(o.Validate().ok());
   o.stride = 0;
+  EXPECT_FALSE(o.Validate().ok());
+  o = {};
+  o.huber_k = 0.0;
   EXPECT_FALSE(o.Validate().ok());
 }
 
