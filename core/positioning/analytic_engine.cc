@@ -108,15 +108,17 @@ void AnalyticEngine::Push(const EngineSample& s) {
 
 double AnalyticEngine::KdeMode(const double* values, int n, int grid, double* scratch,
                                double* bandwidth, double* robust_sd) {
-  // One sort serves the quantiles and the windowed mean-shift below.
+  // Quantiles by selection (O(n) each, the same order statistics a sort gives): a full sort
+  // cost a tenth of the seed configuration's pipeline.
   std::copy(values, values + n, scratch);
-  std::sort(scratch, scratch + n);
   auto quantile = [&](double q) {
     const int i = std::clamp(static_cast<int>(q * (n - 1) + 0.5), 0, n - 1);
+    std::nth_element(scratch, scratch + i, scratch + n);
     return scratch[i];
   };
   const double median = quantile(0.5);
-  const double iqr = quantile(0.75) - quantile(0.25);
+  const double q75 = quantile(0.75);
+  const double iqr = q75 - quantile(0.25);
   double mean = 0.0;
   for (int i = 0; i < n; ++i) mean += values[i];
   mean /= n;
@@ -161,25 +163,34 @@ double AnalyticEngine::KdeMode(const double* values, int n, int grid, double* sc
       best_x = lo + step * g;
     }
   }
-  // Mean-shift over the sorted values within ±4 h of x (the kernel beyond is < e^-8 of its
-  // peak), stopping when a step is below 1e-6 h: far below the estimate's own spread.
+  // The exact KDE's local maximum next to that node, over the values within ±4 h of x (the
+  // kernel beyond is < e^-8 of its peak), stopping when a step is below 1e-6 h: far below the
+  // estimate's own spread. With S0 = Σk, S1 = Σk·z, S2 = Σk·z² (z = v − x): f ∝ S0,
+  // f' ∝ S1/h², f'' ∝ (S2/h² − S0)/h². Newton's step −f'/f'' = S1 / (S0 − S2/h²) where f is
+  // concave (quadratic convergence: 3–5 steps), else the mean-shift step S1/S0 (always uphill,
+  // but linear: it took tens of steps, each ~n/2 exponentials, and was 40 % of the seed
+  // configuration's pipeline). Both stop at the same stationary point.
   double x = best_x;
+  const double inv_h2 = 2.0 * inv2h2;
   for (int it = 0; it < 200; ++it) {
-    const double* first = std::lower_bound(scratch, scratch + n, x - 4.0 * h);
-    const double* last =
-        std::upper_bound(first, static_cast<const double*>(scratch + n), x + 4.0 * h);
-    double num = 0.0, den = 0.0;
-    for (const double* v = first; v != last; ++v) {
-      const double z = *v - x;
+    double s0 = 0.0, s1 = 0.0, s2 = 0.0;
+    for (int i = 0; i < n; ++i) {
+      const double z = values[i] - x;
+      if (std::abs(z) > 4.0 * h) continue;
       const double k = std::exp(-z * z * inv2h2);
-      num += k * *v;
-      den += k;
+      s0 += k;
+      s1 += k * z;
+      s2 += k * z * z;
     }
-    if (!(den > 0.0)) break;
-    const double next = num / den;
-    const bool done = std::abs(next - x) <= 1e-6 * h;
-    x = next;
-    if (done) break;
+    if (!(s0 > 0.0)) break;
+    const double curvature = s0 - s2 * inv_h2;  // −f'' (up to the positive factor)
+    double dx = s1 / s0;                        // mean-shift
+    if (curvature > 0.0) {
+      const double newton = s1 / curvature;
+      if (std::abs(newton) <= h) dx = newton;  // trust Newton within one bandwidth
+    }
+    x += dx;
+    if (std::abs(dx) <= 1e-6 * h) break;
   }
   return x;
 }

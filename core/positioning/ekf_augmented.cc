@@ -134,13 +134,18 @@ EkfStepInfo EkfAugmented::PushImpl(const EngineSample& s, EkfAugmentedPrior* pri
   } else {
     const double dt = s.t_s - last_t_s_;
     if (prior) prior->dt_s = dt;
-    Mat8 f = Mat8::Identity();
-    f(0, 1) = dt;
-    f(6, 0) = dt;
-    f(6, 1) = 0.5 * dt * dt;
     x_[6] += x_[0] * dt + 0.5 * x_[1] * dt * dt;
     x_[0] += x_[1] * dt;
-    p_ = f * p_ * f.transpose();
+    // F P Fᵀ, F = Transition(dt) = I + dt (e0 e1ᵀ + e6 e0ᵀ) + dt²/2 e6 e1ᵀ: rows, then columns
+    // (three rank-one corrections; the dense 8×8 products went through Eigen's GEMM kernel).
+    {
+      const Eigen::Matrix<double, 1, 8> r0 = p_.row(0), r1 = p_.row(1);
+      p_.row(0) += dt * r1;
+      p_.row(6) += dt * r0 + (0.5 * dt * dt) * r1;
+      const Vec8 c0 = p_.col(0), c1 = p_.col(1);
+      p_.col(0) += dt * c1;
+      p_.col(6) += dt * c0 + (0.5 * dt * dt) * c1;
+    }
     const double q = options_.q_jerk;
     const double dt2 = dt * dt, dt3 = dt2 * dt, dt4 = dt3 * dt, dt5 = dt4 * dt;
     // White jerk on (psi, omega, alpha) = states (6, 0, 1).
@@ -187,11 +192,14 @@ EkfStepInfo EkfAugmented::PushImpl(const EngineSample& s, EkfAugmentedPrior* pri
   if (warm) h.col(6).setZero();
   EkfStepInfo info;
   info.innovation = y - Measurement(x_, g);
-  const Mat85 pht = p_ * h.transpose();
-  Mat5 sm = h * pht + r_;
+  // Coefficient-based products and S⁻¹ applied row by row: at these sizes Eigen's GEMM and
+  // blocked triangular-solve paths (packing, dynamic kernels) cost more than the arithmetic.
+  const Mat85 pht = p_.lazyProduct(h.transpose());
+  Mat5 sm = h.lazyProduct(pht) + r_;
   sm = 0.5 * (sm + sm.transpose());
   const Eigen::LDLT<Mat5> ldlt(sm);
-  const Mat85 k = ldlt.solve(pht.transpose()).transpose();
+  Mat85 k;
+  for (int i = 0; i < 8; ++i) k.row(i) = ldlt.solve(pht.row(i).transpose()).transpose();
   info.nis = info.innovation.dot(ldlt.solve(info.innovation));
   {  // ekf_seed.h EkfStepInfo::score_l
     const Mat2 h_dl = h.block<2, 2>(0, 4);
@@ -200,8 +208,11 @@ EkfStepInfo EkfAugmented::PushImpl(const EngineSample& s, EkfAugmentedPrior* pri
     info.information_l.noalias() = h_dl.transpose() * s_inv_h;
   }
   x_.noalias() += k * info.innovation;
-  const Mat8 ikh = Mat8::Identity() - k * h;
-  p_ = ikh * p_ * ikh.transpose() + k * r_ * k.transpose();
+  const Mat8 ikh = Mat8::Identity() - k.lazyProduct(h);
+  const Mat8 ikh_p = ikh.lazyProduct(p_);
+  const Mat85 kr = k.lazyProduct(r_);
+  p_ = ikh_p.lazyProduct(ikh.transpose());
+  p_.noalias() += kr.lazyProduct(k.transpose());
   p_ = 0.5 * (p_ + p_.transpose());
   if (warm) {
     x_[6] = s.psi_rad;  // the zeroed column leaves psi uncorrected; keep the input exactly

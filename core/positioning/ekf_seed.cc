@@ -147,10 +147,10 @@ EkfStepInfo EkfSeed::Push(const EngineSample& s) {
   } else {
     const double dt = s.t_s - last_t_s_;
     // Predict: omega += alpha dt (constant alpha), F = I + dt e0 e1ᵀ.
-    Mat6 f = Mat6::Identity();
-    f(0, 1) = dt;
     x_[0] += x_[1] * dt;
-    p_ = f * p_ * f.transpose();
+    // F P Fᵀ as a row and a column correction.
+    p_.row(0) += dt * p_.row(1);
+    p_.col(0) += dt * p_.col(1);
     const double q = options_.q_jerk;
     p_(0, 0) += q * dt * dt * dt / 3.0;
     p_(0, 1) += q * dt * dt / 2.0;
@@ -173,11 +173,14 @@ EkfStepInfo EkfSeed::Push(const EngineSample& s) {
   if (!options_.accel_updates_kinematics) h.block<4, 2>(0, 0).setZero();
   EkfStepInfo info;
   info.innovation = y - Measurement(x_);
-  const Mat65 pht = p_ * h.transpose();
-  Mat5 sm = h * pht + r_;
+  // Coefficient-based products and S⁻¹ applied row by row (ekf_augmented.cc: Eigen's GEMM
+  // and blocked solve paths cost more than the arithmetic at these sizes).
+  const Mat65 pht = p_.lazyProduct(h.transpose());
+  Mat5 sm = h.lazyProduct(pht) + r_;
   sm = 0.5 * (sm + sm.transpose());
   const Eigen::LDLT<Mat5> ldlt(sm);
-  const Mat65 k = ldlt.solve(pht.transpose()).transpose();
+  Mat65 k;
+  for (int i = 0; i < 6; ++i) k.row(i) = ldlt.solve(pht.row(i).transpose()).transpose();
   info.nis = info.innovation.dot(ldlt.solve(info.innovation));
   {  // ekf_seed.h EkfStepInfo::score_l
     const Mat2 h_dl = h.block<2, 2>(0, 4);
@@ -187,8 +190,11 @@ EkfStepInfo EkfSeed::Push(const EngineSample& s) {
   }
   x_.noalias() += k * info.innovation;
   // Joseph form: P = (I − KH) P (I − KH)ᵀ + K R Kᵀ (stays positive semi-definite).
-  const Mat6 ikh = Mat6::Identity() - k * h;
-  p_ = ikh * p_ * ikh.transpose() + k * r_ * k.transpose();
+  const Mat6 ikh = Mat6::Identity() - k.lazyProduct(h);
+  const Mat6 ikh_p = ikh.lazyProduct(p_);
+  const Mat65 kr = k.lazyProduct(r_);
+  p_ = ikh_p.lazyProduct(ikh.transpose());
+  p_.noalias() += kr.lazyProduct(k.transpose());
   p_ = 0.5 * (p_ + p_.transpose());
   return info;
 }

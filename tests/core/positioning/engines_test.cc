@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <numbers>
 
 #include "core/positioning/analytic_engine.h"
 #include "core/positioning/ekf_augmented.h"
@@ -55,6 +56,41 @@ TEST(AnalyticEngine, KdeModeFindsThePeakNotTheMean) {
   constexpr double kClusterHalfWidth = 0.01;
   EXPECT_NEAR(mode, 1.0, kClusterHalfWidth);
   EXPECT_GT(h, 0.0);
+}
+
+// The returned mode is the exact (untruncated) Gaussian KDE's local maximum: its derivative
+// vanishes there and a dense scan of the density over ±h finds no higher point. Skewed,
+// heavy-tailed values (pair estimates are ratios): a normal core plus a 20 % Cauchy-like tail.
+// Tolerances: the solver stops at a step of 1e-6 h and ignores values beyond 4 h (kernel
+// < e^-8), which moves the stationary point by well under 1e-3 h; the scan's step is 1e-3 h.
+TEST(AnalyticEngine, KdeModeIsTheExactDensitysLocalMaximum) {
+  std::vector<double> v, scratch(4096);
+  for (int i = 0; i < 4096; ++i) {
+    const double u = (i + 0.5) / 4096.0;  // deterministic quantiles, shuffled below
+    v.push_back(i % 5 == 0 ? 0.3 + 0.05 * std::tan(3.0 * (u - 0.5))
+                           : 0.25 + 0.02 * std::sqrt(-2.0 * std::log(u)) *
+                                        std::cos(2.0 * std::numbers::pi * u * 7.0));
+  }
+  double h = 0.0, sd = 0.0;
+  const double mode = AnalyticEngine::KdeMode(v.data(), 4096, 128, scratch.data(), &h, &sd);
+  ASSERT_GT(h, 0.0);
+  auto density = [&](double x) {
+    double f = 0.0;
+    for (double y : v) f += std::exp(-(y - x) * (y - x) / (2.0 * h * h));
+    return f;
+  };
+  double s0 = 0.0, s1 = 0.0;
+  for (double y : v) {
+    const double k = std::exp(-(y - mode) * (y - mode) / (2.0 * h * h));
+    s0 += k;
+    s1 += k * (y - mode);
+  }
+  EXPECT_LT(std::abs(s1 / s0), 1e-3 * h);  // f'(mode) ∝ S1: zero
+  const double f_mode = density(mode);
+  for (int j = -1000; j <= 1000; ++j) {
+    if (std::abs(j) < 2) continue;
+    EXPECT_LE(density(mode + 1e-3 * h * j), f_mode) << "at mode + " << j << "e-3 h";
+  }
 }
 
 TEST(AnalyticEngine, SkipsSlowPairsAndRejectsBadOptions) {
