@@ -112,7 +112,7 @@ double AnalyticEngine::KdeMode(const double* values, int n, int grid, double* sc
   // cost a tenth of the seed configuration's pipeline.
   std::copy(values, values + n, scratch);
   auto quantile = [&](double q) {
-    const int i = std::clamp(static_cast<int>(q * (n - 1) + 0.5), 0, n - 1);
+    const int i = std::clamp(static_cast<int>(std::lround(q * (n - 1))), 0, n - 1);
     std::nth_element(scratch, scratch + i, scratch + n);
     return scratch[i];
   };
