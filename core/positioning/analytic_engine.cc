@@ -108,17 +108,20 @@ void AnalyticEngine::Push(const EngineSample& s) {
 
 double AnalyticEngine::KdeMode(const double* values, int n, int grid, double* scratch,
                                double* bandwidth, double* robust_sd) {
-  // Quantiles by selection (O(n) each, the same order statistics a sort gives): a full sort
-  // cost a tenth of the seed configuration's pipeline.
+  // Quantiles by selection, the same order statistics a sort gives (a full sort cost a tenth
+  // of the seed configuration's pipeline): the median first, then each quartile within the
+  // half the median's selection left it in.
   std::copy(values, values + n, scratch);
-  auto quantile = [&](double q) {
-    const int i = std::clamp(static_cast<int>(std::lround(q * (n - 1))), 0, n - 1);
-    std::nth_element(scratch, scratch + i, scratch + n);
-    return scratch[i];
+  auto index_of = [n](double q) {
+    return std::clamp(static_cast<int>(std::lround(q * (n - 1))), 0, n - 1);
   };
-  const double median = quantile(0.5);
-  const double q75 = quantile(0.75);
-  const double iqr = q75 - quantile(0.25);
+  const int i50 = index_of(0.5), i25 = index_of(0.25), i75 = index_of(0.75);
+  std::nth_element(scratch, scratch + i50, scratch + n);
+  const double median = scratch[i50];
+  if (i25 < i50) std::nth_element(scratch, scratch + i25, scratch + i50);
+  const double q25 = scratch[i25];
+  if (i75 > i50) std::nth_element(scratch + i50 + 1, scratch + i75, scratch + n);
+  const double iqr = scratch[i75] - q25;
   double mean = 0.0;
   for (int i = 0; i < n; ++i) mean += values[i];
   mean /= n;
