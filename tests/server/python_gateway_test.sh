@@ -49,6 +49,10 @@ mkdir -p "$tmp/stubs"
 # start_server ARGS...: the server in the background on 127.0.0.1:0; sets server_pid and addr
 # (HOST:PORT from its `listening on` line).
 start_server() {
+  # Created here: the background job opens them only once it is scheduled, and the first
+  # sed below (set -e) must not race it (it lost once on a loaded machine).
+  : >"$tmp/server.out"
+  : >"$tmp/server.err"
   "$server" --listen 127.0.0.1:0 "$@" >"$tmp/server.out" 2>"$tmp/server.err" &
   server_pid=$!
   addr=
