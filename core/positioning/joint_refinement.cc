@@ -63,10 +63,13 @@ double RobustSigma(std::vector<double> v) {
 // Per-sample data that do not depend on the parameters.
 struct DynamicData {
   Eigen::VectorXd t, gs, g2s, alpha_raw;   // SG(w), SG(w²), D(SG(w))
-  Eigen::VectorXd cum;                     // ∫_0^t w dt (trapezoid)
   std::array<Eigen::VectorXd, 2> vx, vy;   // SG(V_k), raw
   std::vector<int> anchor_hold;            // per sample: the hold its psi is anchored to
   std::vector<Eigen::Index> anchor_index;  // the anchor sample (-1: inside the hold)
+  // From the anchor sample a to each sample (all 0 inside a hold), for psi (header):
+  Eigen::VectorXd gyro_since_anchor;       // ∫_a^t w dt (trapezoid), raw·s
+  Eigen::VectorXd since_anchor_s;          // T = t − t_a
+  Eigen::VectorXd since_anchor_moment_s2;  // D = ½ ((t − t_ref)² − (t_a − t_ref)²)
   std::vector<Eigen::Index> rows;          // selected samples (every stride-th)
   double var_w = 0.0;                      // raw gyro noise variance (holds)
   double var_alpha = 0.0;                  // raw alpha noise variance (holds)
@@ -221,10 +224,10 @@ Result<Prepared> Prepare(const Recording& recording, const Calibration& stored,
   }
   dd.alpha_raw[0] = dd.alpha_raw[1];
   dd.alpha_raw[n - 1] = dd.alpha_raw[n - 2];
-  dd.cum.resize(n);
-  dd.cum[0] = 0.0;
+  Eigen::VectorXd cum(n);  // ∫_0^t w dt (trapezoid)
+  cum[0] = 0.0;
   for (Eigen::Index i = 1; i < n; ++i) {
-    dd.cum[i] = dd.cum[i - 1] + 0.5 * (w[i] + w[i - 1]) * (dd.t[i] - dd.t[i - 1]);
+    cum[i] = cum[i - 1] + 0.5 * (w[i] + w[i - 1]) * (dd.t[i] - dd.t[i - 1]);
   }
   // Noise variances pooled over the holds (each hold's mean removed, half a window cut at
   // both ends where the smoother spreads the motion in), as batch-ls with noise_ranges.
@@ -265,6 +268,18 @@ Result<Prepared> Prepare(const Recording& recording, const Calibration& stored,
         dd.anchor_index[si] = in.holds[static_cast<std::size_t>(j)].end_index;
       }
     }
+  }
+  dd.gyro_since_anchor.setZero(n);
+  dd.since_anchor_s.setZero(n);
+  dd.since_anchor_moment_s2.setZero(n);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const Eigen::Index a = dd.anchor_index[static_cast<std::size_t>(i)];
+    if (a < 0) continue;
+    const double ta = dd.t[a], ti = dd.t[i];
+    dd.gyro_since_anchor[i] = cum[i] - cum[a];
+    dd.since_anchor_s[i] = ti - ta;
+    dd.since_anchor_moment_s2[i] =
+        0.5 * ((ti - pr.t_ref) * (ti - pr.t_ref) - (ta - pr.t_ref) * (ta - pr.t_ref));
   }
   // Sample selection on the starting calibration, alpha smoothed twice (batch_ls.h: the
   // selection must not see alpha's own noise).
@@ -321,17 +336,10 @@ Status Evaluate(Prepared& pr, const Eigen::VectorXd& xv, bool want_residuals, Ev
   const double s = xv(lay.gyro_scale);
   // psi(t) on every sample, then the smoothed gravity direction.
   for (Eigen::Index i = 0; i < n; ++i) {
-    const std::size_t si = static_cast<std::size_t>(i);
-    const double psi_j = xv(lay.psi0 + dd.anchor_hold[si]);
-    const Eigen::Index a = dd.anchor_index[si];
-    if (a < 0) {
-      psi[i] = psi_j;
-      continue;
-    }
-    const double ta = dd.t[a], ti = dd.t[i];
-    const double big_t = ti - ta;
-    const double big_d = 0.5 * ((ti - t_ref) * (ti - t_ref) - (ta - t_ref) * (ta - t_ref));
-    psi[i] = psi_j + (dd.cum[i] - dd.cum[a] - o * big_t - od * big_d) / s;
+    const double psi_j = xv(lay.psi0 + dd.anchor_hold[static_cast<std::size_t>(i)]);
+    psi[i] = psi_j + (dd.gyro_since_anchor[i] - o * dd.since_anchor_s[i] -
+                      od * dd.since_anchor_moment_s2[i]) /
+                         s;
   }
   for (Eigen::Index i = 0; i < n; ++i) {
     ux[i] = std::sin(psi[i]);
@@ -375,13 +383,9 @@ Status Evaluate(Prepared& pr, const Eigen::VectorXd& xv, bool want_residuals, Ev
           ++d.holds;
         }
         d.d_psi[static_cast<std::size_t>(slot)] += du;
-        const Eigen::Index a = dd.anchor_index[sq];
-        if (a < 0) continue;
-        const double ta = dd.t[a], tq = dd.t[q];
-        const double big_t = tq - ta;
-        const double big_d = 0.5 * ((tq - t_ref) * (tq - t_ref) - (ta - t_ref) * (ta - t_ref));
-        d.d_offset -= du * (big_t / s);
-        d.d_drift -= du * (big_d / s);
+        if (dd.anchor_index[sq] < 0) continue;
+        d.d_offset -= du * (dd.since_anchor_s[q] / s);
+        d.d_drift -= du * (dd.since_anchor_moment_s2[q] / s);
         d.d_scale -= du * ((psi[q] - xv(lay.psi0 + hq)) / s);
       }
     }
@@ -568,16 +572,15 @@ Result<JointRefinementResult> RefineCalibrationAndGeometry(
     // Rows strided by `stride` keep a correlation of tau_rows rows each: inflate by it.
     sum.tau_int_samples = tau_rows * options.stride;
     for (int k = 0; k < 2; ++k) {
-      const Vec2 sg_k(RobustSigma(ev.residual[2 * static_cast<std::size_t>(k)]),
-                      RobustSigma(ev.residual[2 * static_cast<std::size_t>(k) + 1]));
+      const auto& ex = ev.residual[2 * static_cast<std::size_t>(k)];
+      const auto& ey = ev.residual[2 * static_cast<std::size_t>(k) + 1];
+      const Vec2 sg_k(RobustSigma(ex), RobustSigma(ey));
       sum.dynamic_sigma_raw[k] = sg_k;
       inv_sigma[static_cast<std::size_t>(k)] =
           (sg_k * std::sqrt(tau_rows)).cwiseMax(1e-12).cwiseInverse();
       // Huber weights (IRLS, fixed for the pass) on the row's standardised residual, as
       // batch-ls weighs its rows: a knock, a cable tug or a spike in a stretch of motion
       // bends the fit by at most huber_k sigmas' worth per row.
-      const auto& ex = ev.residual[2 * static_cast<std::size_t>(k)];
-      const auto& ey = ev.residual[2 * static_cast<std::size_t>(k) + 1];
       auto& weight = pr.row_weight[static_cast<std::size_t>(k)];
       const Vec2 inv_robust = sg_k.cwiseMax(1e-12).cwiseInverse();
       if (k == 0) sum.downweighted_rows = 0;

@@ -35,7 +35,10 @@
 // has the unbiased score (the linear EIV correction of batch_ls.h, generalised to every
 // parameter alpha multiplies: S, delta, p and s); GN uses J'J − var_a Σ v_θ' v_θ.
 //
-// Memory: 7 doubles per sample of the recording plus a few per hold (batch engine).
+// Memory (batch engine), per sample of the recording: 11 doubles kept (t, the smoothed gyro,
+// its square and derivative, the four smoothed accelerometer axes, and the gyro integral, time
+// and time moment from the psi anchor) plus the anchor, and 5 per evaluation (psi, its sine and
+// cosine, and their smoothed values); a few per hold.
 
 #include <memory>
 #include <optional>
