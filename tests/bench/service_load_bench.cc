@@ -277,13 +277,21 @@ double ProcessCpuS() {
   return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
 }
 
-InProcessRate InProcess(const std::vector<positioning::EngineKind>& engines, int threads,
-                        double seconds) {
+// A session pipeline with `engines` on the recording's calibration, units and channels: the
+// same one in-process and in the minimal servers of (4), so their ratio compares like with like.
+Result<std::unique_ptr<session::SessionPipeline>> NewPipeline(
+    const std::vector<positioning::EngineKind>& engines) {
   const auto& sim = Data();
-  const auto& samples = sim.recording.samples;
-  const size_t n = std::min(samples.size(), static_cast<size_t>(SaturationSeconds() * kRateHz));
   session::SessionOptions options;
   options.engines = engines;
+  return session::SessionPipeline::Create(sim.true_calibration, sim.recording.header.units,
+                                          sim.recording.header.channels, kRateHz, options);
+}
+
+InProcessRate InProcess(const std::vector<positioning::EngineKind>& engines, int threads,
+                        double seconds) {
+  const auto& samples = Data().recording.samples;
+  const size_t n = std::min(samples.size(), static_cast<size_t>(SaturationSeconds() * kRateHz));
   std::atomic<std::uint64_t> total{0};
   const double cpu_start_s = ProcessCpuS();
   const auto start = Clock::now();
@@ -292,8 +300,7 @@ InProcessRate InProcess(const std::vector<positioning::EngineKind>& engines, int
   for (int t = 0; t < threads; ++t) {
     pool.emplace_back([&] {
       while (Clock::now() < stop) {
-        auto p = session::SessionPipeline::Create(sim.true_calibration, sim.recording.header.units,
-                                                  sim.recording.header.channels, kRateHz, options);
+        auto p = NewPipeline(engines);
         if (!p.ok()) return;
         for (size_t i = 0; i + kBatch <= n && Clock::now() < stop; i += kBatch) {
           if (!(*p)->Push(samples.data() + i, kBatch, nullptr).ok()) return;
@@ -639,12 +646,8 @@ void BM_StreamApi(benchmark::State& state, bench::StreamApi api, const std::stri
   }
   const auto engines = Engines(engines_csv);
   const int workers = Workers();
-  session::SessionOptions options;
-  options.engines = engines;
-  bench::PipelineFactory factory = [options](const v1::SessionOpen&) {
-    const auto& sim = Data();
-    return session::SessionPipeline::Create(sim.true_calibration, sim.recording.header.units,
-                                            sim.recording.header.channels, kRateHz, options);
+  bench::PipelineFactory factory = [engines](const v1::SessionOpen&) {
+    return NewPipeline(engines);
   };
   for (auto _ : state) {
     const InProcessRate in_process = InProcess(engines, workers, Quick() ? 2.0 : 5.0);
