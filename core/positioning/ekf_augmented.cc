@@ -21,6 +21,7 @@ Status EkfAugmentedOptions::Validate() const {
   }
   if (!(gravity_mps2 > 0.0)) return InvalidArgument("ekf-aug: gravity_mps2 must be > 0");
   ACCELPOS_RETURN_IF_ERROR(warm_start.Validate());
+  ACCELPOS_RETURN_IF_ERROR(q_adaptation.Validate());
   return ValidateMeasurementNoise(r, r_floor, "ekf-aug");
 }
 
@@ -46,6 +47,8 @@ Mat8 EkfAugmented::InitialCovariance(const EkfAugmentedOptions& o, double gyro_v
 void EkfAugmented::Reset() {
   warm_ = EkfWarmStart(options_.warm_start);
   warm_done_ = !options_.warm_start.enabled;
+  q_jerk_ = options_.q_jerk;
+  jerk_ = JerkTracker(options_.q_adaptation, options_.warm_start.alpha_noise_variance);
   x_.setZero();
   x_.segment<4>(2) = options_.initial_rl_m;
   p_ = InitialCovariance(options_, r_(4, 4));
@@ -109,9 +112,9 @@ Mat8 EkfAugmented::Transition(double dt) {
   return f;
 }
 
-Mat8 EkfAugmented::ProcessNoise(double dt, const EkfAugmentedOptions& o) {
+Mat8 EkfAugmented::ProcessNoise(double dt, double q_jerk, const EkfAugmentedOptions& o) {
   // The same terms Push() adds (white jerk on (psi, omega, alpha) = states (6, 0, 1)).
-  const double q = o.q_jerk;
+  const double q = q_jerk;
   const double dt2 = dt * dt, dt3 = dt2 * dt, dt4 = dt3 * dt, dt5 = dt4 * dt;
   Mat8 m = Mat8::Zero();
   m(6, 6) = q * dt5 / 20.0;
@@ -133,7 +136,10 @@ EkfStepInfo EkfAugmented::PushImpl(const EngineSample& s, EkfAugmentedPrior* pri
     if (prior) prior->first = true;
   } else {
     const double dt = s.t_s - last_t_s_;
-    if (prior) prior->dt_s = dt;
+    if (prior) {
+      prior->dt_s = dt;
+      prior->q_jerk = q_jerk_;
+    }
     x_[6] += x_[0] * dt + 0.5 * x_[1] * dt * dt;
     x_[0] += x_[1] * dt;
     // F P Fᵀ, F = Transition(dt) = I + dt (e0 e1ᵀ + e6 e0ᵀ) + dt²/2 e6 e1ᵀ: rows, then columns
@@ -146,7 +152,7 @@ EkfStepInfo EkfAugmented::PushImpl(const EngineSample& s, EkfAugmentedPrior* pri
       p_.col(0) += dt * c1;
       p_.col(6) += dt * c0 + (0.5 * dt * dt) * c1;
     }
-    const double q = options_.q_jerk;
+    const double q = q_jerk_;
     const double dt2 = dt * dt, dt3 = dt2 * dt, dt4 = dt3 * dt, dt5 = dt4 * dt;
     // White jerk on (psi, omega, alpha) = states (6, 0, 1).
     p_(6, 6) += q * dt5 / 20.0;
@@ -163,11 +169,13 @@ EkfStepInfo EkfAugmented::PushImpl(const EngineSample& s, EkfAugmentedPrior* pri
     if (!warm_done_) {
       warm_.Push(s, dt, options_.gravity_mps2);
       if (warm_.ready()) {
-        ApplyWarmStart<8>(warm_, options_.warm_start.sigma_m, &x_, &p_);
+        ApplyWarmStart<8>(warm_, &x_, &p_);
         warm_done_ = true;
         if (prior) prior->warm_start_applied = true;
       }
     }
+    jerk_.Push(s);
+    if (warm_done_) q_jerk_ = jerk_.QJerk(options_.q_jerk);  // for the next prediction
   }
   last_t_s_ = s.t_s;
   ++samples_;
@@ -236,7 +244,7 @@ EngineEstimate EkfAugmented::Estimate() const {
 }
 
 void EkfAugmented::Save(ArchiveWriter* w) const {
-  w->Tag(0x454b4102);  // "EKA" v2: + warm start
+  w->Tag(0x454b4103);  // "EKA" v3: + warm start motion time, adapted q_jerk
   w->Matrix(x_);
   w->Matrix(p_);
   w->Matrix(r_);
@@ -244,10 +252,12 @@ void EkfAugmented::Save(ArchiveWriter* w) const {
   w->I64(samples_);
   warm_.Save(w);
   w->Bool(warm_done_);
+  w->F64(q_jerk_);
+  jerk_.Save(w);
 }
 
 Status EkfAugmented::Load(ArchiveReader* r) {
-  ACCELPOS_RETURN_IF_ERROR(r->Tag(0x454b4102, "EkfAugmented"));
+  ACCELPOS_RETURN_IF_ERROR(r->Tag(0x454b4103, "EkfAugmented"));
   ACCELPOS_RETURN_IF_ERROR(r->Matrix(&x_, "EkfAugmented x"));
   ACCELPOS_RETURN_IF_ERROR(r->Matrix(&p_, "EkfAugmented P"));
   ACCELPOS_RETURN_IF_ERROR(r->Matrix(&r_, "EkfAugmented R"));
@@ -256,7 +266,9 @@ Status EkfAugmented::Load(ArchiveReader* r) {
   ACCELPOS_RETURN_IF_ERROR(r->I64(&n, "EkfAugmented samples"));
   samples_ = n;
   ACCELPOS_RETURN_IF_ERROR(warm_.Load(r));
-  return r->Bool(&warm_done_, "EkfAugmented warm start done");
+  ACCELPOS_RETURN_IF_ERROR(r->Bool(&warm_done_, "EkfAugmented warm start done"));
+  ACCELPOS_RETURN_IF_ERROR(r->F64(&q_jerk_, "EkfAugmented q_jerk"));
+  return jerk_.Load(r);
 }
 
 }  // namespace accelpos::positioning

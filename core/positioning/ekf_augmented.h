@@ -9,8 +9,9 @@
 // In a static period s reads gravity alone, which corrects psi, and the gyro reads b, which
 // corrects the bias: static holds re-anchor the integral instead of being discarded.
 // Q: the [psi, omega, alpha] block is the white-jerk model q_jerk·[[dt⁵/20, dt⁴/8, dt³/6],
-// [dt⁴/8, dt³/3, dt²/2], [dt³/6, dt²/2, dt]]; distances q_distance·dt; bias q_bias·dt.
-// Joseph-form update, symmetrised covariance, fixed-size 8×8 matrices, no allocation.
+// [dt⁴/8, dt³/3, dt²/2], [dt³/6, dt²/2, dt]], q_jerk adapted to the motion after the warm
+// start (ekf_seed.h JerkTracker); distances q_distance·dt; bias q_bias·dt. Joseph-form update,
+// symmetrised covariance, fixed-size 8×8 matrices, no allocation.
 //
 // Warm-up: while any distance state's sd exceeds warmup_sigma_m, psi is an input as in the
 // seed EKF: the driver's integrated gyro angle (EngineSample::psi_rad), uncorrelated, with sd
@@ -22,8 +23,9 @@
 //
 // Consistency (§12 NEES; tests/core/positioning/ekf_augmented_nees_test.cc, disabled because
 // it fails): the covariance of the distance states is far too small. Over 50 thesis runs of
-// 30 s with the true calibration the average NEES of [rx, ry, lx, ly] was ≈ 1.8e3 at 29 s with
-// white sensor noise only and ≈ 1.3e6 with the full sensor model (95 % interval [3.25, 4.82]).
+// 30 s with the true calibration the average NEES of [rx, ry, lx, ly] was ≈ 6.6e3 at 29 s with
+// white sensor noise only and ≈ 1.2e6 with the full sensor model (95 % interval [3.25, 4.82];
+// 1.8e3 and 1.3e6 with the fixed q_jerk of 2000, whose freer alpha also inflated P).
 // The errors are biases of 1–4 cm (geometry too short) with a reported sd < 1 mm, decaying
 // slowly over the recording: the errors-in-variables / linearisation bias of the bilinear
 // d = (alpha J − omega² I) l, not coloured noise. So the sd this filter reports is a lower
@@ -37,7 +39,7 @@
 namespace accelpos::positioning {
 
 struct EkfAugmentedOptions {
-  double q_jerk = 2000.0;    // (rad/s³)²/Hz, as the seed EKF
+  double q_jerk = 2000.0;    // (rad/s³)²/Hz, as the seed EKF, until the warm start adapts it
   double q_distance = 1e-9;  // m²/s
   double q_bias = 1e-10;     // (rad/s)²/s: drift of a few mV/h is ≈ 1e-6 rad/s per s
   double initial_sigma_m = 1.0;
@@ -49,8 +51,9 @@ struct EkfAugmentedOptions {
   double warmup_psi_sigma_rad = 1e-3;      // the integrated gyro's angle error over a minute
   double gravity_mps2 = 9.80665;
   double r_floor = 1e-10;
-  Mat5 r = Mat5::Identity() * 1e-4;  // as EkfSeedOptions::r (channels dx, dy, sx, sy, gyro)
-  EkfWarmStartOptions warm_start;    // ekf_seed.h
+  Mat5 r = Mat5::Identity() * 1e-4;     // as EkfSeedOptions::r (channels dx, dy, sx, sy, gyro)
+  EkfWarmStartOptions warm_start;       // ekf_seed.h
+  QJerkAdaptationOptions q_adaptation;  // ekf_seed.h
   Status Validate() const;
 };
 
@@ -60,6 +63,7 @@ struct EkfAugmentedPrior {
   Vec8 x = Vec8::Zero();
   Mat8 p = Mat8::Zero();
   double dt_s = 0.0;                // 0 on the first sample (no prediction)
+  double q_jerk = 0.0;              // (rad/s³)²/Hz of this step's prediction (0 on the first)
   bool first = false;               // the first sample: x, P are the initial prior
   bool warm_start_applied = false;  // ApplyWarmStart replaced r, l and their rows/columns of P
   bool psi_input = false;           // warm-up: psi set from the input, uncorrelated (header)
@@ -78,8 +82,10 @@ class EkfAugmented {
   // The prediction's transition Jacobian over dt (the model is linear in the prediction:
   // psi += omega dt + alpha dt²/2, omega += alpha dt) and its process noise Q(dt), as Push uses.
   static Mat8 Transition(double dt_s);
-  static Mat8 ProcessNoise(double dt_s, const EkfAugmentedOptions& options);
+  // q_jerk: the white-jerk density in force (q_jerk(), EkfAugmentedPrior::q_jerk).
+  static Mat8 ProcessNoise(double dt_s, double q_jerk, const EkfAugmentedOptions& options);
   EngineEstimate Estimate() const;
+  double q_jerk() const { return q_jerk_; }  // (rad/s³)²/Hz in force
   const Vec8& state() const { return x_; }
   const Mat8& covariance() const { return p_; }
   void ReopenDistances();
@@ -107,6 +113,8 @@ class EkfAugmented {
   long long samples_ = 0;
   EkfWarmStart warm_;
   bool warm_done_ = false;
+  JerkTracker jerk_;
+  double q_jerk_ = 0.0;  // options_.q_jerk until the warm start, then jerk_'s (ekf_seed.h)
 };
 
 }  // namespace accelpos::positioning

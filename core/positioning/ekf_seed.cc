@@ -1,5 +1,6 @@
 #include "core/positioning/ekf_seed.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include <Eigen/Cholesky>
@@ -11,6 +12,13 @@ namespace accelpos::positioning {
 Status EkfWarmStartOptions::Validate() const {
   if (!(excitation > 0.0)) return InvalidArgument("ekf warm start: excitation must be > 0");
   if (!(sigma_m > 0.0)) return InvalidArgument("ekf warm start: sigma_m must be > 0");
+  if (!(min_motion_s > 0.0)) return InvalidArgument("ekf warm start: min_motion_s must be > 0");
+  if (!(min_motion_excitation > 0.0)) {
+    return InvalidArgument("ekf warm start: min_motion_excitation must be > 0");
+  }
+  if (!(sigma_fraction >= 0.0)) {
+    return InvalidArgument("ekf warm start: sigma_fraction must be >= 0");
+  }
   if (!(alpha_noise_variance >= 0.0)) {
     return InvalidArgument("ekf warm start: alpha_noise_variance must be >= 0");
   }
@@ -29,6 +37,7 @@ void EkfWarmStart::Push(const EngineSample& s, double dt_s, double g) {
   kts_ += kt(m);
   normal_ += w2 * w2 + a * a - options_.alpha_noise_variance;
   excitation_ += (w2 * w2 + a * a) * dt_s;
+  motion_s_ += dt_s;
 }
 
 Vec4 EkfWarmStart::Solution() const {
@@ -37,12 +46,77 @@ Vec4 EkfWarmStart::Solution() const {
   return x;
 }
 
+Status QJerkAdaptationOptions::Validate() const {
+  if (!(scale > 0.0) || !(min > 0.0) || !(lag_s > 0.0) || !(rise_s > 0.0) || !(decay_s > 0.0)) {
+    return InvalidArgument("ekf q_adaptation: scale, min, lag_s, rise_s and decay_s must be > 0");
+  }
+  return Status::Ok();
+}
+
+void JerkTracker::Push(const EngineSample& s) {
+  if (s.is_static) {
+    have_lag_ = false;  // a difference spans dynamic samples only
+    return;
+  }
+  if (!have_lag_) {
+    have_lag_ = true;
+    lag_alpha_rad_s2_ = s.alpha_rad_s2;
+    lag_t_s_ = s.t_s;
+    return;
+  }
+  const double span_s = s.t_s - lag_t_s_;
+  if (span_s < options_.lag_s) return;
+  const double jerk = (s.alpha_rad_s2 - lag_alpha_rad_s2_) / span_s;
+  // Two independent alpha noises per difference: an upper bound (the smoother's output noise
+  // is correlated over its window, which makes the difference's smaller).
+  const double noise = 2.0 * alpha_noise_variance_ / (span_s * span_s);
+  const double j2 = std::max(0.0, jerk * jerk - noise);
+  const double a2 = std::max(0.0, s.alpha_rad_s2 * s.alpha_rad_s2 - alpha_noise_variance_);
+  if (jerk_sq_ < 0.0) {
+    jerk_sq_ = j2;
+    alpha_sq_ = a2;
+  } else {
+    auto follow = [&](double value, double* envelope) {
+      const double tau = value > *envelope ? options_.rise_s : options_.decay_s;
+      *envelope += (1.0 - std::exp(-span_s / tau)) * (value - *envelope);
+    };
+    follow(j2, &jerk_sq_);
+    follow(a2, &alpha_sq_);
+  }
+  lag_alpha_rad_s2_ = s.alpha_rad_s2;
+  lag_t_s_ = s.t_s;
+}
+
+double JerkTracker::QJerk(double configured) const {
+  if (!options_.enabled || jerk_sq_ < 0.0) return configured;
+  return std::max(options_.min, options_.scale * std::sqrt(jerk_sq_ * alpha_sq_));
+}
+
+void JerkTracker::Save(ArchiveWriter* w) const {
+  w->F64(alpha_noise_variance_);
+  w->Bool(have_lag_);
+  w->F64(lag_alpha_rad_s2_);
+  w->F64(lag_t_s_);
+  w->F64(jerk_sq_);
+  w->F64(alpha_sq_);
+}
+
+Status JerkTracker::Load(ArchiveReader* r) {
+  ACCELPOS_RETURN_IF_ERROR(r->F64(&alpha_noise_variance_, "jerk tracker"));
+  ACCELPOS_RETURN_IF_ERROR(r->Bool(&have_lag_, "jerk tracker"));
+  ACCELPOS_RETURN_IF_ERROR(r->F64(&lag_alpha_rad_s2_, "jerk tracker"));
+  ACCELPOS_RETURN_IF_ERROR(r->F64(&lag_t_s_, "jerk tracker"));
+  ACCELPOS_RETURN_IF_ERROR(r->F64(&jerk_sq_, "jerk tracker"));
+  return r->F64(&alpha_sq_, "jerk tracker");
+}
+
 void EkfWarmStart::Save(ArchiveWriter* w) const {
   w->F64(options_.alpha_noise_variance);  // set by the driver, not by the configuration
   w->F64(normal_);
   w->Matrix(ktd_);
   w->Matrix(kts_);
   w->F64(excitation_);
+  w->F64(motion_s_);
 }
 
 Status EkfWarmStart::Load(ArchiveReader* r) {
@@ -50,11 +124,13 @@ Status EkfWarmStart::Load(ArchiveReader* r) {
   ACCELPOS_RETURN_IF_ERROR(r->F64(&normal_, "warm start"));
   ACCELPOS_RETURN_IF_ERROR(r->Matrix(&ktd_, "warm start"));
   ACCELPOS_RETURN_IF_ERROR(r->Matrix(&kts_, "warm start"));
-  return r->F64(&excitation_, "warm start");
+  ACCELPOS_RETURN_IF_ERROR(r->F64(&excitation_, "warm start"));
+  return r->F64(&motion_s_, "warm start motion time");
 }
 
 Status EkfSeedOptions::Validate() const {
   ACCELPOS_RETURN_IF_ERROR(warm_start.Validate());
+  ACCELPOS_RETURN_IF_ERROR(q_adaptation.Validate());
   if (!(q_jerk > 0.0)) return InvalidArgument("ekf: q_jerk must be > 0");
   if (!(q_distance >= 0.0)) return InvalidArgument("ekf: q_distance must be >= 0");
   if (!(initial_sigma_m > 0.0)) return InvalidArgument("ekf: initial_sigma_m must be > 0");
@@ -75,6 +151,8 @@ Result<EkfSeed> EkfSeed::Create(const EkfSeedOptions& options) {
 void EkfSeed::Reset() {
   warm_ = EkfWarmStart(options_.warm_start);
   warm_done_ = !options_.warm_start.enabled;
+  q_jerk_ = options_.q_jerk;
+  jerk_ = JerkTracker(options_.q_adaptation, options_.warm_start.alpha_noise_variance);
   x_.setZero();
   x_.segment<4>(2) = options_.initial_rl_m;
   p_.setZero();
@@ -151,7 +229,7 @@ EkfStepInfo EkfSeed::Push(const EngineSample& s) {
     // F P Fᵀ as a row and a column correction.
     p_.row(0) += dt * p_.row(1);
     p_.col(0) += dt * p_.col(1);
-    const double q = options_.q_jerk;
+    const double q = q_jerk_;
     p_(0, 0) += q * dt * dt * dt / 3.0;
     p_(0, 1) += q * dt * dt / 2.0;
     p_(1, 0) += q * dt * dt / 2.0;
@@ -160,10 +238,12 @@ EkfStepInfo EkfSeed::Push(const EngineSample& s) {
     if (!warm_done_) {
       warm_.Push(s, dt, options_.gravity_mps2);
       if (warm_.ready()) {
-        ApplyWarmStart<6>(warm_, options_.warm_start.sigma_m, &x_, &p_);
+        ApplyWarmStart<6>(warm_, &x_, &p_);
         warm_done_ = true;
       }
     }
+    jerk_.Push(s);
+    if (warm_done_) q_jerk_ = jerk_.QJerk(options_.q_jerk);  // for the next prediction
   }
   last_t_s_ = s.t_s;
   ++samples_;
@@ -210,7 +290,7 @@ EngineEstimate EkfSeed::Estimate() const {
 }
 
 void EkfSeed::Save(ArchiveWriter* w) const {
-  w->Tag(0x454b4602);  // "EKF" v2: + warm start
+  w->Tag(0x454b4603);  // "EKF" v3: + warm start motion time, adapted q_jerk
   w->Matrix(x_);
   w->Matrix(p_);
   w->Matrix(r_);
@@ -218,10 +298,12 @@ void EkfSeed::Save(ArchiveWriter* w) const {
   w->I64(samples_);
   warm_.Save(w);
   w->Bool(warm_done_);
+  w->F64(q_jerk_);
+  jerk_.Save(w);
 }
 
 Status EkfSeed::Load(ArchiveReader* r) {
-  ACCELPOS_RETURN_IF_ERROR(r->Tag(0x454b4602, "EkfSeed"));
+  ACCELPOS_RETURN_IF_ERROR(r->Tag(0x454b4603, "EkfSeed"));
   ACCELPOS_RETURN_IF_ERROR(r->Matrix(&x_, "EkfSeed x"));
   ACCELPOS_RETURN_IF_ERROR(r->Matrix(&p_, "EkfSeed P"));
   ACCELPOS_RETURN_IF_ERROR(r->Matrix(&r_, "EkfSeed R"));
@@ -230,7 +312,9 @@ Status EkfSeed::Load(ArchiveReader* r) {
   ACCELPOS_RETURN_IF_ERROR(r->I64(&n, "EkfSeed samples"));
   samples_ = n;
   ACCELPOS_RETURN_IF_ERROR(warm_.Load(r));
-  return r->Bool(&warm_done_, "EkfSeed warm start done");
+  ACCELPOS_RETURN_IF_ERROR(r->Bool(&warm_done_, "EkfSeed warm start done"));
+  ACCELPOS_RETURN_IF_ERROR(r->F64(&q_jerk_, "EkfSeed q_jerk"));
+  return jerk_.Load(r);
 }
 
 }  // namespace accelpos::positioning

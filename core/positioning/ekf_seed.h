@@ -6,12 +6,15 @@
 //
 // Q (per step dt): the [omega, alpha] block is the continuous white-jerk model
 //   q_jerk · [[dt³/3, dt²/2], [dt²/2, dt]]  ((rad/s³)²/Hz),
+// q_jerk from the options until the warm start, then adapted to the motion (JerkTracker),
 // and each distance gets a random walk q_distance · dt (m²/s): tiny, so that a slipped
 // sensor can still be tracked once the innovation test (convergence.h) re-opens P.
 // R: the covariance of the five measurement channels over a static period with the means
 // removed (EkfSeed::StaticMeasurementCovariance), floored at r_floor on the diagonal.
 // Update: Joseph form, covariance symmetrised after every step. Fixed-size Eigen only, no
 // allocation in Push().
+
+#include <algorithm>
 
 #include "core/common/archive.h"
 #include "core/common/eigen_types.h"
@@ -31,14 +34,22 @@ namespace accelpos::positioning {
 // driver's smoothed omega and alpha (EngineSample, alpha noise sd ≈ 0.03 rad/s², corrected
 // for errors in variables by alpha_noise_variance from the static period): K = alpha J −
 // omega² I is a scaled rotation, so the normal matrix is Σ (omega⁴ + alpha²) I and the
-// sums are O(1). When their excitation Σ (omega⁴ + alpha²)·dt reaches `excitation`, the
-// filter's distances are set to that solution with sd `sigma_m` and no correlations, and
-// the filter runs on alone (its final estimate is its own: 60+ s of data move it).
+// sums are O(1). When their excitation Σ (omega⁴ + alpha²)·dt reaches `excitation`, or when
+// `min_motion_s` of motion have gone by with at least `min_motion_excitation` (slow or
+// crane-like swings: long_arm and slow gather ≈ 0.2 (rad/s²)²·s per second, so `excitation`
+// alone came after 100+ s or never, and the filters ran from zero distances and settled
+// 20–85 % short), the filter's distances are set to that solution with sd `sigma_m` (at least
+// `sigma_fraction` of its length: a slow swing's LS carries the e·g/q errors of §10) and no
+// correlations, and the filter runs on alone (its final estimate is its own: 60+ s of data
+// move it).
 struct EkfWarmStartOptions {
   bool enabled = true;
-  double excitation = 20.0;  // (rad/s²)²·s: ≈ 2 s of thesis motion; LS noise sd then < 1 mm
-  double sigma_m = 0.01;     // sd given to the warm-started distances (LS bias ≲ 1 %)
-  double alpha_noise_variance = 0.0;  // (rad/s²)², set by the driver from the static period
+  double excitation = 20.0;    // (rad/s²)²·s: ≈ 2 s of thesis motion; LS noise sd then < 1 mm
+  double min_motion_s = 10.0;  // s of dynamic samples: about a swing of the slowest scenarios
+  double min_motion_excitation = 1.0;  // (rad/s²)²·s, convergence.h's "insufficient" bound
+  double sigma_m = 0.01;               // sd given to the warm-started distances (LS bias ≲ 1 %)
+  double sigma_fraction = 0.02;        // ... or this fraction of each distance state, if larger
+  double alpha_noise_variance = 0.0;   // (rad/s²)², set by the driver from the static period
   Status Validate() const;
 };
 
@@ -47,10 +58,16 @@ class EkfWarmStart {
   explicit EkfWarmStart(const EkfWarmStartOptions& o = {}) : options_(o) {}
   // Accumulates a dynamic sample (gravity removed with sample.psi_rad); false while not ready.
   void Push(const EngineSample& s, double dt_s, double gravity_mps2);
-  bool ready() const { return options_.enabled && excitation_ >= options_.excitation; }
+  bool ready() const {
+    return options_.enabled &&
+           (excitation_ >= options_.excitation ||
+            (motion_s_ >= options_.min_motion_s && excitation_ >= options_.min_motion_excitation));
+  }
   // [rx, ry, lx, ly] of the least squares (valid when ready()).
   Vec4 Solution() const;
   double excitation() const { return excitation_; }
+  double motion_s() const { return motion_s_; }
+  const EkfWarmStartOptions& options() const { return options_; }
   void Save(ArchiveWriter* w) const;
   Status Load(ArchiveReader* r);
 
@@ -59,6 +76,57 @@ class EkfWarmStart {
   double normal_ = 0.0;  // Σ (omega⁴ + alpha² − var_alpha)
   Vec2 ktd_ = Vec2::Zero(), kts_ = Vec2::Zero();
   double excitation_ = 0.0;
+  double motion_s_ = 0.0;  // s of dynamic samples pushed
+};
+
+// The white-jerk process noise, adapted to the motion (both EKFs). A fixed q_jerk fits one kind
+// of motion: 2000 (rad/s³)²/Hz suits 1 Hz swings at 70 °/s (jerk ≈ 50 rad/s³) but leaves alpha
+// free on a 0.2 Hz swing (jerk ≈ 1 rad/s³), where the accelerometers then carry alpha and the
+// bilinear d = (alpha J − omega² I) l lets l shrink (slow: 8–57 % short with the true
+// calibration); 20 suits the slow swing and lags the thesis's alpha (5–8 % short). In the
+// white-jerk model alpha is a random walk whose increments over the motion's time scale
+// T = A / J (A, J the rms of alpha and of the jerk; 1/ω for a sinusoid) should be the ≈ J·T
+// alpha really changes by: q·T ≈ (J·T)², so
+//   q_jerk = max(min, scale · J · A),
+// J² and A² envelopes of the jerk² and alpha² of the motion: the change of the smoothed alpha
+// over lag_s, and alpha itself, squared, less their noise, followed with time constant rise_s
+// when they grow (a harder swing must not find alpha held back) and decay_s when they fall
+// (motion s; static samples do not count). Until the filter's warm start it runs with its
+// configured q_jerk. Accuracy bench (5 seeds × 8 scenarios, true calibration, worst of the
+// three distances) with q = c·J² instead: c = 2 gave ekf-aug 0.2–2.9 %, c = 0.5 0.2–2.8 %,
+// c = 0.15 (≈ 1/ω of the thesis's swings) 0.2–1.7 %, which is what scale = 1 reproduces there.
+struct QJerkAdaptationOptions {
+  bool enabled = true;
+  double scale = 1.0;     // of the q·T ≈ (J·T)² argument above
+  double min = 1.0;       // (rad/s³)²/Hz
+  double lag_s = 0.1;     // s: a difference over it keeps ≥ 0.86 of a 3 Hz jerk
+  double rise_s = 1.0;    // s of motion
+  double decay_s = 10.0;  // s of motion
+  Status Validate() const;
+};
+
+class JerkTracker {
+ public:
+  JerkTracker() = default;
+  // alpha_noise_variance: the smoothed alpha's, (rad/s²)², from the initial static period.
+  JerkTracker(const QJerkAdaptationOptions& o, double alpha_noise_variance)
+      : options_(o), alpha_noise_variance_(alpha_noise_variance) {}
+  void Push(const EngineSample& s);
+  bool has_value() const { return jerk_sq_ >= 0.0; }
+  double jerk_sq() const { return jerk_sq_; }    // (rad/s³)², −1 before the first difference
+  double alpha_sq() const { return alpha_sq_; }  // (rad/s²)², idem
+  // The q_jerk to run with: `configured` when disabled or before the first difference.
+  double QJerk(double configured) const;
+  void Save(ArchiveWriter* w) const;
+  Status Load(ArchiveReader* r);
+
+ private:
+  QJerkAdaptationOptions options_;
+  double alpha_noise_variance_ = 0.0;
+  bool have_lag_ = false;  // the current run of dynamic samples has a lag sample
+  double lag_alpha_rad_s2_ = 0.0, lag_t_s_ = 0.0;
+  double jerk_sq_ = -1.0;
+  double alpha_sq_ = -1.0;
 };
 
 struct EkfSeedOptions {
@@ -75,6 +143,11 @@ struct EkfSeedOptions {
   // noisy gyro the full EKF locked onto ≈ −0.5× the geometry on the thesis).
   bool accel_updates_kinematics = true;
   EkfWarmStartOptions warm_start;
+  // Off for the seed's EKF, which keeps the seed's fixed Q: adapted (scale 1), its worst errors
+  // on the accuracy bench went from 1.1 % to 0.9 % (thesis, true calibration) and from 99 % to
+  // 1.6 % (long_arm), but from 4.7 % to 22 % (thesis, perturbed) and from 70–96 % to 160–230 %
+  // (noisy, random): without psi as a state, a freer alpha absorbs the open-loop angle's errors.
+  QJerkAdaptationOptions q_adaptation = {.enabled = false};
   Status Validate() const;
 };
 
@@ -99,6 +172,7 @@ class EkfSeed {
   // gyro. Returns the innovation statistics of this step.
   EkfStepInfo Push(const EngineSample& sample);
   EngineEstimate Estimate() const;
+  double q_jerk() const { return q_jerk_; }  // (rad/s³)²/Hz in force
   const Vec6& state() const { return x_; }
   const Mat6& covariance() const { return p_; }
   // Re-opens the distance states' covariance (a slipped sensor): P's distance block is set to
@@ -132,17 +206,25 @@ class EkfSeed {
   long long samples_ = 0;
   EkfWarmStart warm_;
   bool warm_done_ = false;
+  JerkTracker jerk_;
+  double q_jerk_ = 0.0;  // options_.q_jerk until the warm start, then jerk_'s
 };
 
 // Applies a ready warm start to a filter's distance states (indices 2..5 of x and P).
 template <int N>
-void ApplyWarmStart(const EkfWarmStart& w, double sigma_m, Eigen::Matrix<double, N, 1>* x,
+void ApplyWarmStart(const EkfWarmStart& w, Eigen::Matrix<double, N, 1>* x,
                     Eigen::Matrix<double, N, N>* p) {
-  x->template segment<4>(2) = w.Solution();
+  const Vec4 rl = w.Solution();
+  x->template segment<4>(2) = rl;
+  // The sd is per vector (r, then l): its error is an error of that distance.
+  const double fraction = w.options().sigma_fraction;
+  const double sd_r = std::max(w.options().sigma_m, fraction * rl.head<2>().norm());
+  const double sd_l = std::max(w.options().sigma_m, fraction * rl.tail<2>().norm());
   for (int i = 2; i < 6; ++i) {
     p->row(i).setZero();
     p->col(i).setZero();
-    (*p)(i, i) = sigma_m * sigma_m;
+    const double sd = i < 4 ? sd_r : sd_l;
+    (*p)(i, i) = sd * sd;
   }
 }
 

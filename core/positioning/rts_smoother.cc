@@ -66,7 +66,7 @@ double GaussNewtonForwardPass(const std::vector<EngineSample>& samples,
       st.dt_s = s.t_s - samples[k - 1].t_s;
       const Mat8 f = EkfAugmented::Transition(st.dt_s);
       x = f * x;
-      p = f * p * f.transpose() + EkfAugmented::ProcessNoise(st.dt_s, o);
+      p = f * p * f.transpose() + EkfAugmented::ProcessNoise(st.dt_s, st.q_jerk, o);
     }
     st.flags = 0;
     PackState(x, st.x_prior);
@@ -169,6 +169,7 @@ Result<RtsSmootherResult> SmoothEngineSamples(const std::vector<EngineSample>& s
     nis_sum += filter.PushWithPrior(samples[k], &prior).nis;
     RtsStep& st = steps[k];
     st.dt_s = prior.dt_s;
+    st.q_jerk = static_cast<float>(prior.q_jerk);
     st.flags =
         (prior.warm_start_applied ? kRtsWarmStart : 0u) | (prior.psi_input ? kRtsPsiInput : 0u);
     if (prior.warm_start_applied && !warm_started) {

@@ -69,6 +69,7 @@ struct RtsSmootherOptions {
 struct RtsStep {
   double dt_s = 0.0;
   std::uint32_t flags = 0;  // kRtsWarmStart, kRtsPsiInput
+  float q_jerk = 0.0F;      // (rad/s³)²/Hz of the filter's prediction (in flags' padding)
   double x_prior[8];
   double x_post[8];  // the filtered state; the smoothed one after the backward pass
   double p_prior[36];

@@ -4,8 +4,8 @@
 // two-sided 95 % χ² interval for kRuns·4 degrees of freedom, divided by kRuns.
 //
 // STATUS: FAILS, so the test is disabled (run it with --gtest_also_run_disabled_tests).
-// Measured (RelWithDebInfo, seeds 100–149, thesis, 30 s, t = 29 s): average NEES ≈ 1.8e3
-// with white sensor noise only (every other imperfection off) and ≈ 1.3e6 with the full
+// Measured (RelWithDebInfo, seeds 100–149, thesis, 30 s, t = 29 s): average NEES ≈ 6.6e3
+// with white sensor noise only (every other imperfection off) and ≈ 1.2e6 with the full
 // sensor model, against the interval [3.25, 4.82]. It is not coloured noise (that would
 // inflate the NEES by the noise's correlation factor, a few units): the errors are biases of
 // 1–4 cm, nearly all negative (the geometry too short), with a reported sd < 1 mm, and they

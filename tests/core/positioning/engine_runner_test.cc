@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <optional>
 
 #include "core/sim/simulator.h"
 
@@ -17,8 +18,9 @@ constexpr double kThesisTrueCalibrationTolerance = 0.03;
 // The target for the augmented EKF: converged within 60 s of motion.
 constexpr double kAugmentedMaxMotionToConverge_s = 60.0;
 
+// duration_s: nullopt draws it from the scenario's range (scenarios.md).
 sim::SimulationOutput Simulate(const std::string& scenario, std::uint64_t seed, bool ideal,
-                               double duration_s) {
+                               std::optional<double> duration_s) {
   sim::ScenarioOptions options;
   options.name = scenario;
   options.seed = seed;
@@ -41,8 +43,9 @@ double WorstRelativeError(const PositioningResult& r, const nlohmann::json& trut
 }
 
 // Fixed seed 5, 90 s, full sensor model. Measured worst errors: analytic 0.54 %, ekf 0.65 %,
-// ekf-aug 0.21 % (was 22 %, 53 %, 47 % before the static-hold re-anchoring of psi and the EKFs'
-// least-squares warm start, engine_runner.h, ekf_seed.h). The bound is the 3 %.
+// ekf-aug 0.11 % (0.21 % with a fixed q_jerk) (was 22 %, 53 %, 47 % before the static-hold
+// re-anchoring of psi and the EKFs' least-squares warm start, engine_runner.h, ekf_seed.h). The
+// bound is the 3 %.
 TEST(EngineRunner, NoisyThesisWithTrueCalibrationWithinThreePercent) {
   const auto sim = Simulate("thesis", 5, /*ideal=*/false, 90.0);
   for (EngineKind kind : {EngineKind::kAnalytic, EngineKind::kEkf, EngineKind::kEkfAugmented}) {
@@ -55,6 +58,26 @@ TEST(EngineRunner, NoisyThesisWithTrueCalibrationWithinThreePercent) {
                 run->summary.message.c_str(), run->result.converged,
                 run->result.converged_after_s.value_or(-1));
     EXPECT_LT(worst, kThesisTrueCalibrationTolerance);
+  }
+}
+
+// Slow and crane-like swings (scenarios.md slow: 0.1–0.5 Hz, peak 20 °/s; long_arm: 1.5–3 m,
+// 0.08–0.3 Hz), full sensor model, true calibration, fixed seed 7. Before the warm start by
+// motion time and the adapted q_jerk (ekf_seed.h) the augmented EKF ended 57 % and 84 % short
+// (worst of the accuracy bench's 5 seeds); measured here 0.89 % and 0.18 %
+// (worst of the three distances). Bounds: the
+// issue's 2 % for slow, its 1 % for the others.
+TEST(EngineRunner, AugmentedEkfOnSlowAndCraneLikeSwingsWithTrueCalibration) {
+  for (auto [scenario, tolerance] : {std::pair{"slow", 0.02}, std::pair{"long_arm", 0.01}}) {
+    SCOPED_TRACE(scenario);
+    const auto sim = Simulate(scenario, 7, /*ideal=*/false, std::nullopt);
+    auto run = RunEngineOnRecording(sim.recording, sim.true_calibration, EngineKind::kEkfAugmented,
+                                    EngineRunOptions{});
+    ASSERT_TRUE(run.ok()) << run.status().ToString();
+    const double worst = WorstRelativeError(run->result, sim.truth);
+    std::printf("%s: worst %.4f; %s\n", scenario, worst, run->summary.message.c_str());
+    EXPECT_LT(worst, tolerance);
+    EXPECT_TRUE(run->result.converged);
   }
 }
 

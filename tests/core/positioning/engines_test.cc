@@ -1,6 +1,7 @@
 // Streaming engines on exact inputs (the engine alone: no sensor, no smoother).
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <numbers>
 
@@ -180,6 +181,97 @@ TEST(EkfWarmStart, SolvesTheExactGeometry) {
   const Vec4 x = w.Solution();
   EXPECT_LT(RelativeError(x.segment<2>(0), in.r_true), kWarmStartExactTolerance);
   EXPECT_LT(RelativeError(x.segment<2>(2), in.l_true), kWarmStartExactTolerance);
+}
+
+// A slow swing gathers excitation slowly (slow, long_arm: ≈ 0.2 (rad/s²)²·s per second), so the
+// warm start must also come after min_motion_s of motion, before `excitation` is reached.
+TEST(EkfWarmStart, ComesAfterTheMinimumMotionOnASlowSwing) {
+  ExactInputOptions o;
+  o.scenario = "slow";
+  o.duration_s = 60.0;
+  const auto in = MakeExactInputs(o);
+  EkfWarmStartOptions wo;
+  EkfWarmStart w(wo);
+  for (const EngineSample& s : in.samples) {
+    w.Push(s, in.dt_s, 9.80665);
+    if (w.ready()) break;
+  }
+  ASSERT_TRUE(w.ready());
+  EXPECT_LT(w.excitation(), wo.excitation);
+  EXPECT_GE(w.motion_s(), wo.min_motion_s);
+  // This swing gathers min_motion_excitation after 34 s: that is the bound which held last, and
+  // the warm start came with the sample that crossed it (one sample adds < 1e-3).
+  EXPECT_GE(w.excitation(), wo.min_motion_excitation);
+  EXPECT_LT(w.excitation(), wo.min_motion_excitation + 1e-3);
+  const Vec4 x = w.Solution();
+  EXPECT_LT(RelativeError(x.segment<2>(0), in.r_true), kWarmStartExactTolerance);
+  EXPECT_LT(RelativeError(x.segment<2>(2), in.l_true), kWarmStartExactTolerance);
+}
+
+// JerkTracker on a sinusoidal alpha = A sin(w t) (jerk J cos(w t), J = A w), built directly.
+// Its envelopes lie between the mean square (peak²/2) and the peak².
+EngineSample AlphaSample(double t_s, double alpha_rad_s2, bool is_static = false) {
+  EngineSample s;
+  s.t_s = t_s;
+  s.alpha_rad_s2 = alpha_rad_s2;
+  s.is_static = is_static;
+  return s;
+}
+
+TEST(JerkTracker, FollowsTheJerkEnvelopeAndRisesFastWhenTheMotionGrows) {
+  const QJerkAdaptationOptions qo;
+  JerkTracker tracker(qo, /*alpha_noise_variance=*/0.0);
+  EXPECT_FALSE(tracker.has_value());
+  EXPECT_EQ(tracker.QJerk(2000.0), 2000.0);
+  const double w = 2.0 * std::numbers::pi * 0.2, dt = 1e-3;
+  double amplitude = 0.5;  // rad/s²: jerk 0.63 rad/s³, a slow swing's
+  double t = 0.0;
+  for (; t < 60.0; t += dt) tracker.Push(AlphaSample(t, amplitude * std::sin(w * t)));
+  ASSERT_TRUE(tracker.has_value());
+  // Between the mean of jerk² (J²/2) and its peak J²: the envelope rises with rise_s = 1 s and
+  // decays with decay_s = 10 s over a 5 s period. The lag's difference quotient keeps
+  // sin(w L/2)/(w L/2) > 0.999 of J here.
+  const double j_peak_sq = std::pow(amplitude * w, 2);
+  EXPECT_GT(tracker.jerk_sq(), 0.5 * j_peak_sq);
+  EXPECT_LT(tracker.jerk_sq(), 1.0 * j_peak_sq);
+  EXPECT_GT(tracker.alpha_sq(), 0.5 * amplitude * amplitude);
+  EXPECT_LT(tracker.alpha_sq(), 1.0 * amplitude * amplitude);
+  EXPECT_DOUBLE_EQ(tracker.QJerk(2000.0),
+                   std::max(qo.min, qo.scale * std::sqrt(tracker.jerk_sq() * tracker.alpha_sq())));
+  // Ten times the amplitude: within 3 s (three rise time constants) the envelope is past the new
+  // mean jerk², 50× the old one.
+  amplitude *= 10.0;
+  const double t_switch = t;
+  for (; t < t_switch + 3.0; t += dt) tracker.Push(AlphaSample(t, amplitude * std::sin(w * t)));
+  EXPECT_GT(tracker.jerk_sq(), 0.5 * std::pow(amplitude * w, 2));
+}
+
+TEST(JerkTracker, IgnoresStaticSamplesAndRemovesAlphaNoise) {
+  const QJerkAdaptationOptions qo;
+  // A constant alpha with noise variance v: every difference is pure noise, 2v/L² at most.
+  const double v = 1e-4, lag = qo.lag_s;
+  JerkTracker tracker(qo, v);
+  double t = 0.0;
+  for (int k = 0; k < 5000; ++k, t += 1e-3) {
+    // ± sqrt(v) alternating: a difference over an odd number of samples is 2 sqrt(v), jerk² 4v/L²,
+    // an even one 0; the tracker subtracts 2v/L² (an upper bound for a correlated noise).
+    tracker.Push(AlphaSample(t, (k % 2 == 0 ? 1.0 : -1.0) * std::sqrt(v)));
+  }
+  ASSERT_TRUE(tracker.has_value());
+  EXPECT_LE(tracker.jerk_sq(), 2.0 * v / (lag * lag) * 1.0001);
+  // Static samples pass no difference: a jump of alpha across a hold is not a jerk.
+  JerkTracker held(qo, 0.0);
+  for (int k = 0; k < 200; ++k) held.Push(AlphaSample(k * 1e-3, 0.0));
+  held.Push(AlphaSample(0.5, 0.0, /*is_static=*/true));
+  held.Push(AlphaSample(1.0, 100.0));
+  held.Push(AlphaSample(1.2, 100.0));
+  EXPECT_EQ(held.jerk_sq(), 0.0);
+  QJerkAdaptationOptions off = qo;
+  off.enabled = false;
+  EXPECT_EQ(JerkTracker(off, 0.0).QJerk(2000.0), 2000.0);
+  QJerkAdaptationOptions bad = qo;
+  bad.lag_s = 0.0;
+  EXPECT_FALSE(bad.Validate().ok());
 }
 
 // After the warm start the filter's own updates decide: started from a warm start biased by

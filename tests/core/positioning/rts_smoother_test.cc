@@ -158,7 +158,7 @@ TEST(RtsBackwardPass, MatchesTheDenseJointGaussianOnALinearModel) {
     if (k > 0) {
       const Mat8 f = EkfAugmented::Transition(dts[k]);
       x = f * x;
-      p = f * p * f.transpose() + EkfAugmented::ProcessNoise(dts[k], o);
+      p = f * p * f.transpose() + EkfAugmented::ProcessNoise(dts[k], o.q_jerk, o);
     }
     steps[k].dt_s = dts[k];
     for (int i = 0; i < 8; ++i) steps[k].x_prior[i] = x[i];
@@ -188,7 +188,7 @@ TEST(RtsBackwardPass, MatchesTheDenseJointGaussianOnALinearModel) {
     }
     sigma.block<8, 8>(8 * k, 8 * k) =
         f * sigma.block<8, 8>(8 * (k - 1), 8 * (k - 1)) * f.transpose() +
-        EkfAugmented::ProcessNoise(dts[k], o);
+        EkfAugmented::ProcessNoise(dts[k], o.q_jerk, o);
   }
   Eigen::MatrixXd hb = Eigen::MatrixXd::Zero(3 * kSteps, n);
   Eigen::MatrixXd rb = Eigen::MatrixXd::Zero(3 * kSteps, 3 * kSteps);
@@ -241,7 +241,8 @@ TEST(EkfAugmented, PushWithPriorChangesNothingAndReturnsTheModelsPrediction) {
     saw_psi_input |= prior.psi_input;
     if (prior.first || prior.warm_start_applied || prior.psi_input) continue;
     const Mat8 f = EkfAugmented::Transition(prior.dt_s);
-    const Mat8 p_pred = f * p_prev * f.transpose() + EkfAugmented::ProcessNoise(prior.dt_s, eo);
+    const Mat8 p_pred =
+        f * p_prev * f.transpose() + EkfAugmented::ProcessNoise(prior.dt_s, prior.q_jerk, eo);
     const double scale = p_pred.cwiseAbs().maxCoeff();
     ASSERT_LT((prior.p - p_pred).cwiseAbs().maxCoeff(), kPriorRelativeAgreement * scale);
     ASSERT_LT((prior.x - f * x_prev).cwiseAbs().maxCoeff(),
