@@ -66,11 +66,12 @@ Rms RmsError(const std::vector<Vec8>& x, const std::vector<EngineSample>& truth)
 
 // Fixed noise seed 7, 40 s of thesis, accelerometers 0.02 m/s² and gyro 0.005 rad/s white.
 // Measured RMS errors against the simulator's kinematics (omega rad/s, alpha rad/s², psi rad):
-//   forward EKF (pass 1, filtered)     0.0322  3.07    0.0085
-//   plain RTS (pass 1, smoothed)       0.0114  2.09    0.0070
-//   + 1 Gauss–Newton pass, smoothed    0.00071 0.0205  0.00013
+//   forward EKF (pass 1, filtered)     0.0310  2.98    0.0088
+//   plain RTS (pass 1, smoothed)       0.0114  2.03    0.0070
+//   + 1 Gauss–Newton pass, smoothed    0.00042 0.0199  0.00010
 // (the forward EKF's error is dominated by its warm-up, where |r| ≈ 0 and psi is an input; the
-// relinearised pass has no warm-up). NIS mean 70.9 → 3.95. r, l: l 6.5e-4 → 4.5e-4 relative,
+// relinearised pass has no warm-up). With the fixed q_jerk of 2000 (before JerkTracker): NIS
+// mean 70.9 → 3.95; r, l: l 6.5e-4 → 4.5e-4 relative,
 // r 1.8e-4 both: on r, l the iteration is within the noise (the constants' estimate is the
 // final filtered one in both passes, rts_smoother.h).
 TEST(RtsSmoother, SmoothedKinematicsBeatTheForwardFilterOnNoisyInputs) {
