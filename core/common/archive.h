@@ -36,6 +36,11 @@ class ArchiveWriter {
     Raw(v, n * sizeof(double));
   }
   void Doubles(const std::vector<double>& v) { Doubles(v.data(), v.size()); }
+  // Floats as their IEEE-754 bit patterns (for state kept in float: a restore is bit-identical).
+  void Floats(const float* v, size_t n) {
+    I64(static_cast<std::int64_t>(n));
+    Raw(v, n * sizeof(float));
+  }
   const std::string& bytes() const { return bytes_; }
   std::string Release() { return std::move(bytes_); }
 
@@ -87,6 +92,16 @@ class ArchiveReader {
                       " values, the configuration needs " + std::to_string(n));
     }
     return Raw(v, n * sizeof(double), field);
+  }
+  // Reads exactly `n` floats, as Doubles(double*, n, field).
+  Status Floats(float* v, size_t n, const char* field) {
+    std::int64_t count = 0;
+    ACCELPOS_RETURN_IF_ERROR(I64(&count, field));
+    if (count != static_cast<std::int64_t>(n)) {
+      return DataLoss(std::string("checkpoint: ") + field + " has " + std::to_string(count) +
+                      " values, " + std::to_string(n) + " expected");
+    }
+    return Raw(v, n * sizeof(float), field);
   }
   Status Doubles(std::vector<double>* v, size_t max_n, const char* field) {
     std::int64_t count = 0;

@@ -26,6 +26,13 @@ Status AnalyticEngineOptions::Validate() const {
   return Status::Ok();
 }
 
+namespace {
+// Moments the window keeps: the paired samples among window_samples dynamic ones (header).
+int WindowCapacity(const AnalyticEngineOptions& o) {
+  return std::max(2, (o.window_samples + o.pair_stride - 1) / o.pair_stride);
+}
+}  // namespace
+
 Result<AnalyticEngine> AnalyticEngine::Create(const AnalyticEngineOptions& options) {
   ACCELPOS_RETURN_IF_ERROR(options.Validate());
   AnalyticEngine e;
@@ -36,8 +43,9 @@ Result<AnalyticEngine> AnalyticEngine::Create(const AnalyticEngineOptions& optio
   e.two_moment_.min_omega2_difference = 0.0;
   e.two_moment_.min_u_norm = 1e-12;
   e.two_moment_.min_excitation = 1e-12;
-  e.window_.resize(options.window_samples);
+  e.window_.resize(WindowCapacity(options));
   e.reservoir_.resize(4 * static_cast<size_t>(options.reservoir_size));
+  e.values_.resize(options.reservoir_size);
   e.scratch_.resize(options.reservoir_size);
   return e;
 }
@@ -53,18 +61,19 @@ void AnalyticEngine::Reset() {
 void AnalyticEngine::Push(const EngineSample& s) {
   ++samples_;
   if (s.is_static || std::abs(s.omega_rad_s) < options_.min_omega_rad_s) return;
+  ++dynamic_count_;
+  if (dynamic_count_ % options_.pair_stride != 0) return;
   TwoMomentSample m;
   m.omega_rad_s = s.omega_rad_s;
   m.d_mps2 = s.f2_in_a1 - s.f1_in_a1;
   m.s_mps2 = 0.5 * (s.f1_in_a1 + s.f2_in_a1);
   m.psi_rad = s.psi_rad;
-  const int w = options_.window_samples;
+  const int w = static_cast<int>(window_.size());
   window_[window_write_] = m;
   const int newest = window_write_;
   window_write_ = (window_write_ + 1) % w;
   window_count_ = std::min(window_count_ + 1, w);
-  ++dynamic_count_;
-  if (dynamic_count_ % options_.pair_stride != 0 || window_count_ < 2) return;
+  if (window_count_ < 2) return;
 
   const int partners = options_.pairs_per_sample;
   for (int j = 1; j <= partners; ++j) {
@@ -96,10 +105,10 @@ void AnalyticEngine::Push(const EngineSample& s) {
       continue;
     }
     const size_t k = options_.reservoir_size;
-    reservoir_[0 * k + reservoir_write_] = solved->r_in_a1.x();
-    reservoir_[1 * k + reservoir_write_] = solved->r_in_a1.y();
-    reservoir_[2 * k + reservoir_write_] = solved->l_in_a1.x();
-    reservoir_[3 * k + reservoir_write_] = solved->l_in_a1.y();
+    reservoir_[0 * k + reservoir_write_] = static_cast<float>(solved->r_in_a1.x());
+    reservoir_[1 * k + reservoir_write_] = static_cast<float>(solved->r_in_a1.y());
+    reservoir_[2 * k + reservoir_write_] = static_cast<float>(solved->l_in_a1.x());
+    reservoir_[3 * k + reservoir_write_] = static_cast<float>(solved->l_in_a1.y());
     reservoir_write_ = (reservoir_write_ + 1) % options_.reservoir_size;
     reservoir_count_ = std::min(reservoir_count_ + 1, options_.reservoir_size);
     ++summary_.pairs_accepted;
@@ -208,7 +217,8 @@ EngineEstimate AnalyticEngine::Estimate() {
   const double n_eff = std::max(1.0, static_cast<double>(n) / options_.pairs_per_sample);
   for (int p = 0; p < 4; ++p) {
     double h = 0.0, sd = 0.0;
-    mode[p] = KdeMode(&reservoir_[p * k], n, options_.kde_grid, scratch_.data(), &h, &sd);
+    std::copy_n(reservoir_.begin() + static_cast<std::ptrdiff_t>(p * k), n, values_.begin());
+    mode[p] = KdeMode(values_.data(), n, options_.kde_grid, scratch_.data(), &h, &sd);
     summary_.bandwidth[p] = h;
     e.cov_rl(p, p) = sd * sd / n_eff;
   }
@@ -219,19 +229,25 @@ EngineEstimate AnalyticEngine::Estimate() {
 }
 
 void AnalyticEngine::Save(ArchiveWriter* w) const {
-  w->Tag(0x414e4101);  // "ANA" v1
+  w->Tag(0x414e4102);  // "ANA" v2: the paired samples only, a float reservoir
   w->I64(window_write_);
   w->I64(window_count_);
   w->I64(dynamic_count_);
-  for (const TwoMomentSample& s : window_) {
+  // Only the filled entries: until a ring wraps they are its first `count` (a young session's
+  // checkpoint is small), after that all of them.
+  for (int i = 0; i < window_count_; ++i) {
+    const TwoMomentSample& s = window_[static_cast<std::size_t>(i)];
     w->F64(s.omega_rad_s);
     w->Matrix(s.d_mps2);
     w->Matrix(s.s_mps2);
     w->F64(s.psi_rad);
   }
-  w->Doubles(reservoir_);
   w->I64(reservoir_write_);
   w->I64(reservoir_count_);
+  const std::size_t k = options_.reservoir_size;
+  for (std::size_t p = 0; p < 4; ++p) {
+    w->Floats(reservoir_.data() + p * k, static_cast<std::size_t>(reservoir_count_));
+  }
   w->I64(samples_);
   const AnalyticEngineSummary& m = summary_;
   for (long long v : {m.pairs_tried, m.pairs_accepted, m.skipped_small_omega,
@@ -242,25 +258,38 @@ void AnalyticEngine::Save(ArchiveWriter* w) const {
 }
 
 Status AnalyticEngine::Load(ArchiveReader* r) {
-  ACCELPOS_RETURN_IF_ERROR(r->Tag(0x414e4101, "analytic"));
+  ACCELPOS_RETURN_IF_ERROR(r->Tag(0x414e4102, "analytic"));
   std::int64_t v[3];
   for (auto& x : v) ACCELPOS_RETURN_IF_ERROR(r->I64(&x, "analytic counters"));
+  const std::int64_t window_size = static_cast<std::int64_t>(window_.size());
+  if (v[1] < 0 || v[1] > window_size || v[0] < 0 || v[0] >= window_size ||
+      (v[1] < window_size && v[0] != v[1])) {
+    return DataLoss("checkpoint: analytic window counters do not fit the configuration");
+  }
   window_write_ = static_cast<int>(v[0]);
   window_count_ = static_cast<int>(v[1]);
   dynamic_count_ = v[2];
-  for (TwoMomentSample& s : window_) {
+  for (int i = 0; i < window_count_; ++i) {
+    TwoMomentSample& s = window_[static_cast<std::size_t>(i)];
     ACCELPOS_RETURN_IF_ERROR(r->F64(&s.omega_rad_s, "analytic window"));
     ACCELPOS_RETURN_IF_ERROR(r->Matrix(&s.d_mps2, "analytic window"));
     ACCELPOS_RETURN_IF_ERROR(r->Matrix(&s.s_mps2, "analytic window"));
     ACCELPOS_RETURN_IF_ERROR(r->F64(&s.psi_rad, "analytic window"));
   }
-  ACCELPOS_RETURN_IF_ERROR(r->Doubles(reservoir_.data(), reservoir_.size(), "analytic reservoir"));
   std::int64_t rw = 0, rc = 0, n = 0;
   ACCELPOS_RETURN_IF_ERROR(r->I64(&rw, "analytic reservoir write"));
   ACCELPOS_RETURN_IF_ERROR(r->I64(&rc, "analytic reservoir count"));
-  ACCELPOS_RETURN_IF_ERROR(r->I64(&n, "analytic samples"));
+  const std::int64_t k = options_.reservoir_size;
+  if (rc < 0 || rc > k || rw < 0 || rw >= k || (rc < k && rw != rc)) {
+    return DataLoss("checkpoint: analytic reservoir counters do not fit the configuration");
+  }
   reservoir_write_ = static_cast<int>(rw);
   reservoir_count_ = static_cast<int>(rc);
+  for (std::int64_t p = 0; p < 4; ++p) {
+    ACCELPOS_RETURN_IF_ERROR(
+        r->Floats(reservoir_.data() + p * k, static_cast<std::size_t>(rc), "analytic reservoir"));
+  }
+  ACCELPOS_RETURN_IF_ERROR(r->I64(&n, "analytic samples"));
   samples_ = n;
   AnalyticEngineSummary& m = summary_;
   for (long long* p : {&m.pairs_tried, &m.pairs_accepted, &m.skipped_small_omega,

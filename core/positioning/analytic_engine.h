@@ -9,12 +9,18 @@
 // are unknown in advance (0.1 m … 3 m arms, any sign), so a histogram would need an adaptive
 // range and re-binning, while the reservoir gives the exact KDE; (b) a sliding reservoir
 // forgets an old placement after `reservoir_size` pairs, which is what re-convergence after
-// a slipped sensor needs. Cost: 4·reservoir_size doubles; the KDE is evaluated only in
-// Estimate() (O(reservoir_size · grid)), never in Push().
+// a slipped sensor needs. Cost: 4·reservoir_size floats (a float's 6e-8 relative step is
+// 0.06 µm at 1 m, far below any pair's scatter) plus reservoir_size doubles of scratch for
+// each parameter's copy and its selections; the KDE is evaluated only in Estimate()
+// (O(reservoir_size · grid)), never in Push().
 //
 // Pair rule: every `pair_stride`-th dynamic sample (|omega| ≥ min_omega_rad_s, not flagged
-// static) is paired with `pairs_per_sample` older dynamic samples at lags spread evenly over
-// the window. A pair is skipped (ill-conditioned) when
+// static) is paired with `pairs_per_sample` older such samples at lags spread evenly over
+// the window, which spans `window_samples` dynamic samples. Only the paired samples can be
+// partners, so the window keeps only them: window_samples / pair_stride moments (410 of
+// 48 bytes by default, 20 kB; it held all 4096 dynamic samples, 196 kB, before 24 Dec 2026,
+// with partners shifted by up to pair_stride − 1 samples from today's). A pair is skipped
+// (ill-conditioned) when
 //   min(|w1|, |w2|) < min_omega_rad_s,
 //   |w1² − w2²| < min_omega2_difference (rad/s)²,
 //   |u| < min_u_sigmas · sigma_u, sigma_u = sigma_d · sqrt(w1⁴ + w2⁴) (the noise of
@@ -71,7 +77,7 @@ class AnalyticEngine {
   const AnalyticEngineSummary& summary() const { return summary_; }
   // Read-only view of the density's reservoir (for reports): the accepted pair estimates of
   // parameter p (0 rx, 1 ry, 2 lx, 3 ly), in m, in ring order (not time order).
-  std::span<const double> DensitySamples(int p) const {
+  std::span<const float> DensitySamples(int p) const {
     return {reservoir_.data() + static_cast<std::size_t>(p) * options_.reservoir_size,
             static_cast<std::size_t>(reservoir_count_)};
   }
@@ -91,13 +97,14 @@ class AnalyticEngine {
  private:
   AnalyticEngineOptions options_;
   TwoMomentOptions two_moment_;
-  std::vector<TwoMomentSample> window_;  // ring of dynamic samples
+  std::vector<TwoMomentSample> window_;  // ring of the paired dynamic samples (header)
   int window_write_ = 0;
   int window_count_ = 0;
   long long dynamic_count_ = 0;
-  std::vector<double> reservoir_;  // 4 × reservoir_size, parameter-major
+  std::vector<float> reservoir_;  // 4 × reservoir_size, parameter-major
   int reservoir_write_ = 0;
   int reservoir_count_ = 0;
+  std::vector<double> values_;  // one parameter's reservoir in double, for KdeMode
   std::vector<double> scratch_;
   long long samples_ = 0;
   AnalyticEngineSummary summary_;

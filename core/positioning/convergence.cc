@@ -45,7 +45,9 @@ Status ConvergenceOptions::Validate() const {
   }
   if (!(nis_model_factor >= 1.0)) return InvalidArgument("convergence: nis_model_factor >= 1");
   if (nis_holdoff_samples < 0) return InvalidArgument("convergence: nis_holdoff_samples >= 0");
-  if (history_capacity < 16) return InvalidArgument("convergence: history_capacity >= 16");
+  if (!(history_bucket_s > 0.0) || !(history_bucket_s <= stability_window_s)) {
+    return InvalidArgument("convergence: history_bucket_s must be in (0, stability_window_s]");
+  }
   if (jump_block_samples < 1) return InvalidArgument("convergence: jump_block_samples >= 1");
   if (!(jump_noise_factor >= 1.0)) return InvalidArgument("convergence: jump_noise_factor >= 1");
   if (jump_persist_blocks < 1) return InvalidArgument("convergence: jump_persist_blocks >= 1");
@@ -56,7 +58,10 @@ Result<ConvergenceMonitor> ConvergenceMonitor::Create(const ConvergenceOptions& 
   ACCELPOS_RETURN_IF_ERROR(options.Validate());
   ConvergenceMonitor m;
   m.options_ = options;
-  m.history_.resize(options.history_capacity);
+  // Entries start ≥ one bucket apart, so cap − 1 of them span more than the window.
+  m.history_.resize(
+      static_cast<std::size_t>(std::ceil(options.stability_window_s / options.history_bucket_s)) +
+      2);
   m.nis_.resize(options.nis_window);
   const double draws = options.nis_window / options.nis_correlation_samples;
   // Mean of `draws` χ²(5) values, upper quantile, scaled back to a per-sample mean.
@@ -176,11 +181,23 @@ ConvergenceState ConvergenceMonitor::Update(double t_s, const EngineEstimate& e)
   const DistanceTriple d = DistancesOf(e);
   const double values[3] = {d.a1_a2, d.joint_a1, d.joint_a2};
   const double sigmas[3] = {d.sigma_a1_a2, d.sigma_joint_a1, d.sigma_joint_a2};
-  HistoryEntry& h = history_[history_write_];
-  h.motion_time_s = motion_time_s_;
-  std::copy(values, values + 3, h.d);
-  history_write_ = (history_write_ + 1) % options_.history_capacity;
-  history_count_ = std::min(history_count_ + 1, options_.history_capacity);
+  const int cap = static_cast<int>(history_.size());
+  if (history_count_ > 0 &&
+      motion_time_s_ - history_[(history_write_ - 1 + cap) % cap].motion_time_s <
+          options_.history_bucket_s) {
+    HistoryEntry& h = history_[(history_write_ - 1 + cap) % cap];
+    for (int k = 0; k < 3; ++k) {
+      h.lo[k] = std::min(h.lo[k], values[k]);
+      h.hi[k] = std::max(h.hi[k], values[k]);
+    }
+  } else {
+    HistoryEntry& h = history_[history_write_];
+    h.motion_time_s = motion_time_s_;
+    std::copy(values, values + 3, h.lo);
+    std::copy(values, values + 3, h.hi);
+    history_write_ = (history_write_ + 1) % cap;
+    history_count_ = std::min(history_count_ + 1, cap);
+  }
 
   bool ok = true;
   double bound[3];
@@ -189,16 +206,17 @@ ConvergenceState ConvergenceMonitor::Update(double t_s, const EngineEstimate& e)
     ok = ok && std::isfinite(sigmas[k]) && sigmas[k] <= bound[k];
   }
   // Stability over the last window of motion time: needs that much motion in the history.
+  // The newest entry holds the current values.
+  const HistoryEntry& newest = history_[(history_write_ - 1 + cap) % cap];
   double lo[3], hi[3];
-  std::copy(values, values + 3, lo);
-  std::copy(values, values + 3, hi);
+  std::copy(newest.lo, newest.lo + 3, lo);
+  std::copy(newest.hi, newest.hi + 3, hi);
   bool window_covered = false;
-  const int cap = options_.history_capacity;
   for (int i = 1; i < history_count_; ++i) {
     const HistoryEntry& old = history_[(history_write_ - 1 - i + 2 * cap) % cap];
     for (int k = 0; k < 3; ++k) {
-      lo[k] = std::min(lo[k], old.d[k]);
-      hi[k] = std::max(hi[k], old.d[k]);
+      lo[k] = std::min(lo[k], old.lo[k]);
+      hi[k] = std::max(hi[k], old.hi[k]);
     }
     if (motion_time_s_ - old.motion_time_s >= options_.stability_window_s) {
       window_covered = true;
@@ -218,7 +236,7 @@ ConvergenceState ConvergenceMonitor::Update(double t_s, const EngineEstimate& e)
 }
 
 void ConvergenceMonitor::Save(ArchiveWriter* w) const {
-  w->Tag(0x434f4e02);  // "CON" v2: + the jump test
+  w->Tag(0x434f4e03);  // "CON" v3: bucketed history
   w->I64(static_cast<std::int64_t>(state_));
   w->F64(excitation_);
   w->F64(motion_time_s_);
@@ -242,7 +260,8 @@ void ConvergenceMonitor::Save(ArchiveWriter* w) const {
   for (int i = 0; i < keep; ++i) {
     const HistoryEntry& h = history_[(history_write_ - keep + i + cap) % cap];
     w->F64(h.motion_time_s);
-    w->Doubles(h.d, 3);
+    w->Doubles(h.lo, 3);
+    w->Doubles(h.hi, 3);
   }
   // The NIS values in use, oldest first (engines without innovations leave the ring empty).
   const int nis_cap = static_cast<int>(nis_.size());
@@ -274,7 +293,7 @@ void ConvergenceMonitor::Save(ArchiveWriter* w) const {
 }
 
 Status ConvergenceMonitor::Load(ArchiveReader* r) {
-  ACCELPOS_RETURN_IF_ERROR(r->Tag(0x434f4e02, "convergence"));
+  ACCELPOS_RETURN_IF_ERROR(r->Tag(0x434f4e03, "convergence"));
   std::int64_t state = 0, hc = 0, nc = 0, holdoff = 0, slips = 0;
   ACCELPOS_RETURN_IF_ERROR(r->I64(&state, "convergence state"));
   if (state < 0 || state > static_cast<std::int64_t>(ConvergenceState::kDiverged)) {
@@ -291,7 +310,8 @@ Status ConvergenceMonitor::Load(ArchiveReader* r) {
   for (int i = 0; i < history_count_; ++i) {
     HistoryEntry& h = history_[i];
     ACCELPOS_RETURN_IF_ERROR(r->F64(&h.motion_time_s, "convergence history"));
-    ACCELPOS_RETURN_IF_ERROR(r->Doubles(h.d, 3, "convergence history"));
+    ACCELPOS_RETURN_IF_ERROR(r->Doubles(h.lo, 3, "convergence history"));
+    ACCELPOS_RETURN_IF_ERROR(r->Doubles(h.hi, 3, "convergence history"));
   }
   ACCELPOS_RETURN_IF_ERROR(r->I64(&nc, "convergence nis count"));
   const int nis_cap = static_cast<int>(nis_.size());

@@ -81,7 +81,12 @@ struct ConvergenceOptions {
   // consecutive block tests above the threshold (10 blocks of 100 samples = 1 s at 1 kHz,
   // half the window: the jump then fills at least half of it).
   int jump_persist_blocks = 10;
-  int history_capacity = 8192;  // estimates kept for the stability window
+  // The stability window's history: estimates within history_bucket_s of motion time share one
+  // entry (each distance's min and max), so the ring holds stability_window_s / bucket + 2
+  // entries whatever the estimate rate (it held 8192 estimates, 262 kB per engine, which an
+  // estimate every sample filled in 8 s, before the 10 s window). The window's start is then
+  // known to within a bucket: the test may look up to one bucket further back (stricter).
+  double history_bucket_s = 0.05;  // s of motion
   Status Validate() const;
 };
 
@@ -120,8 +125,9 @@ class ConvergenceMonitor {
  private:
   ConvergenceMonitor() = default;
   struct HistoryEntry {
-    double motion_time_s = 0.0;
-    double d[3] = {0, 0, 0};
+    double motion_time_s = 0.0;  // of the bucket's first estimate
+    double lo[3] = {0, 0, 0};    // per distance, over the bucket's estimates
+    double hi[3] = {0, 0, 0};
   };
   ConvergenceOptions options_;
   ConvergenceState state_ = ConvergenceState::kWaitingForStatic;

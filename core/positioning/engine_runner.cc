@@ -84,18 +84,14 @@ Result<std::unique_ptr<EngineRunner>> EngineRunner::Create(const Calibration& ca
                     options.initial_static_s, window));
   }
   r->static_raw_.reserve(r->static_needed_);
-  r->static_aligned_.reserve(r->static_needed_);
   r->delay_.resize(r->sg_->latency_samples() + 1);
   ACCELPOS_ASSIGN_OR_RETURN(ConvergenceMonitor monitor,
                             ConvergenceMonitor::Create(options.convergence));
   r->monitor_ = std::move(monitor);
   if (calibration.accelerometers[1]) r->delta_rad_ = calibration.accelerometers[1]->delta_rad;
   if (kind == EngineKind::kRls) {
-    for (int i = 0; i < 5; ++i) {
-      ACCELPOS_ASSIGN_OR_RETURN(signal::StreamingSavitzkyGolay f,
-                                signal::StreamingSavitzkyGolay::Create(sg));
-      r->rls_sg_.push_back(std::move(f));
-    }
+    // Copies of the reset smoother: same window, shared coefficients (savitzky_golay.h).
+    for (int i = 0; i < 5; ++i) r->rls_sg_.push_back(*r->sg_);
   }
   if (kind == EngineKind::kAnalytic) {
     AnalyticEngineOptions a = options.analytic;
@@ -122,7 +118,8 @@ Status EngineRunner::PushSamples(const Sample* samples, size_t n) {
       ProcessRaw(s);
       continue;
     }
-    static_raw_.push_back(s);  // capacity reserved in Create()
+    static_raw_.push_back({s.t_s, static_cast<float>(s.gyro), s.accel[0].cast<float>(),
+                           s.accel[1].cast<float>()});  // capacity reserved in Create()
     if (static_raw_.size() == static_needed_) Anchor();
   }
   return Status::Ok();
@@ -132,14 +129,14 @@ void EngineRunner::Anchor() {
   const size_t n = static_raw_.size();
   double mean_w = 0.0;
   Vec2 mean_f1 = Vec2::Zero();
-  for (const Sample& s : static_raw_) {
+  for (const StaticRaw& s : static_raw_) {
     mean_w += conv_->OmegaRadPerS(s.gyro, s.t_s);
-    mean_f1 += conv_->SpecificForceInA1(0, s.accel[0]);
+    mean_f1 += conv_->SpecificForceInA1(0, s.a1.cast<double>());
   }
   mean_w /= n;
   mean_f1 /= n;
   double var_w = 0.0;
-  for (const Sample& s : static_raw_) {
+  for (const StaticRaw& s : static_raw_) {
     const double e = conv_->OmegaRadPerS(s.gyro, s.t_s) - mean_w;
     var_w += e * e;
   }
@@ -156,7 +153,14 @@ void EngineRunner::Anchor() {
   psi_raw_ = psi_;
   anchored_ = true;
   monitor_->SetPhase(ConvergenceState::kAligning);
-  for (const Sample& s : static_raw_) ProcessRaw(s);
+  for (const StaticRaw& b : static_raw_) {
+    Sample s;
+    s.t_s = b.t_s;
+    s.gyro = b.gyro;
+    s.accel[0] = b.a1.cast<double>();
+    s.accel[1] = b.a2.cast<double>();
+    ProcessRaw(s);
+  }
   // Never needed again: release it (bounded memory and a small checkpoint).
   static_raw_.clear();
   static_raw_.shrink_to_fit();
@@ -344,22 +348,26 @@ void EngineRunner::ProcessRls(const RlsSample& s) {
 void EngineRunner::ProcessAligned(const EngineSample& s) {
   ++aligned_count_;
   if (!engine_started_) {
-    static_aligned_.push_back(s);  // capacity reserved
+    ++static_aligned_n_;
+    const double n = static_cast<double>(static_aligned_n_);
+    const Vec5 y = EkfSeed::Observe(s, gravity_mps2_);
+    const Vec5 dy = y - static_mean_;
+    static_mean_ += dy / n;
+    static_scatter_.noalias() += dy * (y - static_mean_).transpose();
+    const double da = s.alpha_rad_s2 - static_alpha_mean_;
+    static_alpha_mean_ += da / n;
+    static_alpha_scatter_ += da * (s.alpha_rad_s2 - static_alpha_mean_);
     // The aligned samples of the static block end m samples before its last raw sample.
-    if (static_aligned_.size() + sg_->window_length() - 1 < static_needed_) return;
-    r_ = EkfSeed::StaticMeasurementCovariance(
-        static_aligned_.data(), static_cast<int>(static_aligned_.size()), gravity_mps2_);
-    // The smoothed alpha's noise variance (errors in variables of the EKFs' warm start).
-    double alpha_var = 0.0;
-    if (static_aligned_.size() > 1) {
-      double sum = 0.0, sum_sq = 0.0;
-      for (const EngineSample& a : static_aligned_) {
-        sum += a.alpha_rad_s2;
-        sum_sq += a.alpha_rad_s2 * a.alpha_rad_s2;
-      }
-      const double n = static_cast<double>(static_aligned_.size());
-      alpha_var = std::max(0.0, sum_sq / n - (sum / n) * (sum / n));
+    if (static_cast<size_t>(static_aligned_n_) + sg_->window_length() - 1 < static_needed_) {
+      return;
     }
+    // §5's R: the channels' covariance with the means removed (n − 1), as
+    // EkfSeed::StaticMeasurementCovariance; symmetrised (the running scatter is not exactly).
+    r_ = static_aligned_n_ > 1
+             ? Mat5(0.5 * (static_scatter_ + static_scatter_.transpose()) / (n - 1.0))
+             : Mat5::Zero();
+    // The smoothed alpha's noise variance (errors in variables of the EKFs' warm start).
+    const double alpha_var = static_aligned_n_ > 1 ? std::max(0.0, static_alpha_scatter_ / n) : 0.0;
     if (kind_ == EngineKind::kEkf) {
       EkfSeedOptions o = options_.ekf;
       o.r = r_;
@@ -375,8 +383,6 @@ void EngineRunner::ProcessAligned(const EngineSample& s) {
       auto e = EkfAugmented::Create(o);
       if (e.ok()) ekf_aug_ = std::move(e).value();
     }
-    static_aligned_.clear();
-    static_aligned_.shrink_to_fit();
     engine_started_ = true;
     monitor_->SetPhase(ConvergenceState::kInsufficientExcitation);
     last_t_s_ = s.t_s;
@@ -489,7 +495,7 @@ Result<EngineRunResult> RunEngineOnRecording(const Recording& recording,
 }
 
 namespace {
-constexpr std::uint32_t kRunnerTag = 0x52554e02;  // "RUN" v2: + static-hold re-anchoring
+constexpr std::uint32_t kRunnerTag = 0x52554e03;  // "RUN" v3: O(1) alignment statistics
 
 void SaveEngineSample(ArchiveWriter* w, const EngineSample& s) {
   for (double v : {s.t_s, s.omega_rad_s, s.alpha_rad_s2, s.omega_gyro_rad_s, s.psi_rad}) w->F64(v);
@@ -513,11 +519,10 @@ void EngineRunner::Save(ArchiveWriter* w) const {
   w->I64(static_cast<std::int64_t>(kind_));
   w->Bool(anchored_);
   w->I64(static_cast<std::int64_t>(static_raw_.size()));
-  for (const Sample& s : static_raw_) {
+  for (const StaticRaw& s : static_raw_) {
     w->F64(s.t_s);
-    w->F64(s.gyro);
-    w->Matrix(s.accel[0]);
-    w->Matrix(s.accel[1]);
+    const float v[5] = {s.gyro, s.a1.x(), s.a1.y(), s.a2.x(), s.a2.y()};
+    w->Floats(v, 5);
   }
   for (const Converted& c : delay_) {
     w->F64(c.t_s);
@@ -528,8 +533,11 @@ void EngineRunner::Save(ArchiveWriter* w) const {
   }
   w->I64(raw_count_);
   sg_->Save(w);
-  w->I64(static_cast<std::int64_t>(static_aligned_.size()));
-  for (const EngineSample& s : static_aligned_) SaveEngineSample(w, s);
+  w->I64(static_aligned_n_);
+  w->Matrix(static_mean_);
+  w->Matrix(static_scatter_);
+  w->F64(static_alpha_mean_);
+  w->F64(static_alpha_scatter_);
   for (double v : {psi_, prev_omega_, prev_t_, gyro_offset_, last_t_s_}) w->F64(v);
   w->Bool(have_prev_);
   w->Bool(engine_started_);
@@ -600,11 +608,13 @@ Status EngineRunner::Load(ArchiveReader* r) {
   static_raw_.clear();
   if (!anchored_) static_raw_.reserve(static_needed_);
   for (std::int64_t i = 0; i < n; ++i) {
-    Sample s;
+    StaticRaw s;
+    float v[5];
     ACCELPOS_RETURN_IF_ERROR(r->F64(&s.t_s, "static buffer"));
-    ACCELPOS_RETURN_IF_ERROR(r->F64(&s.gyro, "static buffer"));
-    ACCELPOS_RETURN_IF_ERROR(r->Matrix(&s.accel[0], "static buffer"));
-    ACCELPOS_RETURN_IF_ERROR(r->Matrix(&s.accel[1], "static buffer"));
+    ACCELPOS_RETURN_IF_ERROR(r->Floats(v, 5, "static buffer"));
+    s.gyro = v[0];
+    s.a1 = Eigen::Vector2f(v[1], v[2]);
+    s.a2 = Eigen::Vector2f(v[3], v[4]);
     static_raw_.push_back(s);
   }
   for (Converted& c : delay_) {
@@ -618,17 +628,15 @@ Status EngineRunner::Load(ArchiveReader* r) {
   ACCELPOS_RETURN_IF_ERROR(r->I64(&raw_count, "raw count"));
   raw_count_ = raw_count;
   ACCELPOS_RETURN_IF_ERROR(sg_->Load(r));
-  ACCELPOS_RETURN_IF_ERROR(r->I64(&n, "aligned static size"));
+  ACCELPOS_RETURN_IF_ERROR(r->I64(&n, "aligned static count"));
   if (n < 0 || static_cast<size_t>(n) > static_needed_) {
-    return DataLoss("checkpoint: aligned static buffer too large");
+    return DataLoss("checkpoint: aligned static count too large");
   }
-  static_aligned_.clear();
-  if (!engine_started_ || n > 0) static_aligned_.reserve(static_needed_);
-  for (std::int64_t i = 0; i < n; ++i) {
-    EngineSample s;
-    ACCELPOS_RETURN_IF_ERROR(LoadEngineSample(r, &s));
-    static_aligned_.push_back(s);
-  }
+  static_aligned_n_ = n;
+  ACCELPOS_RETURN_IF_ERROR(r->Matrix(&static_mean_, "aligned static mean"));
+  ACCELPOS_RETURN_IF_ERROR(r->Matrix(&static_scatter_, "aligned static scatter"));
+  ACCELPOS_RETURN_IF_ERROR(r->F64(&static_alpha_mean_, "aligned static alpha"));
+  ACCELPOS_RETURN_IF_ERROR(r->F64(&static_alpha_scatter_, "aligned static alpha"));
   for (double* v : {&psi_, &prev_omega_, &prev_t_, &gyro_offset_, &last_t_s_}) {
     ACCELPOS_RETURN_IF_ERROR(r->F64(v, "runner state"));
   }

@@ -184,15 +184,28 @@ class EngineRunner {
   std::optional<ConvergenceMonitor> monitor_;
   std::optional<double> delta_rad_;
 
-  // Initial static buffer (raw samples), then the anchored state.
-  std::vector<Sample> static_raw_;
+  // Initial static buffer (the raw channels the engines read), then the anchored state. The
+  // readings in float (32 bytes a sample, not 160 for a Sample): exact for counts and for a
+  // 14- or 16-bit ADC's volts (multiples of 2^-k V with < 24 significant bits), 6e-8
+  // relative for SI inputs (6e-7 m/s² at 1 g, far below any accelerometer's noise).
+  struct StaticRaw {
+    double t_s = 0.0;
+    float gyro = 0.0F;
+    Eigen::Vector2f a1 = Eigen::Vector2f::Zero(), a2 = Eigen::Vector2f::Zero();
+  };
+  std::vector<StaticRaw> static_raw_;
   size_t static_needed_ = 0;
   bool anchored_ = false;
   // Delay line of the converted, unsmoothed channels (latency m + 1 slots).
   std::vector<Converted> delay_;
   long long raw_count_ = 0;
-  // Alignment-phase collection (R), then running integration.
-  std::vector<EngineSample> static_aligned_;
+  // Alignment phase: running mean and scatter (Welford) of the five measurement channels
+  // (R, §5) and of the smoothed alpha (its noise variance) over the aligned static samples;
+  // O(1) instead of the samples themselves. Then running integration.
+  long long static_aligned_n_ = 0;
+  Vec5 static_mean_ = Vec5::Zero();
+  Mat5 static_scatter_ = Mat5::Zero();
+  double static_alpha_mean_ = 0.0, static_alpha_scatter_ = 0.0;
   double psi_ = 0.0;
   double prev_omega_ = 0.0, prev_t_ = 0.0;
   bool have_prev_ = false;

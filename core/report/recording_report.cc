@@ -448,10 +448,11 @@ void DensitySection(const Inputs& in, std::vector<ReportItem>* items) {
   const PositioningResult& r = fin->result;
   const double chosen[4] = {r.r_in_a1.x(), r.r_in_a1.y(), r.l_in_a1.x(), r.l_in_a1.y()};
   for (int q = 0; q < 4; ++q) {
-    const std::span<const double> v = engine->DensitySamples(q);
+    const std::span<const float> stored = engine->DensitySamples(q);
     double h = sum.bandwidth[q];
     if (!(h > 0.0)) h = 1e-3;  // degenerate reservoir: a 1 mm kernel
-    const std::vector<double> copy(v.begin(), v.end());
+    const std::vector<double> copy(stored.begin(), stored.end());
+    const std::span<const double> v(copy);
     const double lo = Quantile(copy, 0.005) - kDensityTailBandwidths * h;
     const double hi = Quantile(copy, 0.995) + kDensityTailBandwidths * h;
     PlotSpec p;

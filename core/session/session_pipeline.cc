@@ -151,7 +151,9 @@ Status SessionPipeline::Push(const Sample* samples, size_t n, SessionSink* sink)
 namespace {
 constexpr char kCheckpointMagic[4] = {'A', 'P', 'C', 'K'};
 // 2: the engine runners' gap bridge (psi across gaps). 3: the EKF warm start's motion time.
-constexpr std::uint32_t kCheckpointVersion = 3;
+// 4: the analytic engine's window of paired samples and float reservoir; bounded runner and
+// convergence buffers.
+constexpr std::uint32_t kCheckpointVersion = 4;
 }  // namespace
 
 std::string SessionPipeline::Checkpoint() const {

@@ -347,15 +347,17 @@ Result<StreamingSavitzkyGolay> StreamingSavitzkyGolay::Create(const SavitzkyGola
   StreamingSavitzkyGolay f;
   f.window_ = options.window_length;
   f.half_width_ = options.half_width();
-  ACCELPOS_ASSIGN_OR_RETURN(f.c0_, SavitzkyGolayCoefficients(options, 0));
-  ACCELPOS_ASSIGN_OR_RETURN(f.c1_, SavitzkyGolayCoefficients(options, 1));
+  auto c = std::make_shared<Coefficients>();
+  ACCELPOS_ASSIGN_OR_RETURN(c->c0, SavitzkyGolayCoefficients(options, 0));
+  ACCELPOS_ASSIGN_OR_RETURN(c->c1, SavitzkyGolayCoefficients(options, 1));
   const int m = f.half_width_, w = f.window_;
-  f.c0_folded_.resize(m);
-  f.c1_folded_.resize(m);
+  c->c0_folded.resize(m);
+  c->c1_folded.resize(m);
   for (int k = 0; k < m; ++k) {
-    f.c0_folded_(k) = 0.5 * (f.c0_(k) + f.c0_(w - 1 - k));
-    f.c1_folded_(k) = 0.5 * (f.c1_(k) - f.c1_(w - 1 - k));
+    c->c0_folded(k) = 0.5 * (c->c0(k) + c->c0(w - 1 - k));
+    c->c1_folded(k) = 0.5 * (c->c1(k) - c->c1(w - 1 - k));
   }
+  f.coefficients_ = std::move(c);
   f.ring_.assign(2 * static_cast<size_t>(w), 0.0);
   f.reversed_.assign(2 * static_cast<size_t>(w), 0.0);
   f.write_reversed_ = w - 1;
@@ -408,8 +410,9 @@ bool StreamingSavitzkyGolay::Push(double x, SavitzkyGolayEstimate* estimate) {
   if (++count_ < window_) return false;
   // Oldest sample now sits at write_, so ring_[write_, write_ + W) is the window in order.
   const double* old = ring_.data() + write_;
-  internal::FoldedDualDot(old, young, c0_folded_.data(), c1_folded_.data(), half_width_,
-                          c0_(half_width_), old[half_width_], &estimate->value,
+  const Coefficients& c = *coefficients_;
+  internal::FoldedDualDot(old, young, c.c0_folded.data(), c.c1_folded.data(), half_width_,
+                          c.c0(half_width_), old[half_width_], &estimate->value,
                           &estimate->first_derivative);
   return true;
 }

@@ -8,6 +8,7 @@
 // `savgol_coeffs(window, order, deriv, delta, pos, use='dot')` returns. `use='dot'` order:
 // coefficient k multiplies sample k of the window (oldest first).
 
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -109,8 +110,8 @@ class StreamingSavitzkyGolay {
 
   int latency_samples() const { return half_width_; }
   int window_length() const { return window_; }
-  const Eigen::VectorXd& smoothing_coefficients() const { return c0_; }
-  const Eigen::VectorXd& derivative_coefficients() const { return c1_; }
+  const Eigen::VectorXd& smoothing_coefficients() const { return coefficients_->c0; }
+  const Eigen::VectorXd& derivative_coefficients() const { return coefficients_->c1; }
 
  private:
   StreamingSavitzkyGolay() = default;
@@ -120,9 +121,14 @@ class StreamingSavitzkyGolay {
   int write_ = 0;           // next slot in [0, window_)
   long long count_ = 0;     // samples pushed since Reset()
   int write_reversed_ = 0;  // slot of the next sample in reversed_, counts down
-  Eigen::VectorXd c0_, c1_;
-  // Folded coefficients k < m: (c0[k] + c0[W−1−k])/2 and (c1[k] − c1[W−1−k])/2.
-  Eigen::VectorXd c0_folded_, c1_folded_;
+  // Immutable, so copies of a filter share them (a session's runners smooth six channels with
+  // one window: 7 kB of coefficients each at 301 taps).
+  struct Coefficients {
+    Eigen::VectorXd c0, c1;
+    // Folded coefficients k < m: (c0[k] + c0[W−1−k])/2 and (c1[k] − c1[W−1−k])/2.
+    Eigen::VectorXd c0_folded, c1_folded;
+  };
+  std::shared_ptr<const Coefficients> coefficients_;
   std::vector<double> ring_;      // 2 * window_, oldest first from write_
   std::vector<double> reversed_;  // 2 * window_, newest first from write_reversed_ + 1
 };

@@ -3,8 +3,11 @@
 // the seed's configuration at ≥ 1 M samples/s on one core. Input: 60 s of the simulated
 // `thesis` recording (every sensor imperfection), pushed in batches of 50 like a gateway's;
 // each iteration is a fresh session over the whole recording. Also reports the checkpoint
-// size at the end (bytes) — the issue's ≤ 64 KB typical.
+// size at the end (bytes) — the issue's ≤ 64 KB typical — and the heap the session holds
+// (glibc's mallinfo2 in-use bytes less those before Create(); the issue's ≤ 256 KB resident):
+// just after Create() (its preallocated rings and initial static buffers) and at the end.
 #include <benchmark/benchmark.h>
+#include <malloc.h>
 
 #include <vector>
 
@@ -38,9 +41,17 @@ void RunPipeline(benchmark::State& state, std::vector<EngineKind> engines) {
   SessionOptions options;
   options.engines = std::move(engines);
   size_t checkpoint_bytes = 0;
+  double heap_after_create = 0.0, heap_at_end = 0.0;
+  auto heap_in_use = [] { return static_cast<double>(mallinfo2().uordblks); };
   for (auto _ : state) {
+    state.PauseTiming();
+    const double heap_before = heap_in_use();
+    state.ResumeTiming();
     auto p = SessionPipeline::Create(sim.true_calibration, sim.recording.header.units,
                                      sim.recording.header.channels, 1000.0, options);
+    state.PauseTiming();
+    heap_after_create = heap_in_use() - heap_before;
+    state.ResumeTiming();
     if (!p.ok()) {
       state.SkipWithError(p.status().message().c_str());
       return;
@@ -53,11 +64,14 @@ void RunPipeline(benchmark::State& state, std::vector<EngineKind> engines) {
       }
     }
     state.PauseTiming();
+    heap_at_end = heap_in_use() - heap_before;
     checkpoint_bytes = (*p)->Checkpoint().size();
     state.ResumeTiming();
   }
   state.SetItemsProcessed(state.iterations() * static_cast<int64_t>(samples.size()));
   state.counters["checkpoint_bytes"] = static_cast<double>(checkpoint_bytes);
+  state.counters["heap_after_create_bytes"] = heap_after_create;
+  state.counters["heap_at_end_bytes"] = heap_at_end;
   state.SetLabel(ACCELPOS_BUILD_TYPE);
 }
 

@@ -60,6 +60,38 @@ TEST(ConvergenceMonitor, GoesFromInsufficientExcitationToConvergedAfterTenSecond
   EXPECT_EQ(m->Update(t + 1, Estimate(1.0, 0.05)), ConvergenceState::kConverging);
 }
 
+// An estimate every sample: 12 000 estimates over 12 s of motion. The history is bucketed by
+// motion time (history_bucket_s), so it still reaches 10 s back (a ring of 8192 estimates did
+// not, and never converged), and a move inside the window still counts: a 2 % step 5 s back
+// keeps the state converging until the window has passed it.
+TEST(ConvergenceMonitor, EstimatesEverySampleStillCoverTheStabilityWindow) {
+  auto m = ConvergenceMonitor::Create();
+  ASSERT_TRUE(m.ok());
+  EngineSample s;
+  s.omega_rad_s = 1.0;  // E grows by 1 (rad/s²)²·s per second
+  const double dt = 1e-3;
+  double t = 0.0;
+  for (int i = 0; i < 12000; ++i) {
+    t += dt;
+    m->PushSample(s, dt, -1.0);
+    m->Update(t, Estimate(1.0, 1e-4));
+  }
+  EXPECT_EQ(m->state(), ConvergenceState::kConverged);
+  // A 2 % step of the geometry, then 9 s of the new value: still within one window of it.
+  for (int i = 0; i < 9000; ++i) {
+    t += dt;
+    m->PushSample(s, dt, -1.0);
+    ASSERT_EQ(m->Update(t, Estimate(1.02, 1e-4)), ConvergenceState::kConverging) << i;
+  }
+  // 1.1 s more (the window plus more than its bucket): converged again.
+  for (int i = 0; i < 1100; ++i) {
+    t += dt;
+    m->PushSample(s, dt, -1.0);
+    m->Update(t, Estimate(1.02, 1e-4));
+  }
+  EXPECT_EQ(m->state(), ConvergenceState::kConverged);
+}
+
 TEST(ConvergenceMonitor, InconsistentInnovationsMarkDivergedOnlyWhenConverged) {
   ConvergenceOptions o;
   o.nis_window = 100;
