@@ -255,12 +255,19 @@ Result<RtsSolveResult> SolveRts(const Recording& recording, const Calibration& c
   r.method = "rts";
   FillResult(smoothed.estimate, &r);
   r.delta_rad = calibration.accelerometers[1] ? calibration.accelerometers[1]->delta_rad : 0.0;
-  // Converged by §12's uncertainty rule (a batch estimate has no stability window), as batch-ls.
+  // Converged: §12's uncertainty rule on the smoothed covariance, and — because that covariance
+  // is the EKF's, far too small (ekf_augmented.h, NEES) — the forward filter converged by §12
+  // (its estimates held still over the last 10 s of motion) and the Gauss–Newton pass moved
+  // r, l by no more than the same bound. Before, the covariance alone marked every bench case
+  // converged, `slow` at 2.8 % and `long_arm` at 85 % among them.
+  const RtsSmootherSummary& m = smoothed.summary;
   auto small = [](double sigma, double value) { return sigma <= std::max(0.01 * value, 0.002); };
+  const double shortest =
+      std::min({r.distance_a1_a2_m, r.distance_joint_a1_m, r.distance_joint_a2_m});
   r.converged = small(*r.sigma.distance_a1_a2_m, r.distance_a1_a2_m) &&
                 small(*r.sigma.distance_joint_a1_m, r.distance_joint_a1_m) &&
-                small(*r.sigma.distance_joint_a2_m, r.distance_joint_a2_m);
-  const RtsSmootherSummary& m = smoothed.summary;
+                small(*r.sigma.distance_joint_a2_m, r.distance_joint_a2_m) &&
+                forward->result.converged && small(m.last_rl_change_m, shortest);
   r.extra["passes"] = m.passes;
   r.extra["nis_mean"] = m.nis_mean_last;
   r.extra["bytes_per_sample"] = m.bytes_per_sample;

@@ -308,11 +308,10 @@ TEST(RtsSmoother, TooLittleDataIsAClearError) {
 }
 
 // The whole chain as `accelpos solve --method rts` runs it (sensor model, front end, in-session
-// refined calibration), thesis seed 1 (85 s). Measured worst relative errors: 1.32 % with the
-// true and 1.35 % with the perturbed calibration (batch-ls: 0.18 %, 0.17 %); the streaming
-// ekf-aug's model has the same ≈ +0.7 % scale bias on this recording (rts without refinement,
-// true calibration: +0.74 %), so 2 % guards against regressions of the smoother, not the
-// issue's 0.5 % target, which rts does not meet.
+// refined calibration), thesis seed 1 (85 s). Measured worst relative errors: 0.72 % with the
+// true and 0.68 % with the perturbed calibration (1.32 % and 1.35 % with the fixed q_jerk before
+// JerkTracker; batch-ls: 0.18 %, 0.17 %), so 2 % guards against regressions of the smoother,
+// not the 0.5 % target, which rts does not meet on every scenario.
 constexpr double kThesisRegressionBound = 0.02;
 
 TEST(RtsSmoother, SolvesTheSimulatedThesisThroughTheSessionDispatch) {
@@ -339,7 +338,26 @@ TEST(RtsSmoother, SolvesTheSimulatedThesisThroughTheSessionDispatch) {
     EXPECT_GT(*r.sigma.distance_a1_a2_m, 0.0);
     EXPECT_EQ(r.extra["bytes_per_sample"].get<std::size_t>(),
               sizeof(RtsStep) + sizeof(EngineSample));
+    EXPECT_TRUE(r.converged);  // the forward filter converged on both (engine_runner_test)
   }
+}
+
+// The same recording cut at 16 s: ≈ 10 s of motion, not enough for the forward filter's 10 s
+// stability window after its warm start. The smoothed covariance alone is small (it is the
+// EKF's, ekf_augmented.h), so rts must not call that converged.
+TEST(RtsSmoother, IsNotConvergedWhereTheForwardFilterIsNot) {
+  sim::ScenarioOptions so;
+  so.name = "thesis";
+  so.seed = 1;
+  so.duration_s = 16.0;
+  auto sim = sim::Simulate(so);
+  ASSERT_TRUE(sim.ok()) << sim.status().ToString();
+  auto solved = session::SolveWithMethod(sim->recording, sim->true_calibration, "rts");
+  ASSERT_TRUE(solved.ok()) << solved.status().ToString();
+  const PositioningResult& r = solved->result;
+  ASSERT_TRUE(r.sigma.distance_a1_a2_m.has_value());
+  EXPECT_LT(*r.sigma.distance_a1_a2_m, 0.01 * r.distance_a1_a2_m);
+  EXPECT_FALSE(r.converged) << solved->message;
 }
 
 }  // namespace
