@@ -183,7 +183,7 @@ void EngineRunner::ResetHold() {
   hold_n_ = 0;
   hold_sum_m_.setZero();
   hold_sum_d_.setZero();
-  hold_sum_psi_ = hold_sum_w_ = 0.0;
+  hold_sum_psi_ = hold_sum_w_ = hold_sum_psi_raw_ = 0.0;
   hold_start_ = HoldSums{};
   for (HoldSums& h : hold_snap_) h = HoldSums{};
 }
@@ -202,7 +202,10 @@ void EngineRunner::ProcessRaw(const Sample& raw) {
   bridge_prev_t_ = c.t_s;
   bridge_prev_omega_ = w;
   c.psi_bridge = psi_bridge_;
-  if (!rls_sg_.empty()) ProcessRawForRls(c);
+  if (!rls_sg_.empty()) {
+    ProcessRawForRls(c);
+    c.psi_raw = psi_raw_;
+  }
   signal::SavitzkyGolayEstimate est;
   const bool ready = sg_->Push(w, &est);
   ++raw_count_;
@@ -232,11 +235,11 @@ void EngineRunner::ProcessRaw(const Sample& raw) {
   if (!rls_sg_.empty() && rls_latest_ready_) RlsStep(est.value, old.t_s);
   s.is_static = std::abs(est.value) < options_.convergence.dynamic_omega_rad_s &&
                 std::abs(est.first_derivative) < options_.convergence.dynamic_omega_rad_s;
-  if (options_.reanchor_at_holds) HoldStep(s);
+  if (options_.reanchor_at_holds) HoldStep(s, old.psi_raw);
   ProcessAligned(s);
 }
 
-void EngineRunner::HoldStep(const EngineSample& s) {
+void EngineRunner::HoldStep(const EngineSample& s, double psi_raw) {
   const double thr = options_.hold_strict_rad_s;
   const long long edge = std::max<long long>(1, std::llround(options_.hold_edge_s / dt_s_));
   const long long block = std::max<long long>(1, edge / (kHoldSnapshots / 2));
@@ -250,7 +253,9 @@ void EngineRunner::HoldStep(const EngineSample& s) {
     hold_sum_psi_ += s.psi_rad;
     // The gyro without the correction: the pooled mean is the whole residual offset.
     hold_sum_w_ += s.omega_gyro_rad_s + omega_correction_;
-    const HoldSums now{hold_n_, hold_sum_m_, hold_sum_d_, hold_sum_psi_, hold_sum_w_};
+    hold_sum_psi_raw_ += psi_raw;
+    const HoldSums now{hold_n_,       hold_sum_m_, hold_sum_d_,
+                       hold_sum_psi_, hold_sum_w_, hold_sum_psi_raw_};
     if (hold_n_ == edge) hold_start_ = now;
     if (hold_n_ % block == 0) hold_snap_[(hold_n_ / block) % kHoldSnapshots] = now;
     return;
@@ -268,6 +273,9 @@ void EngineRunner::HoldStep(const EngineSample& s) {
     // §2 at rest: m = g (sin psi, cos psi).
     const double psi_acc = std::atan2(m.x(), m.y());
     psi_ += psi_acc - (end->psi - hold_start_.psi) / nn;
+    // The rls path's angle, integrated at the raw rate, re-anchored to the same hold angle (its
+    // samples after this one see the hold's corrections too, ProcessRawForRls).
+    psi_raw_ += psi_acc - (end->psi_raw - hold_start_.psi_raw) / nn;
     d_correction_ = (end->d - hold_start_.d) / nn;
     m_correction_ = m - gravity_mps2_ * m.normalized();
     if (pool_n_ == 0.0) pool_n_ = static_cast<double>(static_needed_);  // initial period: 0
@@ -286,14 +294,17 @@ void EngineRunner::HoldStep(const EngineSample& s) {
 
 void EngineRunner::ProcessRawForRls(const Converted& c) {
   // psi at the raw sample's own time (batch-ls: gravity per raw sample, then smoothed).
-  if (have_prev_raw_) psi_raw_ += 0.5 * (c.omega + prev_raw_omega_) * (c.t_s - prev_raw_t_);
+  // With the static holds' corrections as on the smoothed path (ProcessRaw, HoldStep): the
+  // pooled gyro offset residue, the accelerometers' static residue, the re-anchored angle.
+  const double w = c.omega - omega_correction_;
+  if (have_prev_raw_) psi_raw_ += 0.5 * (w + prev_raw_omega_) * (c.t_s - prev_raw_t_);
   have_prev_raw_ = true;
-  prev_raw_omega_ = c.omega;
+  prev_raw_omega_ = w;
   prev_raw_t_ = c.t_s;
   const Vec2 g(gravity_mps2_ * std::sin(psi_raw_), gravity_mps2_ * std::cos(psi_raw_));
-  const Vec2 d = c.f2 - c.f1;
-  const Vec2 m = 0.5 * (c.f1 + c.f2) - g;
-  const double in[5] = {d.x(), d.y(), m.x(), m.y(), c.omega * c.omega - omega_raw_var_};
+  const Vec2 d = c.f2 - c.f1 - d_correction_;
+  const Vec2 m = 0.5 * (c.f1 + c.f2) - m_correction_ - g;
+  const double in[5] = {d.x(), d.y(), m.x(), m.y(), w * w - omega_raw_var_};
   double out[5];
   bool ready = true;
   for (int i = 0; i < 5; ++i) {
@@ -495,7 +506,8 @@ Result<EngineRunResult> RunEngineOnRecording(const Recording& recording,
 }
 
 namespace {
-constexpr std::uint32_t kRunnerTag = 0x52554e03;  // "RUN" v3: O(1) alignment statistics
+// "RUN" v4: O(1) alignment statistics; the rls path's hold corrections.
+constexpr std::uint32_t kRunnerTag = 0x52554e04;
 
 void SaveEngineSample(ArchiveWriter* w, const EngineSample& s) {
   for (double v : {s.t_s, s.omega_rad_s, s.alpha_rad_s2, s.omega_gyro_rad_s, s.psi_rad}) w->F64(v);
@@ -530,6 +542,7 @@ void EngineRunner::Save(ArchiveWriter* w) const {
     w->Matrix(c.f1);
     w->Matrix(c.f2);
     w->F64(c.psi_bridge);
+    w->F64(c.psi_raw);
   }
   w->I64(raw_count_);
   sg_->Save(w);
@@ -576,13 +589,17 @@ void EngineRunner::Save(ArchiveWriter* w) const {
   w->I64(hold_n_);
   w->I64(holds_used_);
   for (const Vec2* v : {&hold_sum_m_, &hold_sum_d_, &d_correction_, &m_correction_}) w->Matrix(*v);
-  for (double v : {hold_sum_psi_, hold_sum_w_, pool_n_, pool_sum_w_, omega_correction_}) w->F64(v);
+  for (double v :
+       {hold_sum_psi_, hold_sum_w_, pool_n_, pool_sum_w_, omega_correction_, hold_sum_psi_raw_}) {
+    w->F64(v);
+  }
   auto save_sums = [&](const HoldSums& h) {
     w->I64(h.n);
     w->Matrix(h.m);
     w->Matrix(h.d);
     w->F64(h.psi);
     w->F64(h.w);
+    w->F64(h.psi_raw);
   };
   save_sums(hold_start_);
   for (const HoldSums& h : hold_snap_) save_sums(h);
@@ -623,6 +640,7 @@ Status EngineRunner::Load(ArchiveReader* r) {
     ACCELPOS_RETURN_IF_ERROR(r->Matrix(&c.f1, "delay line"));
     ACCELPOS_RETURN_IF_ERROR(r->Matrix(&c.f2, "delay line"));
     ACCELPOS_RETURN_IF_ERROR(r->F64(&c.psi_bridge, "delay line"));
+    ACCELPOS_RETURN_IF_ERROR(r->F64(&c.psi_raw, "delay line"));
   }
   std::int64_t raw_count = 0;
   ACCELPOS_RETURN_IF_ERROR(r->I64(&raw_count, "raw count"));
@@ -710,7 +728,8 @@ Status EngineRunner::Load(ArchiveReader* r) {
   for (Vec2* v : {&hold_sum_m_, &hold_sum_d_, &d_correction_, &m_correction_}) {
     ACCELPOS_RETURN_IF_ERROR(r->Matrix(v, "hold re-anchoring"));
   }
-  for (double* v : {&hold_sum_psi_, &hold_sum_w_, &pool_n_, &pool_sum_w_, &omega_correction_}) {
+  for (double* v : {&hold_sum_psi_, &hold_sum_w_, &pool_n_, &pool_sum_w_, &omega_correction_,
+                    &hold_sum_psi_raw_}) {
     ACCELPOS_RETURN_IF_ERROR(r->F64(v, "hold re-anchoring"));
   }
   auto load_sums = [&](HoldSums* h) -> Status {
@@ -720,7 +739,8 @@ Status EngineRunner::Load(ArchiveReader* r) {
     ACCELPOS_RETURN_IF_ERROR(r->Matrix(&h->m, "hold sums"));
     ACCELPOS_RETURN_IF_ERROR(r->Matrix(&h->d, "hold sums"));
     ACCELPOS_RETURN_IF_ERROR(r->F64(&h->psi, "hold sums"));
-    return r->F64(&h->w, "hold sums");
+    ACCELPOS_RETURN_IF_ERROR(r->F64(&h->w, "hold sums"));
+    return r->F64(&h->psi_raw, "hold sums");
   };
   ACCELPOS_RETURN_IF_ERROR(load_sums(&hold_start_));
   for (HoldSums& h : hold_snap_) ACCELPOS_RETURN_IF_ERROR(load_sums(&h));

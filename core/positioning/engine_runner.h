@@ -155,10 +155,12 @@ class EngineRunner {
     double omega = 0.0;
     Vec2 f1 = Vec2::Zero(), f2 = Vec2::Zero();
     double psi_bridge = 0.0;  // psi_bridge_ at this sample (used across gaps only)
+    double psi_raw = 0.0;     // psi_raw_ at this sample (the rls path's, for its holds)
   };
   void ProcessAligned(const EngineSample& s);
   // Accumulates a strict-static sample, or ends a hold (options_.reanchor_at_holds).
-  void HoldStep(const EngineSample& s);
+  // psi_raw: the rls path's gravity angle at the same sample (Converted::psi_raw).
+  void HoldStep(const EngineSample& s, double psi_raw);
   // Forgets the running hold (its sums and snapshots).
   void ResetHold();
   void ProcessRaw(const Sample& raw);
@@ -227,6 +229,7 @@ class EngineRunner {
     long long n = 0;
     Vec2 m = Vec2::Zero(), d = Vec2::Zero();
     double psi = 0.0, w = 0.0;
+    double psi_raw = 0.0;
   };
   static constexpr int kHoldSnapshots = 8;
   HoldSums hold_start_, hold_snap_[kHoldSnapshots];
@@ -234,6 +237,7 @@ class EngineRunner {
   Vec2 hold_sum_m_ = Vec2::Zero(), hold_sum_d_ = Vec2::Zero();
   Vec2 d_correction_ = Vec2::Zero(), m_correction_ = Vec2::Zero();  // m/s², a1 axes
   double hold_sum_psi_ = 0.0, hold_sum_w_ = 0.0;
+  double hold_sum_psi_raw_ = 0.0;  // the rls path's psi over the hold
   double pool_n_ = 0.0, pool_sum_w_ = 0.0;
   double omega_correction_ = 0.0;  // rad/s, subtracted from the smoother's input
   int holds_used_ = 0;

@@ -81,6 +81,22 @@ TEST(EngineRunner, AugmentedEkfOnSlowAndCraneLikeSwingsWithTrueCalibration) {
   }
 }
 
+// The rls path gets the static holds' corrections too (its own gravity angle re-anchored at each
+// hold, the pooled gyro offset residue, the accelerometers' static residue): tilted seed 7 with
+// the perturbed calibration, full sensor model. Measured worst error 0.52 % (1.68 % before;
+// the accuracy bench's worst of 5 seeds went 6.99 → 1.50 % on tilted, 2.94 → 1.62 % on the
+// thesis). Bound: the 1 % for tilted.
+TEST(EngineRunner, RlsUsesTheHoldCorrectionsWithAPerturbedCalibration) {
+  const auto sim = Simulate("tilted", 7, /*ideal=*/false, std::nullopt);
+  auto run = RunEngineOnRecording(sim.recording, sim.perturbed_calibration, EngineKind::kRls,
+                                  EngineRunOptions{});
+  ASSERT_TRUE(run.ok()) << run.status().ToString();
+  const double worst = WorstRelativeError(run->result, sim.truth);
+  std::printf("rls tilted perturbed: worst %.4f; %s\n", worst, run->summary.message.c_str());
+  EXPECT_LT(worst, 0.01);
+  EXPECT_GT(run->summary.holds_used, 2);
+}
+
 // Ideal recording through the whole pipeline (conversion, streaming SG, delay, psi).
 // analytic: the pairs use SG(omega)², whose droop at twice the swing frequency biases the
 // geometry (measured 1.0e-5), so 1e-4. ekf-aug: exact up to the tiny R floor (measured
