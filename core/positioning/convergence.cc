@@ -76,6 +76,11 @@ Result<ConvergenceMonitor> ConvergenceMonitor::Create(const ConvergenceOptions& 
   return m;
 }
 
+void ConvergenceMonitor::RestartInnovations() {
+  holdoff_ = options_.nis_holdoff_samples;
+  ClearInnovationWindows();
+}
+
 void ConvergenceMonitor::ClearInnovationWindows() {
   nis_count_ = nis_write_ = 0;
   nis_sum_ = 0.0;
@@ -266,8 +271,9 @@ void ConvergenceMonitor::Save(ArchiveWriter* w) const {
   // The NIS values in use, oldest first (engines without innovations leave the ring empty).
   const int nis_cap = static_cast<int>(nis_.size());
   w->I64(nis_count_);
-  for (int i = 0; i < nis_count_; ++i)
+  for (int i = 0; i < nis_count_; ++i) {
     w->F64(nis_[(nis_write_ - nis_count_ + i + nis_cap) % nis_cap]);
+  }
   w->F64(nis_sum_);
   w->F64(nis_threshold_);
   w->F64(last_nis_mean_);

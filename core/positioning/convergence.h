@@ -103,6 +103,10 @@ class ConvergenceMonitor {
                   const Mat2* information_l);
   // Marks the phases before the engine runs.
   void SetPhase(ConvergenceState s) { state_ = s; }
+  // The filter was restarted in part (a long gap's re-anchoring): forget the innovation
+  // windows and hold the tests off, as after a detected slip, so the restart's transient is
+  // not read as one.
+  void RestartInnovations();
   // At each estimate (every K samples): updates the state.
   ConvergenceState Update(double t_s, const EngineEstimate& e);
 

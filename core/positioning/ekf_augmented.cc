@@ -69,6 +69,22 @@ void EkfAugmented::ReopenDistances(double sigma_m) {
   }
 }
 
+void EkfAugmented::Reanchor(const EngineSample& s) {
+  if (samples_ == 0) return;  // the first Push() initialises them anyway
+  const Mat8 p0 = InitialCovariance(options_, r_(4, 4));
+  x_[0] = s.omega_gyro_rad_s - x_[7];  // the gyro reads omega + b
+  x_[1] = 0.0;
+  x_[6] = s.psi_rad;
+  for (int i : {0, 1, 6}) {
+    p_.row(i).setZero();
+    p_.col(i).setZero();
+  }
+  p_(0, 0) = p0(0, 0);
+  p_(1, 1) = p0(1, 1);
+  p_(6, 6) = options_.warmup_psi_sigma_rad * options_.warmup_psi_sigma_rad;
+  last_t_s_ = s.t_s;
+}
+
 Vec5 EkfAugmented::Measurement(const Vec8& x, double g) {
   const double w2 = x[0] * x[0], a = x[1];
   Vec5 h;
@@ -266,6 +282,9 @@ Status EkfAugmented::Load(ArchiveReader* r) {
   ACCELPOS_RETURN_IF_ERROR(r->I64(&n, "EkfAugmented samples"));
   samples_ = n;
   ACCELPOS_RETURN_IF_ERROR(warm_.Load(r));
+  // Set by the driver after Create(), so not in the options a restoring driver passes: a
+  // re-opened warm start (ReopenDistances) needs it.
+  options_.warm_start.alpha_noise_variance = warm_.options().alpha_noise_variance;
   ACCELPOS_RETURN_IF_ERROR(r->Bool(&warm_done_, "EkfAugmented warm start done"));
   ACCELPOS_RETURN_IF_ERROR(r->F64(&q_jerk_, "EkfAugmented q_jerk"));
   return jerk_.Load(r);

@@ -90,6 +90,11 @@ class EkfAugmented {
   const Mat8& covariance() const { return p_; }
   void ReopenDistances();
   void ReopenDistances(double sigma_m);  // with this sd (m) instead of initial_sigma_m
+  // After a gap that lost the gravity angle (EngineRunOptions::reanchor_gap_s): the kinematic
+  // states restart at this sample (omega from its gyro, alpha 0 with the initial sd, psi from
+  // the re-anchored sample.psi_rad with the warm-up's sd), uncorrelated, and time
+  // goes on from it (no prediction across the gap). The distances and their covariance stay.
+  void Reanchor(const EngineSample& sample);
   void Save(ArchiveWriter* w) const;
   Status Load(ArchiveReader* r);
   void Reset();

@@ -219,6 +219,19 @@ Mat5 EkfSeed::StaticMeasurementCovariance(const EngineSample* samples, int n, do
   return c / (n - 1);
 }
 
+void EkfSeed::Reanchor(const EngineSample& s) {
+  if (samples_ == 0) return;  // the first Push() initialises them anyway
+  x_[0] = s.omega_gyro_rad_s;
+  x_[1] = 0.0;
+  for (int i : {0, 1}) {
+    p_.row(i).setZero();
+    p_.col(i).setZero();
+  }
+  p_(0, 0) = r_(4, 4);  // as Reset(): the gyro channel's variance
+  p_(1, 1) = options_.initial_sigma_alpha * options_.initial_sigma_alpha;
+  last_t_s_ = s.t_s;
+}
+
 EkfStepInfo EkfSeed::Push(const EngineSample& s) {
   if (samples_ == 0) {
     x_[0] = s.omega_gyro_rad_s;
@@ -312,6 +325,9 @@ Status EkfSeed::Load(ArchiveReader* r) {
   ACCELPOS_RETURN_IF_ERROR(r->I64(&n, "EkfSeed samples"));
   samples_ = n;
   ACCELPOS_RETURN_IF_ERROR(warm_.Load(r));
+  // Set by the driver after Create(), so not in the options a restoring driver passes: a
+  // re-opened warm start (ReopenDistances) needs it.
+  options_.warm_start.alpha_noise_variance = warm_.options().alpha_noise_variance;
   ACCELPOS_RETURN_IF_ERROR(r->Bool(&warm_done_, "EkfSeed warm start done"));
   ACCELPOS_RETURN_IF_ERROR(r->F64(&q_jerk_, "EkfSeed q_jerk"));
   return jerk_.Load(r);

@@ -181,6 +181,11 @@ class EkfSeed {
   void ReopenDistances();
   // The same with a given sd (m) instead of initial_sigma_m.
   void ReopenDistances(double sigma_m);
+  // After a gap that lost the gravity angle (EngineRunOptions::reanchor_gap_s): the kinematic
+  // states restart at this sample (omega from its gyro, alpha 0 with the initial sd), uncorrelated,
+  // and time goes on from it (no prediction across the gap). The distances and their covariance
+  // stay.
+  void Reanchor(const EngineSample& sample);
   void Reset();
   void Save(ArchiveWriter* w) const;
   Status Load(ArchiveReader* r);

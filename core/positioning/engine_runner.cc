@@ -38,6 +38,7 @@ Status EngineRunOptions::Validate() const {
   if (!(static_omega_rad_s > 0.0)) return InvalidArgument("engine: static_omega_rad_s > 0");
   if (estimate_every < 1) return InvalidArgument("engine: estimate_every must be >= 1");
   if (!(reopen_sigma_m > 0.0)) return InvalidArgument("engine: reopen_sigma_m must be > 0");
+  if (!(reanchor_gap_s >= 0.0)) return InvalidArgument("engine: reanchor_gap_s must be >= 0");
   if (!(hold_min_s > 0.0) || !(hold_strict_rad_s > 0.0) || !(offset_memory_s > 0.0) ||
       !(hold_edge_s >= 0.0)) {
     return InvalidArgument("engine: hold_min_s, hold_strict_rad_s, offset_memory_s must be > 0");
@@ -113,7 +114,17 @@ Status EngineRunner::PushSamples(const Sample* samples, size_t n) {
     const double prev_t_s = anchored_             ? bridge_prev_t_
                             : static_raw_.empty() ? s.t_s
                                                   : static_raw_.back().t_s;
-    if (s.t_s - prev_t_s > options_.gap_factor * dt_s_) BeginStretch();
+    const double step_s = s.t_s - prev_t_s;
+    if (step_s > options_.gap_factor * dt_s_) BeginStretch();
+    if (step_s > options_.reanchor_gap_s && anchored_) {
+      if (!engine_started_) {
+        RestartAlignment();
+      } else if (!awaiting_hold_) {
+        awaiting_hold_ = true;
+        reanchor_engines_ = false;
+        monitor_->SetPhase(ConvergenceState::kWaitingForStatic);
+      }
+    }
     if (anchored_) {
       ProcessRaw(s);
       continue;
@@ -164,6 +175,23 @@ void EngineRunner::Anchor() {
   // Never needed again: release it (bounded memory and a small checkpoint).
   static_raw_.clear();
   static_raw_.shrink_to_fit();
+}
+
+void EngineRunner::RestartAlignment() {
+  // The anchor (psi0, the gyro offset) was taken before the gap: the link may have moved, so
+  // collect the initial static period again, as at the start (no engine exists yet).
+  anchored_ = false;
+  static_raw_.clear();
+  static_raw_.reserve(static_needed_);
+  static_aligned_n_ = 0;
+  static_mean_.setZero();
+  static_scatter_.setZero();
+  static_alpha_mean_ = static_alpha_scatter_ = 0.0;
+  have_prev_ = false;
+  have_prev_raw_ = false;
+  have_bridge_prev_ = false;
+  stretch_start_ = false;
+  monitor_->SetPhase(ConvergenceState::kWaitingForStatic);
 }
 
 void EngineRunner::BeginStretch() {
@@ -276,6 +304,11 @@ void EngineRunner::HoldStep(const EngineSample& s, double psi_raw) {
     // The rls path's angle, integrated at the raw rate, re-anchored to the same hold angle (its
     // samples after this one see the hold's corrections too, ProcessRawForRls).
     psi_raw_ += psi_acc - (end->psi_raw - hold_start_.psi_raw) / nn;
+    if (awaiting_hold_) {  // a long gap lost psi: this hold gave it back
+      awaiting_hold_ = false;
+      reanchor_engines_ = true;
+      monitor_->SetPhase(ConvergenceState::kInsufficientExcitation);  // Update() re-decides
+    }
     d_correction_ = (end->d - hold_start_.d) / nn;
     m_correction_ = m - gravity_mps2_ * m.normalized();
     if (pool_n_ == 0.0) pool_n_ = static_cast<double>(static_needed_);  // initial period: 0
@@ -337,6 +370,7 @@ void EngineRunner::RlsStep(double omega_smoothed, double t_s) {
 }
 
 void EngineRunner::ProcessRls(const RlsSample& s) {
+  if (awaiting_hold_) return;  // its gravity angle is lost until the next hold
   if (!engine_started_) {
     rls_alpha_n_ += 1.0;
     rls_alpha_sum_ += s.alpha_rad_s2;
@@ -398,6 +432,13 @@ void EngineRunner::ProcessAligned(const EngineSample& s) {
     monitor_->SetPhase(ConvergenceState::kInsufficientExcitation);
     last_t_s_ = s.t_s;
     return;
+  }
+  if (awaiting_hold_) return;  // a long gap: psi unknown until the next hold (HoldStep)
+  if (reanchor_engines_) {
+    if (ekf_) ekf_->Reanchor(s);
+    if (ekf_aug_) ekf_aug_->Reanchor(s);
+    monitor_->RestartInnovations();
+    reanchor_engines_ = false;
   }
   if (observer_) observer_(s);
   EkfStepInfo step;
@@ -506,7 +547,7 @@ Result<EngineRunResult> RunEngineOnRecording(const Recording& recording,
 }
 
 namespace {
-// "RUN" v4: O(1) alignment statistics; the rls path's hold corrections.
+// "RUN" v4: O(1) alignment statistics; the rls path's hold corrections; long gaps.
 constexpr std::uint32_t kRunnerTag = 0x52554e04;
 
 void SaveEngineSample(ArchiveWriter* w, const EngineSample& s) {
@@ -608,6 +649,8 @@ void EngineRunner::Save(ArchiveWriter* w) const {
   }
   w->Bool(have_bridge_prev_);
   w->Bool(stretch_start_);
+  w->Bool(awaiting_hold_);
+  w->Bool(reanchor_engines_);
 }
 
 Status EngineRunner::Load(ArchiveReader* r) {
@@ -749,7 +792,8 @@ Status EngineRunner::Load(ArchiveReader* r) {
   }
   ACCELPOS_RETURN_IF_ERROR(r->Bool(&have_bridge_prev_, "gap bridge"));
   ACCELPOS_RETURN_IF_ERROR(r->Bool(&stretch_start_, "gap bridge"));
-  return Status::Ok();
+  ACCELPOS_RETURN_IF_ERROR(r->Bool(&awaiting_hold_, "long gap"));
+  return r->Bool(&reanchor_engines_, "long gap");
 }
 
 }  // namespace accelpos::positioning

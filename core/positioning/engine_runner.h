@@ -85,9 +85,14 @@ struct EngineRunOptions {
   // ends, the rls front end's derivative restarts, and the engines keep their state (the EKFs
   // predict across the gap with its real dt). The gravity angle is carried across by the
   // trapezoid of the raw rates on both sides, an error of gap³·|ω''|/12: 0.1 s of gap at the
-  // thesis motion's ω'' ≈ 10 rad/s³ is 1 mrad, 0.3 s already 20 mrad. SessionPipeline refuses
-  // longer gaps (SessionOptions::max_bridged_gap_s).
+  // thesis motion's ω'' ≈ 10 rad/s³ is 1 mrad, 0.3 s already 20 mrad.
   double gap_factor = 2.0;
+  // A longer gap than reanchor_gap_s loses the gravity angle: with the engines running, they
+  // get no samples (state kWaitingForStatic) until the next static hold re-anchors psi on both
+  // paths (HoldStep), then go on with their state (the EKFs' kinematic states and psi restart
+  // at that sample, EkfSeed/EkfAugmented::Reanchor); before the engines started, the initial
+  // static period is collected afresh. SessionPipeline sets it to its max_bridged_gap_s.
+  double reanchor_gap_s = 0.1;
   Status Validate() const;
 };
 
@@ -123,6 +128,8 @@ class EngineRunner {
   // The current result (formats.md) with convergence and sigmas.
   Result<EngineRunResult> Finish();
   ConvergenceState state() const { return monitor_->state(); }
+  // After a gap longer than reanchor_gap_s, until the next static hold (EngineRunOptions).
+  bool awaiting_hold() const { return awaiting_hold_; }
   // The convergence monitor (its innovation statistics, for tests and reports).
   const ConvergenceMonitor& monitor() const { return *monitor_; }
   EngineEstimate CurrentEstimate() const { return last_estimate_; }
@@ -262,6 +269,11 @@ class EngineRunner {
   // and the last output before (BeginStretch); the previous raw sample's time and rate.
   double psi_bridge_ = 0.0, bridge_prev_t_ = 0.0, bridge_prev_omega_ = 0.0;
   bool have_bridge_prev_ = false;
+  // Long gaps (EngineRunOptions::reanchor_gap_s): no engine samples until a hold re-anchors,
+  // then the EKFs restart their kinematics at the next engine sample.
+  bool awaiting_hold_ = false;
+  bool reanchor_engines_ = false;
+  void RestartAlignment();
   double last_output_psi_bridge_ = 0.0;  // psi_bridge of the last smoothed output's sample
   bool stretch_start_ = false;           // the next smoothed output is a stretch's first
 };

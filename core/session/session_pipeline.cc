@@ -29,6 +29,9 @@ Status SessionOptions::Validate() const {
   if (!(max_bridged_gap_s >= 0.0)) {
     return InvalidArgument("session: max_bridged_gap_s must be >= 0");
   }
+  if (!(max_gap_s >= max_bridged_gap_s)) {
+    return InvalidArgument("session: max_gap_s must be >= max_bridged_gap_s");
+  }
   return engine.Validate();
 }
 
@@ -48,6 +51,7 @@ Result<std::unique_ptr<SessionPipeline>> SessionPipeline::Create(const Calibrati
   positioning::EngineRunOptions ro = options.engine;
   ro.estimate_every = options.estimate_every_samples;
   ro.gap_factor = options.max_period_factor;  // what Validate lets through as a gap
+  ro.reanchor_gap_s = options.max_bridged_gap_s;
   for (EngineKind kind : options.engines) {
     ACCELPOS_ASSIGN_OR_RETURN(auto runner,
                               positioning::EngineRunner::Create(calibration, units, channels,
@@ -66,8 +70,9 @@ Status SessionPipeline::Validate(const Sample* samples, size_t n) const {
   bool have_prev = samples_ > 0;
   for (size_t i = 0; i < n; ++i) {
     const Sample& s = samples[i];
-    if (!std::isfinite(s.t_s))
+    if (!std::isfinite(s.t_s)) {
       return InvalidArgument(fmt::format("sample {}: t_s is not finite", i));
+    }
     if (!std::isfinite(s.gyro)) {
       return InvalidArgument(
           fmt::format("sample {} (t = {} s): gyro is missing or not finite", i, s.t_s));
@@ -91,12 +96,12 @@ Status SessionPipeline::Validate(const Sample* samples, size_t n) const {
             "wrong rate)",
             i, dt, nominal_period_s_));
       }
-      if (dt > hi && dt > options_.max_bridged_gap_s) {
+      if (dt > hi && dt > options_.max_gap_s) {
         return InvalidArgument(fmt::format(
-            "sample {}: a gap of {:.6g} s after t = {:.6f} s, longer than the {:.6g} s the "
-            "streaming engines bridge (nominal period {:.6g} s; split the recording there, or "
-            "solve it with batch-ls)",
-            i, dt, prev, options_.max_bridged_gap_s, nominal_period_s_));
+            "sample {}: a gap of {:.6g} s after t = {:.6f} s, longer than the {:.6g} s a session "
+            "goes on after (nominal period {:.6g} s; a clock jump? open a new session, or solve "
+            "the recording with batch-ls)",
+            i, dt, prev, options_.max_gap_s, nominal_period_s_));
       }
     }
     prev = s.t_s;

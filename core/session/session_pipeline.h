@@ -33,10 +33,14 @@ struct SessionOptions {
   int estimate_every_samples = 500;
   // A step of t below 1/f × the nominal period is refused (duplicate, wrong rate); one above
   // f × the period is a gap: bridged up to max_bridged_gap_s (the engines start a new stretch
-  // and keep their state, EngineRunOptions::gap_factor), refused beyond (the gravity angle
-  // carried across would be off by gap³·|ω''|/12: 1 mrad for 0.1 s on the thesis motion).
+  // and keep their state, EngineRunOptions::gap_factor; the gravity angle carried across is off
+  // by gap³·|ω''|/12: 1 mrad for 0.1 s on the thesis motion). A longer gap, up to max_gap_s,
+  // loses the gravity angle: the engines wait for the next static hold to re-anchor it (state
+  // waiting_for_static meanwhile, EngineRunOptions::reanchor_gap_s), so a gateway that lost
+  // seconds of samples goes on; a longer one is refused (a clock jump, or a different session).
   double max_period_factor = 2.0;
   double max_bridged_gap_s = 0.1;
+  double max_gap_s = 3600.0;
   positioning::EngineRunOptions engine;  // estimate_every is replaced by the above
   Status Validate() const;
 };

@@ -175,22 +175,26 @@ TEST_F(PositioningServiceTest, OpenErrorsNameTheField) {
 }
 
 // A gateway that lost 60 ms of samples (a dropped packet upstream): the session bridges the
-// time gap (SessionOptions::max_bridged_gap_s) instead of refusing every later batch; a gap
-// longer than that is refused with its length, and the batches after it go on being refused
-// while the session keeps what it had.
-TEST_F(PositioningServiceTest, ShortTimeGapsAreBridgedLongOnesRefusedNamingTheGap) {
-  std::vector<v1::GatewayMessage> in = {OpenMessage("gaps"), BatchMessage(1, 0, 50),
+// time gap (SessionOptions::max_bridged_gap_s); one that lost 0.5 s goes on too (the engines
+// wait for the next static hold to re-anchor the gravity angle); a jump of the clock beyond
+// SessionOptions::max_gap_s is refused with its length, and the session keeps what it had.
+TEST_F(PositioningServiceTest, TimeGapsAreBridgedOrReanchoredAClockJumpRefusedNamingIt) {
+  v1::GatewayMessage clock_jump = BatchMessage(5, 760, 50);
+  for (double& t : *clock_jump.mutable_batch()->mutable_t_s()) t += 4000.0;  // refused
+  std::vector<v1::GatewayMessage> in = {OpenMessage("gaps"),
+                                        BatchMessage(1, 0, 50),
                                         BatchMessage(2, 50, 50),
-                                        BatchMessage(3, 160, 50),   // 60 samples missing
-                                        BatchMessage(4, 710, 50)};  // 500: refused
+                                        BatchMessage(3, 160, 50),  // 60 samples missing
+                                        BatchMessage(4, 710, 50),  // 500 missing
+                                        clock_jump};
   in.push_back(GatewayClose());
   const Exchange ex = Run(in);
   ASSERT_TRUE(ex.status.ok()) << ex.status.error_message();
   const std::vector<std::string> reasons = ex.RejectionReasons();
   ASSERT_EQ(reasons.size(), 1u);
-  EXPECT_NE(reasons[0].find("a gap of 0.501 s"), std::string::npos) << reasons[0];
+  EXPECT_NE(reasons[0].find("a gap of 4000"), std::string::npos) << reasons[0];
   ASSERT_NE(ex.closed(), nullptr);
-  EXPECT_EQ(ex.closed()->applied_seq(), 3u);
+  EXPECT_EQ(ex.closed()->applied_seq(), 4u);
 }
 
 // Bad batches are rejected inside the stream with their seq; the session goes on, and what was

@@ -106,14 +106,14 @@ TEST(SessionPipeline, RefusesTimeGoingBackAndGaps) {
   Status st = p->Push(s.data() + 4, 2, nullptr);
   EXPECT_EQ(st.code(), StatusCode::kInvalidArgument);
   EXPECT_NE(st.message().find("does not increase"), std::string::npos) << st.message();
-  // A gap of 0.2 s: longer than the 0.1 s the streaming engines bridge.
+  // A gap longer than max_gap_s (a clock jump): refused, naming it.
   std::vector<Sample> gap = {s[5]};
-  gap[0].t_s += 0.2;
+  gap[0].t_s += 4000.0;
   st = p->Push(gap.data(), 1, nullptr);
   EXPECT_EQ(st.code(), StatusCode::kInvalidArgument);
   EXPECT_NE(st.message().find("a gap of"), std::string::npos) << st.message();
-  EXPECT_NE(st.message().find("longer than the 0.1 s"), std::string::npos) << st.message();
-  EXPECT_NE(st.message().find("a gap of 0.201 s"), std::string::npos) << st.message();
+  EXPECT_NE(st.message().find("longer than the 3600 s"), std::string::npos) << st.message();
+  EXPECT_NE(st.message().find("a gap of 4000"), std::string::npos) << st.message();
   // A step far below the period: a duplicate or a wrong rate.
   std::vector<Sample> fast = {s[5]};
   fast[0].t_s = s[4].t_s + 0.0001;
@@ -152,12 +152,90 @@ TEST(SessionPipeline, BridgesShortGapsKeepingEachEnginesAccuracy) {
   for (const auto& e : rec.estimates) last_estimate_t_s = std::max(last_estimate_t_s, e.t_s);
   EXPECT_GT(last_estimate_t_s, 55.0);
 
-  // Without bridging the same recording is refused at the first gap, naming it.
+  // With a max_gap_s below them the same recording is refused at the first gap, naming it.
   options.max_bridged_gap_s = 0.0;
+  options.max_gap_s = 0.0;
   auto refused = RunSessionOnRecording(cut, sim.true_calibration, options, nullptr);
   ASSERT_FALSE(refused.ok());
   EXPECT_NE(refused.status().message().find("a gap of"), std::string::npos)
       << refused.status().message();
+}
+
+// A gateway that lost 2 s of samples in motion (longer than the 0.1 s bridged: the gravity
+// angle is lost). The engines wait for the next static hold (state waiting_for_static, no
+// estimates), re-anchor psi there and go on with their state. Measured |A1A2| errors on this
+// 60 s thesis with the true calibration: rls +0.05 %, ekf-aug +0.14 %; bounds as in the
+// short-gap test above. A checkpoint taken while they wait continues bit-identically.
+TEST(SessionPipeline, LongGapsWaitForTheNextHoldThenGoOn) {
+  const auto sim = SimulateThesis(60.0);
+  Recording cut = sim.recording;
+  const auto first = std::lower_bound(cut.samples.begin(), cut.samples.end(), 30.0,
+                                      [](const Sample& s, double t) { return s.t_s < t; });
+  const double gap_start_s = first->t_s;
+  cut.samples.erase(first, first + 2000);
+  SessionOptions options;
+  options.engines = {EngineKind::kRls, EngineKind::kEkfAugmented};
+  Recorder rec;
+  auto out = RunSessionOnRecording(cut, sim.true_calibration, options, &rec);
+  ASSERT_TRUE(out.ok()) << out.status().ToString();
+  const double truth = sim.truth.at("distance_a1_a2_m").get<double>();
+  for (const auto& [engine, tolerance] : {std::pair{0, 0.005}, std::pair{1, 0.02}}) {
+    const auto& o = (*out)[static_cast<size_t>(engine)];
+    ASSERT_TRUE(o.status.ok()) << o.status.ToString();
+    std::printf("%s after a 2 s gap: |A1A2| %+.4f %%\n", o.run.result.method.c_str(),
+                100.0 * (o.run.result.distance_a1_a2_m / truth - 1.0));
+    EXPECT_NEAR(o.run.result.distance_a1_a2_m, truth, tolerance * truth) << o.run.result.method;
+  }
+  // Each engine went to waiting_for_static right after the gap and left it later.
+  for (EngineKind kind : options.engines) {
+    SCOPED_TRACE(positioning::EngineKindName(kind));
+    const ConvergenceEvent* waited = nullptr;
+    const ConvergenceEvent* resumed = nullptr;
+    for (const auto& c : rec.changes) {
+      if (c.engine != kind) continue;
+      if (c.to == ConvergenceState::kWaitingForStatic && c.t_s > gap_start_s) waited = &c;
+      if (waited && !resumed && c.from == ConvergenceState::kWaitingForStatic) resumed = &c;
+    }
+    ASSERT_NE(waited, nullptr);
+    ASSERT_NE(resumed, nullptr);
+    EXPECT_LT(waited->t_s, gap_start_s + 2.1);  // at the first sample after the gap
+    // No estimate of this engine while it waited.
+    for (const auto& e : rec.estimates) {
+      if (e.engine != kind) continue;
+      EXPECT_FALSE(e.sample_count > waited->sample_count && e.sample_count < resumed->sample_count)
+          << e.sample_count;
+    }
+  }
+  double last_estimate_t_s = 0.0;
+  for (const auto& e : rec.estimates) last_estimate_t_s = std::max(last_estimate_t_s, e.t_s);
+  EXPECT_GT(last_estimate_t_s, 55.0);
+
+  const size_t gap_index = static_cast<size_t>(
+      std::lower_bound(cut.samples.begin(), cut.samples.end(), gap_start_s + 1.0,
+                       [](const Sample& x, double t) { return x.t_s < t; }) -
+      cut.samples.begin());
+  auto make = [&] {
+    auto p = SessionPipeline::Create(sim.true_calibration, cut.header.units, cut.header.channels,
+                                     1000.0, options);
+    EXPECT_TRUE(p.ok());
+    return std::move(p).value();
+  };
+  auto whole = make();
+  ASSERT_TRUE(whole->Push(cut.samples.data(), cut.samples.size(), nullptr).ok());
+  auto before = make();
+  ASSERT_TRUE(before->Push(cut.samples.data(), gap_index + 300, nullptr).ok());
+  auto second = make();
+  const std::string blob = before->Checkpoint();
+  ASSERT_TRUE(second->Restore(blob).ok());
+  EXPECT_TRUE(second->Checkpoint() == blob) << "round trip";
+  ASSERT_TRUE(second
+                  ->Push(cut.samples.data() + gap_index + 300, cut.samples.size() - gap_index - 300,
+                         nullptr)
+                  .ok());
+  const auto a = whole->Results();
+  const auto b = second->Results();
+  ASSERT_EQ(a.size(), b.size());
+  for (size_t e = 0; e < a.size(); ++e) EXPECT_EQ(a[e].run.result, b[e].run.result);
 }
 
 // A checkpoint taken just after a gap (the smoothers refilling, the angle's bridge pending)
