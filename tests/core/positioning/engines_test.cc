@@ -274,6 +274,37 @@ TEST(JerkTracker, IgnoresStaticSamplesAndRemovesAlphaNoise) {
   EXPECT_FALSE(bad.Validate().ok());
 }
 
+// The driver sets the smoothed alpha's noise variance after Create() (from the initial static
+// period); a restoring driver creates the filter from its configured options, without it. Load
+// must bring it back, or a warm start re-opened after the restore (ReopenDistances, a detected
+// slip) would solve without the errors-in-variables correction the uninterrupted filter uses.
+TEST(EkfAugmented, RestoreKeepsTheDriversAlphaNoiseVariance) {
+  ExactInputOptions o;
+  o.duration_s = 10.0;
+  const auto in = MakeExactInputs(o);
+  EkfAugmentedOptions configured;
+  configured.r = testing::WhiteNoiseR(1e-4, 1e-5);
+  EkfAugmentedOptions driven = configured;
+  driven.warm_start.alpha_noise_variance = 9e-4;
+  auto a = EkfAugmented::Create(driven);
+  ASSERT_TRUE(a.ok());
+  for (size_t k = 0; k < 5000; ++k) a->Push(in.samples[k]);
+  ArchiveWriter w;
+  a->Save(&w);
+  auto b = EkfAugmented::Create(configured);
+  ASSERT_TRUE(b.ok());
+  ArchiveReader r(w.bytes());
+  ASSERT_TRUE(b->Load(&r).ok());
+  EXPECT_EQ(b->options().warm_start.alpha_noise_variance, 9e-4);
+  a->ReopenDistances(0.1);
+  b->ReopenDistances(0.1);
+  for (size_t k = 5000; k < in.samples.size(); ++k) {
+    a->Push(in.samples[k]);
+    b->Push(in.samples[k]);
+  }
+  EXPECT_TRUE((a->state().array() == b->state().array()).all());
+}
+
 // After the warm start the filter's own updates decide: started from a warm start biased by
 // +5 % (simulated by a biased prior with the warm start off and the same sd), the seed EKF
 // still ends at the exact geometry, well inside 1 % of the bias it was given.
