@@ -238,6 +238,39 @@ TEST(SessionPipeline, LongGapsWaitForTheNextHoldThenGoOn) {
   for (size_t e = 0; e < a.size(); ++e) EXPECT_EQ(a[e].run.result, b[e].run.result);
 }
 
+// A long gap before the engines started (inside the thesis's initial 2.5–4 s hold, after the
+// 1 s anchor): the anchor may be stale, so each runner collects the initial static period
+// afresh after the gap (state back to waiting_for_static) and the session ends as accurate as
+// without the gap (bounds as above; measured rls +0.07 %, ekf-aug +0.12 %).
+TEST(SessionPipeline, ALongGapDuringTheAlignmentCollectsTheStaticPeriodAgain) {
+  const auto sim = SimulateThesis(60.0);
+  Recording cut = sim.recording;
+  const auto first = std::lower_bound(cut.samples.begin(), cut.samples.end(), 1.2,
+                                      [](const Sample& s, double t) { return s.t_s < t; });
+  cut.samples.erase(first, first + 500);
+  SessionOptions options;
+  options.engines = {EngineKind::kRls, EngineKind::kEkfAugmented};
+  Recorder rec;
+  auto out = RunSessionOnRecording(cut, sim.true_calibration, options, &rec);
+  ASSERT_TRUE(out.ok()) << out.status().ToString();
+  const double truth = sim.truth.at("distance_a1_a2_m").get<double>();
+  for (const auto& [engine, tolerance] : {std::pair{0, 0.005}, std::pair{1, 0.02}}) {
+    const auto& o = (*out)[static_cast<size_t>(engine)];
+    ASSERT_TRUE(o.status.ok()) << o.status.ToString();
+    std::printf("%s after a gap in the alignment: |A1A2| %+.4f %%\n", o.run.result.method.c_str(),
+                100.0 * (o.run.result.distance_a1_a2_m / truth - 1.0));
+    EXPECT_NEAR(o.run.result.distance_a1_a2_m, truth, tolerance * truth) << o.run.result.method;
+  }
+  for (EngineKind kind : options.engines) {
+    bool back_to_waiting = false;
+    for (const auto& c : rec.changes) {
+      back_to_waiting |= c.engine == kind && c.to == ConvergenceState::kWaitingForStatic &&
+                         c.t_s > 1.2 && c.t_s < 2.0;
+    }
+    EXPECT_TRUE(back_to_waiting) << positioning::EngineKindName(kind);
+  }
+}
+
 // A checkpoint taken just after a gap (the smoothers refilling, the angle's bridge pending)
 // restores into a pipeline that continues bit-identically.
 TEST(SessionPipeline, CheckpointJustAfterAGapContinuesBitIdentically) {
