@@ -61,12 +61,7 @@ void EkfAugmented::ReopenDistances() { ReopenDistances(options_.initial_sigma_m)
 void EkfAugmented::ReopenDistances(double sigma_m) {
   warm_ = EkfWarmStart(options_.warm_start);  // as EkfSeed::ReopenDistances
   warm_done_ = !options_.warm_start.enabled;
-  const double v = sigma_m * sigma_m;
-  for (int i = 2; i < 6; ++i) {
-    p_.row(i).setZero();
-    p_.col(i).setZero();
-    p_(i, i) = v;
-  }
+  for (int i = 2; i < 6; ++i) ResetStateCovariance<8>(i, sigma_m * sigma_m, &p_);
 }
 
 void EkfAugmented::Reanchor(const EngineSample& s) {
@@ -75,13 +70,9 @@ void EkfAugmented::Reanchor(const EngineSample& s) {
   x_[0] = s.omega_gyro_rad_s - x_[7];  // the gyro reads omega + b
   x_[1] = 0.0;
   x_[6] = s.psi_rad;
-  for (int i : {0, 1, 6}) {
-    p_.row(i).setZero();
-    p_.col(i).setZero();
-  }
-  p_(0, 0) = p0(0, 0);
-  p_(1, 1) = p0(1, 1);
-  p_(6, 6) = options_.warmup_psi_sigma_rad * options_.warmup_psi_sigma_rad;
+  ResetStateCovariance<8>(0, p0(0, 0), &p_);
+  ResetStateCovariance<8>(1, p0(1, 1), &p_);
+  ResetStateCovariance<8>(6, options_.warmup_psi_sigma_rad * options_.warmup_psi_sigma_rad, &p_);
   last_t_s_ = s.t_s;
 }
 

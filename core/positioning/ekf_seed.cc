@@ -54,6 +54,7 @@ Status QJerkAdaptationOptions::Validate() const {
 }
 
 void JerkTracker::Push(const EngineSample& s) {
+  if (!options_.enabled) return;  // QJerk() gives the configured value anyway (the seed EKF)
   if (s.is_static) {
     have_lag_ = false;  // a difference spans dynamic samples only
     return;
@@ -170,9 +171,7 @@ void EkfSeed::ReopenDistances(double sigma_m) {
   // the new geometry and settles short by the errors-in-variables ratio, as at a cold start.
   warm_ = EkfWarmStart(options_.warm_start);
   warm_done_ = !options_.warm_start.enabled;
-  p_.block<4, 2>(2, 0).setZero();
-  p_.block<2, 4>(0, 2).setZero();
-  p_.block<4, 4>(2, 2) = sigma_m * sigma_m * Mat4::Identity();
+  for (int i = 2; i < 6; ++i) ResetStateCovariance<6>(i, sigma_m * sigma_m, &p_);
 }
 
 Vec5 EkfSeed::Measurement(const Vec6& x) {
@@ -223,12 +222,8 @@ void EkfSeed::Reanchor(const EngineSample& s) {
   if (samples_ == 0) return;  // the first Push() initialises them anyway
   x_[0] = s.omega_gyro_rad_s;
   x_[1] = 0.0;
-  for (int i : {0, 1}) {
-    p_.row(i).setZero();
-    p_.col(i).setZero();
-  }
-  p_(0, 0) = r_(4, 4);  // as Reset(): the gyro channel's variance
-  p_(1, 1) = options_.initial_sigma_alpha * options_.initial_sigma_alpha;
+  ResetStateCovariance<6>(0, r_(4, 4), &p_);  // as Reset(): the gyro channel's variance
+  ResetStateCovariance<6>(1, options_.initial_sigma_alpha * options_.initial_sigma_alpha, &p_);
   last_t_s_ = s.t_s;
 }
 

@@ -215,6 +215,15 @@ class EkfSeed {
   double q_jerk_ = 0.0;  // options_.q_jerk until the warm start, then jerk_'s
 };
 
+// Makes state i of a filter independent of the others, with this variance: its row and column
+// of P zeroed, the diagonal set (warm starts, re-opened distances, re-anchoring after a gap).
+template <int N>
+void ResetStateCovariance(int i, double variance, Eigen::Matrix<double, N, N>* p) {
+  p->row(i).setZero();
+  p->col(i).setZero();
+  (*p)(i, i) = variance;
+}
+
 // Applies a ready warm start to a filter's distance states (indices 2..5 of x and P).
 template <int N>
 void ApplyWarmStart(const EkfWarmStart& w, Eigen::Matrix<double, N, 1>* x,
@@ -226,10 +235,8 @@ void ApplyWarmStart(const EkfWarmStart& w, Eigen::Matrix<double, N, 1>* x,
   const double sd_r = std::max(w.options().sigma_m, fraction * rl.head<2>().norm());
   const double sd_l = std::max(w.options().sigma_m, fraction * rl.tail<2>().norm());
   for (int i = 2; i < 6; ++i) {
-    p->row(i).setZero();
-    p->col(i).setZero();
     const double sd = i < 4 ? sd_r : sd_l;
-    (*p)(i, i) = sd * sd;
+    ResetStateCovariance<N>(i, sd * sd, p);
   }
 }
 
