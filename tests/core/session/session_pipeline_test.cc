@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <random>
 #include <utility>
 #include <vector>
@@ -41,6 +42,37 @@ std::unique_ptr<SessionPipeline> MakePipeline(const sim::SimulationOutput& sim) 
                                    sim.recording.header.channels, 1000.0, options);
   EXPECT_TRUE(p.ok()) << p.status().ToString();
   return std::move(p).value();
+}
+
+// Index of the first sample at or after t_s.
+size_t IndexAt(const std::vector<Sample>& samples, double t_s) {
+  return static_cast<size_t>(std::lower_bound(samples.begin(), samples.end(), t_s,
+                                              [](const Sample& x, double t) { return x.t_s < t; }) -
+                             samples.begin());
+}
+
+// A gateway's dropout: removes n samples from t_s on; returns the first removed one's time.
+double DropSamples(Recording* recording, double t_s, size_t n) {
+  auto& samples = recording->samples;
+  const auto first = samples.begin() + static_cast<std::ptrdiff_t>(IndexAt(samples, t_s));
+  const double dropped_t_s = first->t_s;
+  samples.erase(first, first + static_cast<std::ptrdiff_t>(n));
+  return dropped_t_s;
+}
+
+// The gap tests' bounds on |A1A2| for MakePipeline's engines: 0.5 % for rls with the true
+// calibration on 60 s (rls_engine_test.cc says why), 2 % for ekf-aug (measured without gaps on
+// seeds 1-5: up to 1.2 %).
+void ExpectRlsAndEkfAugAccurate(const std::vector<EngineOutcome>& out, double truth,
+                                const char* what) {
+  ASSERT_EQ(out.size(), 2u);
+  for (const auto& [engine, tolerance] : {std::pair{0, 0.005}, std::pair{1, 0.02}}) {
+    const auto& o = out[static_cast<size_t>(engine)];
+    ASSERT_TRUE(o.status.ok()) << o.status.ToString();
+    std::printf("%s %s: |A1A2| %+.4f %%\n", o.run.result.method.c_str(), what,
+                100.0 * (o.run.result.distance_a1_a2_m / truth - 1.0));
+    EXPECT_NEAR(o.run.result.distance_a1_a2_m, truth, tolerance * truth) << o.run.result.method;
+  }
 }
 
 // Results must not depend on how samples are cut into batches: compare one big batch with
@@ -124,30 +156,19 @@ TEST(SessionPipeline, RefusesTimeGoingBackAndGaps) {
 
 // The thesis recording with three 50 ms dropouts in motion (a gateway losing a batch at 1 kHz):
 // the streaming engines bridge them (formats.md: separate stretches, engine state kept) and
-// still meet the accuracy they meet without gaps: 0.5 % for rls with the true calibration on
-// 60 s (rls_engine_test.cc says why), 2 % for ekf-aug (measured without gaps on seeds 1-5:
-// up to 1.2 %; with these gaps the results move by at most 0.02 points for rls and 0.16 for
-// ekf-aug). Estimates go on after the last gap.
+// still meet the accuracy they meet without gaps (ExpectRlsAndEkfAugAccurate; with these gaps
+// the results move by at most 0.02 points for rls and 0.16 for ekf-aug). Estimates go on after
+// the last gap.
 TEST(SessionPipeline, BridgesShortGapsKeepingEachEnginesAccuracy) {
   const auto sim = SimulateThesis(60.0);
   Recording cut = sim.recording;
-  for (const double at_s : {50.0, 35.0, 20.0}) {  // from the end, so indices stay valid
-    const auto first = std::lower_bound(cut.samples.begin(), cut.samples.end(), at_s,
-                                        [](const Sample& s, double t) { return s.t_s < t; });
-    cut.samples.erase(first, first + 50);
-  }
-  SessionOptions options;
-  options.engines = {EngineKind::kRls, EngineKind::kEkfAugmented};
+  for (const double at_s : {50.0, 35.0, 20.0}) DropSamples(&cut, at_s, 50);  // from the end
+  SessionOptions options = MakePipeline(sim)->options();
   Recorder rec;
   auto out = RunSessionOnRecording(cut, sim.true_calibration, options, &rec);
   ASSERT_TRUE(out.ok()) << out.status().ToString();
-  ASSERT_EQ(out->size(), 2u);
-  const double truth = sim.truth.at("distance_a1_a2_m").get<double>();
-  for (const auto& [engine, tolerance] : {std::pair{0, 0.005}, std::pair{1, 0.02}}) {
-    const auto& o = (*out)[static_cast<size_t>(engine)];
-    ASSERT_TRUE(o.status.ok()) << o.status.ToString();
-    EXPECT_NEAR(o.run.result.distance_a1_a2_m, truth, tolerance * truth) << o.run.result.method;
-  }
+  ExpectRlsAndEkfAugAccurate(*out, sim.truth.at("distance_a1_a2_m").get<double>(),
+                             "after three 50 ms gaps");
   double last_estimate_t_s = 0.0;
   for (const auto& e : rec.estimates) last_estimate_t_s = std::max(last_estimate_t_s, e.t_s);
   EXPECT_GT(last_estimate_t_s, 55.0);
@@ -169,23 +190,13 @@ TEST(SessionPipeline, BridgesShortGapsKeepingEachEnginesAccuracy) {
 TEST(SessionPipeline, LongGapsWaitForTheNextHoldThenGoOn) {
   const auto sim = SimulateThesis(60.0);
   Recording cut = sim.recording;
-  const auto first = std::lower_bound(cut.samples.begin(), cut.samples.end(), 30.0,
-                                      [](const Sample& s, double t) { return s.t_s < t; });
-  const double gap_start_s = first->t_s;
-  cut.samples.erase(first, first + 2000);
-  SessionOptions options;
-  options.engines = {EngineKind::kRls, EngineKind::kEkfAugmented};
+  const double gap_start_s = DropSamples(&cut, 30.0, 2000);
+  const SessionOptions options = MakePipeline(sim)->options();
   Recorder rec;
   auto out = RunSessionOnRecording(cut, sim.true_calibration, options, &rec);
   ASSERT_TRUE(out.ok()) << out.status().ToString();
-  const double truth = sim.truth.at("distance_a1_a2_m").get<double>();
-  for (const auto& [engine, tolerance] : {std::pair{0, 0.005}, std::pair{1, 0.02}}) {
-    const auto& o = (*out)[static_cast<size_t>(engine)];
-    ASSERT_TRUE(o.status.ok()) << o.status.ToString();
-    std::printf("%s after a 2 s gap: |A1A2| %+.4f %%\n", o.run.result.method.c_str(),
-                100.0 * (o.run.result.distance_a1_a2_m / truth - 1.0));
-    EXPECT_NEAR(o.run.result.distance_a1_a2_m, truth, tolerance * truth) << o.run.result.method;
-  }
+  ExpectRlsAndEkfAugAccurate(*out, sim.truth.at("distance_a1_a2_m").get<double>(),
+                             "after a 2 s gap");
   // Each engine went to waiting_for_static right after the gap and left it later.
   for (EngineKind kind : options.engines) {
     SCOPED_TRACE(positioning::EngineKindName(kind));
@@ -198,7 +209,8 @@ TEST(SessionPipeline, LongGapsWaitForTheNextHoldThenGoOn) {
     }
     ASSERT_NE(waited, nullptr);
     ASSERT_NE(resumed, nullptr);
-    EXPECT_LT(waited->t_s, gap_start_s + 2.1);  // at the first sample after the gap
+    EXPECT_LT(waited->t_s, gap_start_s + 2.1);   // at the first sample after the gap
+    EXPECT_GT(resumed->t_s, gap_start_s + 2.3);  // after the checkpoint below is taken
     // No estimate of this engine while it waited.
     for (const auto& e : rec.estimates) {
       if (e.engine != kind) continue;
@@ -210,28 +222,18 @@ TEST(SessionPipeline, LongGapsWaitForTheNextHoldThenGoOn) {
   for (const auto& e : rec.estimates) last_estimate_t_s = std::max(last_estimate_t_s, e.t_s);
   EXPECT_GT(last_estimate_t_s, 55.0);
 
-  const size_t gap_index = static_cast<size_t>(
-      std::lower_bound(cut.samples.begin(), cut.samples.end(), gap_start_s + 1.0,
-                       [](const Sample& x, double t) { return x.t_s < t; }) -
-      cut.samples.begin());
-  auto make = [&] {
-    auto p = SessionPipeline::Create(sim.true_calibration, cut.header.units, cut.header.channels,
-                                     1000.0, options);
-    EXPECT_TRUE(p.ok());
-    return std::move(p).value();
-  };
+  // While waiting (1.3 s after the gap, with the hold still to come):
+  const size_t cut_at = IndexAt(cut.samples, gap_start_s + 2.3);
+  auto make = [&] { return MakePipeline(sim); };
   auto whole = make();
   ASSERT_TRUE(whole->Push(cut.samples.data(), cut.samples.size(), nullptr).ok());
   auto before = make();
-  ASSERT_TRUE(before->Push(cut.samples.data(), gap_index + 300, nullptr).ok());
+  ASSERT_TRUE(before->Push(cut.samples.data(), cut_at, nullptr).ok());
   auto second = make();
   const std::string blob = before->Checkpoint();
   ASSERT_TRUE(second->Restore(blob).ok());
   EXPECT_TRUE(second->Checkpoint() == blob) << "round trip";
-  ASSERT_TRUE(second
-                  ->Push(cut.samples.data() + gap_index + 300, cut.samples.size() - gap_index - 300,
-                         nullptr)
-                  .ok());
+  ASSERT_TRUE(second->Push(cut.samples.data() + cut_at, cut.samples.size() - cut_at, nullptr).ok());
   const auto a = whole->Results();
   const auto b = second->Results();
   ASSERT_EQ(a.size(), b.size());
@@ -245,22 +247,13 @@ TEST(SessionPipeline, LongGapsWaitForTheNextHoldThenGoOn) {
 TEST(SessionPipeline, ALongGapDuringTheAlignmentCollectsTheStaticPeriodAgain) {
   const auto sim = SimulateThesis(60.0);
   Recording cut = sim.recording;
-  const auto first = std::lower_bound(cut.samples.begin(), cut.samples.end(), 1.2,
-                                      [](const Sample& s, double t) { return s.t_s < t; });
-  cut.samples.erase(first, first + 500);
-  SessionOptions options;
-  options.engines = {EngineKind::kRls, EngineKind::kEkfAugmented};
+  DropSamples(&cut, 1.2, 500);
+  const SessionOptions options = MakePipeline(sim)->options();
   Recorder rec;
   auto out = RunSessionOnRecording(cut, sim.true_calibration, options, &rec);
   ASSERT_TRUE(out.ok()) << out.status().ToString();
-  const double truth = sim.truth.at("distance_a1_a2_m").get<double>();
-  for (const auto& [engine, tolerance] : {std::pair{0, 0.005}, std::pair{1, 0.02}}) {
-    const auto& o = (*out)[static_cast<size_t>(engine)];
-    ASSERT_TRUE(o.status.ok()) << o.status.ToString();
-    std::printf("%s after a gap in the alignment: |A1A2| %+.4f %%\n", o.run.result.method.c_str(),
-                100.0 * (o.run.result.distance_a1_a2_m / truth - 1.0));
-    EXPECT_NEAR(o.run.result.distance_a1_a2_m, truth, tolerance * truth) << o.run.result.method;
-  }
+  ExpectRlsAndEkfAugAccurate(*out, sim.truth.at("distance_a1_a2_m").get<double>(),
+                             "after a gap in the alignment");
   for (EngineKind kind : options.engines) {
     bool back_to_waiting = false;
     for (const auto& c : rec.changes) {
@@ -275,11 +268,10 @@ TEST(SessionPipeline, ALongGapDuringTheAlignmentCollectsTheStaticPeriodAgain) {
 // restores into a pipeline that continues bit-identically.
 TEST(SessionPipeline, CheckpointJustAfterAGapContinuesBitIdentically) {
   const auto sim = SimulateThesis(30.0);
-  std::vector<Sample> samples = sim.recording.samples;
-  const auto gap_at = std::lower_bound(samples.begin(), samples.end(), 20.0,
-                                       [](const Sample& s, double t) { return s.t_s < t; });
-  const size_t gap_index = static_cast<size_t>(gap_at - samples.begin());
-  samples.erase(gap_at, gap_at + 40);
+  Recording cut = sim.recording;
+  const size_t gap_index = IndexAt(cut.samples, 20.0);
+  DropSamples(&cut, 20.0, 40);
+  const std::vector<Sample>& samples = cut.samples;
   Recorder whole;
   auto reference = MakePipeline(sim);
   ASSERT_TRUE(reference->Push(samples.data(), samples.size(), &whole).ok());
