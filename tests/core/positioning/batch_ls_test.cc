@@ -5,6 +5,7 @@
 #include <cmath>
 
 #include "core/sim/simulator.h"
+#include "tests/core/positioning/engines_testing.h"
 
 namespace accelpos::positioning {
 namespace {
@@ -15,18 +16,6 @@ constexpr double kIdealRelativeTolerance = 1e-4;
 // Datasheet noise with the TRUE calibration, 60 s of the thesis motion: the reported sigma of
 // each distance is ≈ 1–2 mm (0.2–0.3 %); 0.5 % is about 2.5 sigma on the worst distance.
 constexpr double kNoisyRelativeTolerance = 5e-3;
-
-sim::SimulationOutput Simulate(const std::string& scenario, std::uint64_t seed, bool ideal,
-                               double duration_s) {
-  sim::ScenarioOptions options;
-  options.name = scenario;
-  options.seed = seed;
-  options.ideal = ideal;
-  options.duration_s = duration_s;
-  auto out = sim::Simulate(options);
-  EXPECT_TRUE(out.ok()) << out.status().ToString();
-  return std::move(out).value();
-}
 
 void ExpectDistancesNear(const PositioningResult& r, const nlohmann::json& truth,
                          double relative_tolerance) {
@@ -41,7 +30,7 @@ void ExpectDistancesNear(const PositioningResult& r, const nlohmann::json& truth
 TEST(BatchLs, RecoversTheGeometryOnIdealData) {
   for (const char* scenario : {"thesis", "short_arm", "tilted"}) {
     SCOPED_TRACE(scenario);
-    const auto sim = Simulate(scenario, 11, /*ideal=*/true, 40.0);
+    const auto sim = testing::SimulateScenario(scenario, 11, /*ideal=*/true, 40.0);
     auto solved = SolveBatchLs(sim.recording, sim.true_calibration);
     ASSERT_TRUE(solved.ok()) << solved.status().ToString();
     ExpectDistancesNear(solved->result, sim.truth, kIdealRelativeTolerance);
@@ -51,7 +40,7 @@ TEST(BatchLs, RecoversTheGeometryOnIdealData) {
 }
 
 TEST(BatchLs, NoisyThesisWithTrueCalibrationIsWithinHalfAPercent) {
-  const auto sim = Simulate("thesis", 5, /*ideal=*/false, 60.0);
+  const auto sim = testing::SimulateScenario("thesis", 5, /*ideal=*/false, 60.0);
   auto solved = SolveBatchLs(sim.recording, sim.true_calibration);
   ASSERT_TRUE(solved.ok()) << solved.status().ToString();
   ExpectDistancesNear(solved->result, sim.truth, kNoisyRelativeTolerance);
@@ -63,7 +52,7 @@ TEST(BatchLs, NoisyThesisWithTrueCalibrationIsWithinHalfAPercent) {
 }
 
 TEST(BatchLs, RefusesRecordingsItCannotUse) {
-  auto sim = Simulate("thesis", 1, /*ideal=*/true, 20.0);
+  auto sim = testing::SimulateScenario("thesis", 1, /*ideal=*/true, 20.0);
   // No a2 column.
   Recording one = sim.recording;
   one.header.channels.accel[1] = false;

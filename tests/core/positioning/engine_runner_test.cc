@@ -8,6 +8,7 @@
 #include <optional>
 
 #include "core/sim/simulator.h"
+#include "tests/core/positioning/engines_testing.h"
 
 namespace accelpos::positioning {
 namespace {
@@ -17,19 +18,6 @@ namespace {
 constexpr double kThesisTrueCalibrationTolerance = 0.03;
 // The target for the augmented EKF: converged within 60 s of motion.
 constexpr double kAugmentedMaxMotionToConverge_s = 60.0;
-
-// duration_s: nullopt draws it from the scenario's range (scenarios.md).
-sim::SimulationOutput Simulate(const std::string& scenario, std::uint64_t seed, bool ideal,
-                               std::optional<double> duration_s) {
-  sim::ScenarioOptions options;
-  options.name = scenario;
-  options.seed = seed;
-  options.ideal = ideal;
-  options.duration_s = duration_s;
-  auto out = sim::Simulate(options);
-  EXPECT_TRUE(out.ok()) << out.status().ToString();
-  return std::move(out).value();
-}
 
 double WorstRelativeError(const PositioningResult& r, const nlohmann::json& truth) {
   double worst = 0.0;
@@ -47,7 +35,7 @@ double WorstRelativeError(const PositioningResult& r, const nlohmann::json& trut
 // re-anchoring of psi and the EKFs' least-squares warm start, engine_runner.h, ekf_seed.h). The
 // bound is the 3 %.
 TEST(EngineRunner, NoisyThesisWithTrueCalibrationWithinThreePercent) {
-  const auto sim = Simulate("thesis", 5, /*ideal=*/false, 90.0);
+  const auto sim = testing::SimulateScenario("thesis", 5, /*ideal=*/false, 90.0);
   for (EngineKind kind : {EngineKind::kAnalytic, EngineKind::kEkf, EngineKind::kEkfAugmented}) {
     SCOPED_TRACE(EngineKindName(kind));
     EngineRunOptions ro;
@@ -70,7 +58,7 @@ TEST(EngineRunner, NoisyThesisWithTrueCalibrationWithinThreePercent) {
 TEST(EngineRunner, AugmentedEkfOnSlowAndCraneLikeSwingsWithTrueCalibration) {
   for (auto [scenario, tolerance] : {std::pair{"slow", 0.02}, std::pair{"long_arm", 0.01}}) {
     SCOPED_TRACE(scenario);
-    const auto sim = Simulate(scenario, 7, /*ideal=*/false, std::nullopt);
+    const auto sim = testing::SimulateScenario(scenario, 7, /*ideal=*/false, std::nullopt);
     auto run = RunEngineOnRecording(sim.recording, sim.true_calibration, EngineKind::kEkfAugmented,
                                     EngineRunOptions{});
     ASSERT_TRUE(run.ok()) << run.status().ToString();
@@ -87,7 +75,7 @@ TEST(EngineRunner, AugmentedEkfOnSlowAndCraneLikeSwingsWithTrueCalibration) {
 // the accuracy bench's worst of 5 seeds went 6.99 → 1.50 % on tilted, 2.94 → 1.62 % on the
 // thesis). Bound: the 1 % for tilted.
 TEST(EngineRunner, RlsUsesTheHoldCorrectionsWithAPerturbedCalibration) {
-  const auto sim = Simulate("tilted", 7, /*ideal=*/false, std::nullopt);
+  const auto sim = testing::SimulateScenario("tilted", 7, /*ideal=*/false, std::nullopt);
   auto run = RunEngineOnRecording(sim.recording, sim.perturbed_calibration, EngineKind::kRls,
                                   EngineRunOptions{});
   ASSERT_TRUE(run.ok()) << run.status().ToString();
@@ -108,7 +96,7 @@ constexpr double kIdealEkfAugTolerance = 1e-6;
 constexpr double kIdealEkfTolerance = 1e-3;
 
 void ExpectIdealThesisRecovered(std::initializer_list<std::pair<EngineKind, double>> cases) {
-  const auto sim = Simulate("thesis", 11, /*ideal=*/true, 40.0);
+  const auto sim = testing::SimulateScenario("thesis", 11, /*ideal=*/true, 40.0);
   for (auto [kind, tolerance] : cases) {
     SCOPED_TRACE(EngineKindName(kind));
     EngineRunOptions options;
@@ -137,7 +125,7 @@ TEST(EngineRunner, IdealThesisSeedEkfConverges) {
 }
 
 TEST(EngineRunner, ResultDoesNotDependOnBatching) {
-  const auto sim = Simulate("thesis", 3, /*ideal=*/false, 20.0);
+  const auto sim = testing::SimulateScenario("thesis", 3, /*ideal=*/false, 20.0);
   ChannelSet ch = sim.recording.header.channels;
   auto run_batched = [&](size_t batch) {
     auto runner = EngineRunner::Create(sim.true_calibration, sim.recording.header.units, ch, 1e-3,
@@ -158,7 +146,7 @@ TEST(EngineRunner, WaitsForAStaticPeriod) {
   // Drop the initial static hold: the recording starts moving, so no anchor is found within
   // the motion (the scenario's holds are shorter than... the runner keeps waiting) or it
   // anchors at a later hold; either way a recording of pure motion must not claim alignment.
-  auto sim = Simulate("thesis", 3, /*ideal=*/false, 20.0);
+  auto sim = testing::SimulateScenario("thesis", 3, /*ideal=*/false, 20.0);
   std::vector<Sample> moving;
   for (const Sample& s : sim.recording.samples) {
     if (s.t_s > 5.0 && s.t_s < 7.0) moving.push_back(s);

@@ -69,4 +69,16 @@ Mat5 WhiteNoiseR(double sa, double sg) {
   return r;
 }
 
+sim::SimulationOutput SimulateScenario(const std::string& scenario, std::uint64_t seed, bool ideal,
+                                       std::optional<double> duration_s) {
+  sim::ScenarioOptions options;
+  options.name = scenario;
+  options.seed = seed;
+  options.ideal = ideal;
+  options.duration_s = duration_s;
+  auto out = sim::Simulate(options);
+  EXPECT_TRUE(out.ok()) << out.status().ToString();
+  return out.ok() ? std::move(out).value() : sim::SimulationOutput{};
+}
+
 }  // namespace accelpos::positioning::testing

@@ -3,6 +3,8 @@
 // omega, alpha, psi and specific forces of positioning-math.md §1, optionally with white
 // Gaussian noise of known standard deviations added (so R is known exactly).
 #include <cstdint>
+#include <optional>
+#include <string>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -33,6 +35,11 @@ struct ExactInputOptions {
 };
 
 ExactInputs MakeExactInputs(const ExactInputOptions& options);
+
+// A named scenario through the whole simulator (sensor model unless ideal); duration_s:
+// nullopt draws it from the scenario's range (scenarios.md). A failure fails the test.
+sim::SimulationOutput SimulateScenario(const std::string& scenario, std::uint64_t seed, bool ideal,
+                                       std::optional<double> duration_s = std::nullopt);
 
 // The R of the white noise above, for the five EKF channels (d, s − g, gyro).
 Mat5 WhiteNoiseR(double sigma_accel_mps2, double sigma_gyro_rad_s);

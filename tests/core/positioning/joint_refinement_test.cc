@@ -7,19 +7,10 @@
 
 #include "core/positioning/refined_solve.h"
 #include "core/sim/simulator.h"
+#include "tests/core/positioning/engines_testing.h"
 
 namespace accelpos::positioning {
 namespace {
-
-sim::SimulationOutput Simulate(const std::string& scenario, std::uint64_t seed, bool ideal) {
-  sim::ScenarioOptions options;
-  options.name = scenario;
-  options.seed = seed;
-  options.ideal = ideal;
-  auto out = sim::Simulate(options);
-  EXPECT_TRUE(out.ok()) << out.status().ToString();
-  return std::move(out).value();
-}
 
 struct Errors {
   double worst = 0.0;
@@ -56,7 +47,7 @@ constexpr double kIdealGeometryTolerance = 5e-5;
 constexpr double kIdealGyroScaleTolerance = 1e-5;
 
 TEST(JointRefinement, IdealDataWithPerturbedCalibrationRecoversTheGeometry) {
-  const auto sim = Simulate("thesis", 1, /*ideal=*/true);
+  const auto sim = testing::SimulateScenario("thesis", 1, /*ideal=*/true);
   RefinedSolveOptions options;
   options.refinement.adc_lsb = 1e-6;  // ideal: no ADC; see session_refinement_test
   options.refinement.holds.detector.accel_noise_variance = 1e-12;
@@ -80,7 +71,7 @@ constexpr double kNoisyThesisTolerance = 5e-3;
 constexpr double kSigmaBound = 3.0;
 
 TEST(JointRefinement, NoisyThesisMeetsTheTargetAndItsSigmasCoverTheError) {
-  const auto sim = Simulate("thesis", 4, /*ideal=*/false);
+  const auto sim = testing::SimulateScenario("thesis", 4, /*ideal=*/false);
   RefinedSolveOptions two_step;
   two_step.joint = false;
   auto plain = SolveBatchLsRefined(sim.recording, sim.perturbed_calibration, two_step);
@@ -120,7 +111,7 @@ TEST(JointRefinement, NoisyThesisMeetsTheTargetAndItsSigmasCoverTheError) {
 constexpr double kGradientTolerance = 2e-5;
 
 TEST(JointRefinementCost, GradientMatchesCentralDifferences) {
-  const auto sim = Simulate("thesis", 2, /*ideal=*/false);
+  const auto sim = testing::SimulateScenario("thesis", 2, /*ideal=*/false);
   RefinedSolveOptions two_step;
   two_step.joint = false;
   auto plain = SolveBatchLsRefined(sim.recording, sim.perturbed_calibration, two_step);
@@ -175,7 +166,7 @@ Recording WithKnocks(const sim::SimulationOutput& sim) {
 // thesis (the test's premise, checked); with them it stays within it. Measured, seed 3: 1.01 %
 // without, 0.10 % with (huber_k 3; 0.19 % with 1.345).
 TEST(JointRefinement, HuberWeightsKeepKnocksFromBendingTheFit) {
-  const auto sim = Simulate("thesis", 3, /*ideal=*/false);
+  const auto sim = testing::SimulateScenario("thesis", 3, /*ideal=*/false);
   const Recording knocked = WithKnocks(sim);
   RefinedSolveOptions robust, plain;
   plain.joint_options.huber_k = std::numeric_limits<double>::infinity();

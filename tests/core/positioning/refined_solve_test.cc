@@ -5,19 +5,10 @@
 #include <cmath>
 
 #include "core/sim/simulator.h"
+#include "tests/core/positioning/engines_testing.h"
 
 namespace accelpos::positioning {
 namespace {
-
-sim::SimulationOutput Simulate(const std::string& scenario, std::uint64_t seed, bool ideal) {
-  sim::ScenarioOptions options;
-  options.name = scenario;
-  options.seed = seed;
-  options.ideal = ideal;
-  auto out = sim::Simulate(options);
-  EXPECT_TRUE(out.ok()) << out.status().ToString();
-  return std::move(out).value();
-}
 
 double WorstRelativeError(const PositioningResult& r, const nlohmann::json& truth) {
   double worst = 0.0;
@@ -36,7 +27,7 @@ double WorstRelativeError(const PositioningResult& r, const nlohmann::json& trut
 constexpr double kIdealRefinedTolerance = 5e-4;
 
 TEST(RefinedSolve, IdealDataWithPerturbedCalibrationRecoversTheGeometry) {
-  const auto sim = Simulate("thesis", 1, /*ideal=*/true);
+  const auto sim = testing::SimulateScenario("thesis", 1, /*ideal=*/true);
   RefinedSolveOptions options;
   options.refinement.adc_lsb = 1e-6;  // ideal: no ADC; see session_refinement_test
   options.refinement.holds.detector.accel_noise_variance = 1e-12;
@@ -55,7 +46,7 @@ TEST(RefinedSolve, IdealDataWithPerturbedCalibrationRecoversTheGeometry) {
 constexpr double kNoisyRefinedTolerance = 1e-2;
 
 TEST(RefinedSolve, RefinementBeatsTheStoredCalibrationOnNoisyThesis) {
-  const auto sim = Simulate("thesis", 4, /*ideal=*/false);
+  const auto sim = testing::SimulateScenario("thesis", 4, /*ideal=*/false);
   auto refined = SolveBatchLsRefined(sim.recording, sim.perturbed_calibration);
   ASSERT_TRUE(refined.ok()) << refined.status().ToString();
   ASSERT_TRUE(refined->refined()) << refined->refinement->refinement.summary.message;
@@ -75,7 +66,7 @@ TEST(RefinedSolve, RefinementBeatsTheStoredCalibrationOnNoisyThesis) {
 }
 
 TEST(RefinedSolve, WithoutHoldsItSolvesWithTheStoredCalibrationAndSaysWhy) {
-  const auto sim = Simulate("thesis", 2, /*ideal=*/false);
+  const auto sim = testing::SimulateScenario("thesis", 2, /*ideal=*/false);
   Recording moving = sim.recording;
   // Keep the first hold (the solver needs its initial static second) and the first burst.
   const auto [b, e] = calibration::IndexRange(moving.samples, 0.0, 12.0);

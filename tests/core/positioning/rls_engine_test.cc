@@ -8,21 +8,10 @@
 
 #include "core/positioning/engine_runner.h"
 #include "core/sim/simulator.h"
+#include "tests/core/positioning/engines_testing.h"
 
 namespace accelpos::positioning {
 namespace {
-
-sim::SimulationOutput SimulateScenario(const std::string& scenario, std::uint64_t seed, bool ideal,
-                                       double duration_s) {
-  sim::ScenarioOptions options;
-  options.name = scenario;
-  options.seed = seed;
-  options.ideal = ideal;
-  if (duration_s > 0.0) options.duration_s = duration_s;
-  auto out = sim::Simulate(options);
-  EXPECT_TRUE(out.ok()) << out.status().ToString();
-  return std::move(out).value();
-}
 
 double WorstRelativeError(const PositioningResult& r, const nlohmann::json& truth) {
   double worst = 0.0;
@@ -80,7 +69,7 @@ TEST(RlsEngine, ExactKinematicsRecoverGeometry) {
 // and the sample-level psi integration (measured 5e-6); 1e-4 leaves a margin of 20. Before
 // the forces were smoothed too, the same data gave +1.5e-3: this test catches that.
 TEST(RlsEngine, IdealThesisRecoveredThroughDriver) {
-  const auto sim = SimulateScenario("thesis", 11, /*ideal=*/true, 40.0);
+  const auto sim = testing::SimulateScenario("thesis", 11, /*ideal=*/true, 40.0);
   auto run = RunEngineOnRecording(sim.recording, sim.true_calibration, EngineKind::kRls);
   ASSERT_TRUE(run.ok()) << run.status().ToString();
   constexpr double kIdealTolerance = 1e-4;
@@ -94,7 +83,7 @@ TEST(RlsEngine, IdealThesisRecoveredThroughDriver) {
 TEST(RlsEngine, NoisyThesisTrueCalibrationWithinHalfPercent) {
   constexpr double kTrueCalibrationTolerance = 0.005;
   for (std::uint64_t seed : {1, 5}) {
-    const auto sim = SimulateScenario("thesis", seed, /*ideal=*/false, 0.0);
+    const auto sim = testing::SimulateScenario("thesis", seed, /*ideal=*/false);
     auto run = RunEngineOnRecording(sim.recording, sim.true_calibration, EngineKind::kRls);
     ASSERT_TRUE(run.ok()) << run.status().ToString();
     const double worst = WorstRelativeError(run->result, sim.truth);

@@ -296,13 +296,9 @@ TEST(RtsSmoother, TooLittleDataIsAClearError) {
 
   // A recording that ends inside its initial static period (thesis: 2.5–4 s of it): the front
   // end's error, named as rts's.
-  sim::ScenarioOptions so;
-  so.name = "thesis";
-  so.duration_s = 10.0;
-  auto sim = sim::Simulate(so);
-  ASSERT_TRUE(sim.ok()) << sim.status().ToString();
-  sim->recording.samples.resize(1500);  // 1.5 s at 1 kHz
-  auto solved = SolveRts(sim->recording, sim->true_calibration);
+  auto sim = testing::SimulateScenario("thesis", 1, /*ideal=*/false, 10.0);
+  sim.recording.samples.resize(1500);  // 1.5 s at 1 kHz
+  auto solved = SolveRts(sim.recording, sim.true_calibration);
   ASSERT_FALSE(solved.ok());
   EXPECT_EQ(solved.status().message().rfind("rts: ", 0), 0u) << solved.status().message();
 }
@@ -315,13 +311,9 @@ TEST(RtsSmoother, TooLittleDataIsAClearError) {
 constexpr double kThesisRegressionBound = 0.02;
 
 TEST(RtsSmoother, SolvesTheSimulatedThesisThroughTheSessionDispatch) {
-  sim::ScenarioOptions so;
-  so.name = "thesis";
-  so.seed = 1;
-  auto sim = sim::Simulate(so);
-  ASSERT_TRUE(sim.ok()) << sim.status().ToString();
-  for (const Calibration* cal : {&sim->true_calibration, &sim->perturbed_calibration}) {
-    auto solved = session::SolveWithMethod(sim->recording, *cal, "rts");
+  const auto sim = testing::SimulateScenario("thesis", 1, /*ideal=*/false);
+  for (const Calibration* cal : {&sim.true_calibration, &sim.perturbed_calibration}) {
+    auto solved = session::SolveWithMethod(sim.recording, *cal, "rts");
     ASSERT_TRUE(solved.ok()) << solved.status().ToString();
     const PositioningResult& r = solved->result;
     EXPECT_EQ(r.method, "rts");
@@ -329,7 +321,7 @@ TEST(RtsSmoother, SolvesTheSimulatedThesisThroughTheSessionDispatch) {
     for (const auto& [key, estimate] : {std::pair{"distance_a1_a2_m", r.distance_a1_a2_m},
                                         std::pair{"distance_joint_a1_m", r.distance_joint_a1_m},
                                         std::pair{"distance_joint_a2_m", r.distance_joint_a2_m}}) {
-      const double t = sim->truth[key].get<double>();
+      const double t = sim.truth[key].get<double>();
       worst = std::max(worst, std::abs(estimate - t) / t);
     }
     std::printf("rts thesis seed 1: worst %.4f; %s\n", worst, solved->message.c_str());
@@ -346,13 +338,8 @@ TEST(RtsSmoother, SolvesTheSimulatedThesisThroughTheSessionDispatch) {
 // stability window after its warm start. The smoothed covariance alone is small (it is the
 // EKF's, ekf_augmented.h), so rts must not call that converged.
 TEST(RtsSmoother, IsNotConvergedWhereTheForwardFilterIsNot) {
-  sim::ScenarioOptions so;
-  so.name = "thesis";
-  so.seed = 1;
-  so.duration_s = 16.0;
-  auto sim = sim::Simulate(so);
-  ASSERT_TRUE(sim.ok()) << sim.status().ToString();
-  auto solved = session::SolveWithMethod(sim->recording, sim->true_calibration, "rts");
+  const auto sim = testing::SimulateScenario("thesis", 1, /*ideal=*/false, 16.0);
+  auto solved = session::SolveWithMethod(sim.recording, sim.true_calibration, "rts");
   ASSERT_TRUE(solved.ok()) << solved.status().ToString();
   const PositioningResult& r = solved->result;
   ASSERT_TRUE(r.sigma.distance_a1_a2_m.has_value());
