@@ -65,13 +65,13 @@ void EkfAugmented::ReopenDistances(double sigma_m) {
 }
 
 void EkfAugmented::Reanchor(const EngineSample& s) {
-  if (samples_ == 0) return;  // the first Push() initialises them anyway
-  const Mat8 p0 = InitialCovariance(options_, r_(4, 4));
+  if (samples_ == 0) return;           // the first Push() initialises them anyway
   x_[0] = s.omega_gyro_rad_s - x_[7];  // the gyro reads omega + b
   x_[1] = 0.0;
   x_[6] = s.psi_rad;
-  ResetStateCovariance<8>(0, p0(0, 0), &p_);
-  ResetStateCovariance<8>(1, p0(1, 1), &p_);
+  // omega's and alpha's as InitialCovariance(): the gyro channel's variance, the initial sd.
+  ResetStateCovariance<8>(0, r_(4, 4), &p_);
+  ResetStateCovariance<8>(1, options_.initial_sigma_alpha * options_.initial_sigma_alpha, &p_);
   ResetStateCovariance<8>(6, options_.warmup_psi_sigma_rad * options_.warmup_psi_sigma_rad, &p_);
   last_t_s_ = s.t_s;
 }
