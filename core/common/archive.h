@@ -41,6 +41,11 @@ class ArchiveWriter {
     I64(static_cast<std::int64_t>(n));
     Raw(v, n * sizeof(float));
   }
+  // A length-prefixed byte string (e.g. a CBOR document).
+  void Bytes(const std::string& v) {
+    I64(static_cast<std::int64_t>(v.size()));
+    Raw(v.data(), v.size());
+  }
   const std::string& bytes() const { return bytes_; }
   std::string Release() { return std::move(bytes_); }
 
@@ -111,6 +116,15 @@ class ArchiveReader {
     }
     v->resize(static_cast<size_t>(count));
     return Raw(v->data(), v->size() * sizeof(double), field);
+  }
+  Status Bytes(std::string* v, size_t max_n, const char* field) {
+    std::int64_t count = 0;
+    ACCELPOS_RETURN_IF_ERROR(I64(&count, field));
+    if (count < 0 || static_cast<std::uint64_t>(count) > max_n) {
+      return DataLoss(std::string("checkpoint: ") + field + " has a bad length");
+    }
+    v->resize(static_cast<size_t>(count));
+    return Raw(v->data(), v->size(), field);
   }
   bool AtEnd() const { return pos_ == bytes_.size(); }
 

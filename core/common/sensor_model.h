@@ -24,6 +24,10 @@ class SensorConverter {
   double OmegaRadPerS(double raw, double t_s) const {
     return (raw - gyro_offset_ - gyro_drift_per_s_ * t_s) * inv_gyro_sensitivity_;
   }
+  // Its inverse: the raw reading of the rate omega at t.
+  double RawGyroFromOmega(double omega_rad_s, double t_s) const {
+    return omega_rad_s / inv_gyro_sensitivity_ + gyro_offset_ + gyro_drift_per_s_ * t_s;
+  }
   // Accelerometer k raw -> specific force in its own axes (m/s²): g * S^-1 (raw - bias).
   Vec2 SpecificForceInSensor(int k, const Vec2& raw) const {
     return g_inv_s_[k] * (raw - bias_[k]);
@@ -31,6 +35,11 @@ class SensorConverter {
   // Accelerometer k raw -> specific force in a1's axes (m/s²): R(delta) M^mirrored f_k.
   Vec2 SpecificForceInA1(int k, const Vec2& raw) const {
     return sensor_to_a1_[k] * SpecificForceInSensor(k, raw);
+  }
+  // Its inverse: the raw reading of accelerometer k for a specific force in a1's axes.
+  Vec2 RawFromSpecificForceInA1(int k, const Vec2& f_in_a1_mps2) const {
+    // sensor_to_a1_ is a rotation, or a rotation and a mirror: orthogonal.
+    return g_inv_s_[k].inverse() * (sensor_to_a1_[k].transpose() * f_in_a1_mps2) + bias_[k];
   }
   // The 2x2 map from sensor k's axes into a1's axes.
   const Mat2& SensorToA1(int k) const { return sensor_to_a1_[k]; }

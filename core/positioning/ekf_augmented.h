@@ -90,6 +90,13 @@ class EkfAugmented {
   const Mat8& covariance() const { return p_; }
   void ReopenDistances();
   void ReopenDistances(double sigma_m);  // with this sd (m) instead of initial_sigma_m
+  // The calibration in force changed (InflateDistanceCovariance); no effect before the warm start.
+  void InflateDistances(double fraction) {
+    if (warm_done_) InflateDistanceCovariance<8>(fraction, x_, &p_);
+  }
+  // The same calibration change turned the accelerometers' angle of gravity by dpsi (rad): the
+  // gravity angle state follows, so the change is not read as an innovation.
+  void ShiftGravityAngle(double dpsi_rad) { x_[6] += dpsi_rad; }
   // After a gap that lost the gravity angle (EngineRunOptions::reanchor_gap_s): the kinematic
   // states restart at this sample (omega from its gyro, alpha 0 with the initial sd, psi from
   // the re-anchored sample.psi_rad with the warm-up's sd), uncorrelated, and time

@@ -174,6 +174,10 @@ void EkfSeed::ReopenDistances(double sigma_m) {
   for (int i = 2; i < 6; ++i) ResetStateCovariance<6>(i, sigma_m * sigma_m, &p_);
 }
 
+void EkfSeed::InflateDistances(double fraction) {
+  if (warm_done_) InflateDistanceCovariance<6>(fraction, x_, &p_);
+}
+
 Vec5 EkfSeed::Measurement(const Vec6& x) {
   // positioning-math.md §3: d = (alpha J − omega² I) l, s − g = (alpha J − omega² I) r.
   const double w2 = x[0] * x[0], a = x[1];

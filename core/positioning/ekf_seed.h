@@ -15,6 +15,7 @@
 // allocation in Push().
 
 #include <algorithm>
+#include <cmath>
 
 #include "core/common/archive.h"
 #include "core/common/eigen_types.h"
@@ -181,6 +182,8 @@ class EkfSeed {
   void ReopenDistances();
   // The same with a given sd (m) instead of initial_sigma_m.
   void ReopenDistances(double sigma_m);
+  // The calibration in force changed (InflateDistanceCovariance); no effect before the warm start.
+  void InflateDistances(double fraction);
   // After a gap that lost the gravity angle (EngineRunOptions::reanchor_gap_s): the kinematic
   // states restart at this sample (omega from its gyro, alpha 0 with the initial sd), uncorrelated,
   // and time goes on from it (no prediction across the gap). The distances and their covariance
@@ -222,6 +225,17 @@ void ResetStateCovariance(int i, double variance, Eigen::Matrix<double, N, N>* p
   p->row(i).setZero();
   p->col(i).setZero();
   (*p)(i, i) = variance;
+}
+
+// A calibration that changed under a running filter (in-session refinement, engine_runner.h):
+// the distance states' variances grow by (fraction · |r|)² and (fraction · |l|)², the mean and
+// the correlations kept, so the filter can follow a change of that relative size.
+template <int N>
+void InflateDistanceCovariance(double fraction, const Eigen::Matrix<double, N, 1>& x,
+                               Eigen::Matrix<double, N, N>* p) {
+  const double var_r = std::pow(fraction * x.template segment<2>(2).norm(), 2);
+  const double var_l = std::pow(fraction * x.template segment<2>(4).norm(), 2);
+  for (int i = 2; i < 6; ++i) (*p)(i, i) += i < 4 ? var_r : var_l;
 }
 
 // Applies a ready warm start to a filter's distance states (indices 2..5 of x and P).

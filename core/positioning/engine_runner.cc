@@ -2,9 +2,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include <fmt/format.h>
 
+#include "core/io/calibration_json.h"
 #include "core/io/recording_csv.h"
 
 namespace accelpos::positioning {
@@ -43,6 +45,19 @@ Status EngineRunOptions::Validate() const {
       !(hold_edge_s >= 0.0)) {
     return InvalidArgument("engine: hold_min_s, hold_strict_rad_s, offset_memory_s must be > 0");
   }
+  if (refinement_max_holds < 3) {
+    return InvalidArgument("engine: refinement_max_holds must be >= 3");
+  }
+  if (!(refinement_min_change_sigmas >= 0.0) || !(refinement_rls_tolerance >= 0.0) ||
+      !(refinement_reopen_factor >= 0.0) || !(refinement_reopen_min_change >= 0.0)) {
+    return InvalidArgument(
+        "engine: refinement_min_change_sigmas, refinement_rls_tolerance, "
+        "refinement_reopen_factor and refinement_reopen_min_change must be >= 0");
+  }
+  if (refinement_adc_lsb && !(*refinement_adc_lsb >= 0.0)) {
+    return InvalidArgument("engine: refinement_adc_lsb must be >= 0");
+  }
+  ACCELPOS_RETURN_IF_ERROR(refinement.Validate());
   ACCELPOS_RETURN_IF_ERROR(analytic.Validate());
   ACCELPOS_RETURN_IF_ERROR(convergence.Validate());
   ACCELPOS_RETURN_IF_ERROR(rls.Validate());
@@ -54,6 +69,15 @@ Result<std::unique_ptr<EngineRunner>> EngineRunner::Create(const Calibration& ca
                                                            const ChannelSet& channels, double dt_s,
                                                            EngineKind kind,
                                                            const EngineRunOptions& options) {
+  return Create(std::make_shared<const Calibration>(calibration), units, channels, dt_s, kind,
+                options);
+}
+
+Result<std::unique_ptr<EngineRunner>> EngineRunner::Create(
+    std::shared_ptr<const Calibration> shared_calibration, RawUnits units,
+    const ChannelSet& channels, double dt_s, EngineKind kind, const EngineRunOptions& options) {
+  if (!shared_calibration) return InvalidArgument("engine: no calibration");
+  const Calibration& calibration = *shared_calibration;
   ACCELPOS_RETURN_IF_ERROR(options.Validate());
   if (!(dt_s > 0.0)) return InvalidArgument("engine: dt_s must be > 0");
   ChannelSet need;
@@ -66,8 +90,28 @@ Result<std::unique_ptr<EngineRunner>> EngineRunner::Create(const Calibration& ca
   r->kind_ = kind;
   r->options_ = options;
   r->dt_s_ = dt_s;
+  r->hold_threshold_rad_s_ = options.hold_strict_rad_s;
   r->gravity_mps2_ = conv.gravity_mps2();
   r->conv_ = conv;
+  r->prior_ = std::move(shared_calibration);
+  r->units_ = units;
+  r->channels_ = need;
+  if (options.refinement_adc_lsb) {
+    r->adc_lsb_ = *options.refinement_adc_lsb;
+  } else if (units == RawUnits::kVolts) {
+    r->adc_lsb_ = 20.0 / 16384.0;  // as RefineCalibrationFromRecording
+  } else if (units == RawUnits::kCounts) {
+    r->adc_lsb_ = 1.0;
+  }
+  // A refinement needs the gyro's and both accelerometers' stored calibration (an SI
+  // recording without one converts through the identity, which is no prior).
+  if (!calibration.gyro || !calibration.accelerometers[0] || !calibration.accelerometers[1]) {
+    r->options_.refine_calibration = false;
+  }
+  if (r->options_.refine_calibration) {
+    r->ref_holds_.reserve(static_cast<size_t>(options.refinement_max_holds) + 1);
+    r->ref_steps_.reserve(static_cast<size_t>(options.refinement_max_holds));
+  }
   int window = static_cast<int>(std::lround(options.sg_window_s / dt_s)) | 1;
   if (window <= options.sg_order + 1) window = options.sg_order + 2 + (options.sg_order % 2 == 0);
   signal::SavitzkyGolayOptions sg;
@@ -160,6 +204,19 @@ void EngineRunner::Anchor() {
   }
   gyro_offset_ = mean_w;
   omega_raw_var_ = var_w;
+  // The static block is the first hold of the pooled gyro offset (HoldStep); in raw units, so
+  // that a block collected afresh after a long gap (RestartAlignment) and any later
+  // calibration agree with the pool (UpdateOmegaCorrection).
+  if (!have_t0_) {
+    t0_s_ = static_raw_.front().t_s;
+    have_t0_ = true;
+  }
+  const double t_mid = 0.5 * (static_raw_.front().t_s + static_raw_.back().t_s);
+  pool_n_ += static_cast<double>(n);
+  pool_sum_raw_ +=
+      static_cast<double>(n) * (conv_->RawGyroFromOmega(mean_w, t_mid) - PriorGyroOffset());
+  pool_sum_t_ += static_cast<double>(n) * (t_mid - t0_s_);
+  UpdateOmegaCorrection();
   psi_ = std::atan2(mean_f1.x(), mean_f1.y());  // §2: psi0 = atan2(f1x, f1y)
   psi_raw_ = psi_;
   anchored_ = true;
@@ -187,6 +244,7 @@ void EngineRunner::RestartAlignment() {
   static_mean_.setZero();
   static_scatter_.setZero();
   static_alpha_mean_ = static_alpha_scatter_ = 0.0;
+  static_omega_mean_ = static_omega_scatter_ = 0.0;
   have_prev_ = false;
   have_prev_raw_ = false;
   have_bridge_prev_ = false;
@@ -205,13 +263,12 @@ void EngineRunner::BeginStretch() {
   rls_latest_ready_ = false;
   ResetHold();  // a hold cannot span a gap: the running one is dropped unused
   stretch_start_ = true;
+  gap_since_hold_ = true;  // the gyro step from the last hold to the next crosses it
+  have_gyro_prev_ = false;
 }
 
 void EngineRunner::ResetHold() {
-  hold_n_ = 0;
-  hold_sum_m_.setZero();
-  hold_sum_d_.setZero();
-  hold_sum_psi_ = hold_sum_w_ = hold_sum_psi_raw_ = 0.0;
+  hold_ = HoldSums{};
   hold_start_ = HoldSums{};
   for (HoldSums& h : hold_snap_) h = HoldSums{};
 }
@@ -263,35 +320,63 @@ void EngineRunner::ProcessRaw(const Sample& raw) {
   if (!rls_sg_.empty() && rls_latest_ready_) RlsStep(est.value, old.t_s);
   s.is_static = std::abs(est.value) < options_.convergence.dynamic_omega_rad_s &&
                 std::abs(est.first_derivative) < options_.convergence.dynamic_omega_rad_s;
-  if (options_.reanchor_at_holds) HoldStep(s, old.psi_raw);
+  if (options_.refine_calibration) {
+    // The raw gyro's cumulative integrals at the aligned samples (the refinement's steps).
+    const double v = conv_->RawGyroFromOmega(old.omega + gyro_offset_, old.t_s) - PriorGyroOffset();
+    if (have_gyro_prev_) {
+      const double h = old.t_s - gyro_prev_t_;
+      gyro_c0_ += 0.5 * (v + gyro_prev_v_) * h;
+      gyro_c1_ += 0.5 * (v * (old.t_s - t0_s_) + gyro_prev_v_ * (gyro_prev_t_ - t0_s_)) * h;
+    }
+    have_gyro_prev_ = true;
+    gyro_prev_t_ = old.t_s;
+    gyro_prev_v_ = v;
+  }
+  if (options_.reanchor_at_holds) HoldStep(s, old);
   ProcessAligned(s);
 }
 
-void EngineRunner::HoldStep(const EngineSample& s, double psi_raw) {
-  const double thr = options_.hold_strict_rad_s;
+void EngineRunner::HoldStep(const EngineSample& s, const Converted& c) {
+  const double thr = hold_threshold_rad_s_;
   const long long edge = std::max<long long>(1, std::llround(options_.hold_edge_s / dt_s_));
   const long long block = std::max<long long>(1, edge / (kHoldSnapshots / 2));
   // Only omega: the smoothed alpha's noise (sd ≈ 0.03 rad/s² with the seed's SG 301/4 on the
   // thesis gyro) crosses is_static's 0.05 within a hold and would cut it into pieces.
   if (std::abs(s.omega_rad_s) < thr) {
-    ++hold_n_;
+    HoldSums& h = hold_;
+    ++h.n;
     // Uncorrected sums (the corrections in use added back).
-    hold_sum_m_ += 0.5 * (s.f1_in_a1 + s.f2_in_a1) + m_correction_;
-    hold_sum_d_ += s.f2_in_a1 - s.f1_in_a1 + d_correction_;
-    hold_sum_psi_ += s.psi_rad;
+    h.m += 0.5 * (s.f1_in_a1 + s.f2_in_a1) + m_correction_;
+    h.d += s.f2_in_a1 - s.f1_in_a1 + d_correction_;
+    h.psi += s.psi_rad;
     // The gyro without the correction: the pooled mean is the whole residual offset.
-    hold_sum_w_ += s.omega_gyro_rad_s + omega_correction_;
-    hold_sum_psi_raw_ += psi_raw;
-    const HoldSums now{hold_n_,       hold_sum_m_, hold_sum_d_,
-                       hold_sum_psi_, hold_sum_w_, hold_sum_psi_raw_};
-    if (hold_n_ == edge) hold_start_ = now;
-    if (hold_n_ % block == 0) hold_snap_[(hold_n_ / block) % kHoldSnapshots] = now;
+    h.w += s.omega_gyro_rad_s + omega_correction_;
+    h.psi_raw += c.psi_raw;
+    if (options_.refine_calibration) {
+      const std::array<double, 5> raw = RawOf(c);
+      if (h.n == 1) hold_ref_ = hold_prev_ = raw;
+      for (int i = 0; i < 5; ++i) {
+        const double x = raw[i] - hold_ref_[i];
+        h.raw_sum[i] += x;
+        h.raw_sq[i] += x * x;
+      }
+      h.raw_lag[0] += (raw[1] - hold_ref_[1]) * (hold_prev_[1] - hold_ref_[1]);
+      h.raw_lag[1] += (raw[0] - hold_ref_[0]) * (hold_prev_[0] - hold_ref_[0]);
+      h.raw_prev_sum[0] += hold_prev_[1] - hold_ref_[1];
+      h.raw_prev_sum[1] += hold_prev_[0] - hold_ref_[0];
+      hold_prev_ = raw;
+      h.c0 = gyro_c0_;
+      h.c1 = gyro_c1_;
+    }
+    h.t_s = s.t_s;
+    if (h.n == edge) hold_start_ = h;
+    if (h.n % block == 0) hold_snap_[(h.n / block) % kHoldSnapshots] = h;
     return;
   }
   // The newest snapshot at least `edge` samples before the hold's end.
   const HoldSums* end = nullptr;
   for (const HoldSums& h : hold_snap_) {
-    if (h.n > 0 && h.n <= hold_n_ - edge && (!end || h.n > end->n)) end = &h;
+    if (h.n > 0 && h.n <= hold_.n - edge && (!end || h.n > end->n)) end = &h;
   }
   const long long n = end ? end->n - hold_start_.n : 0;
   const bool long_enough = static_cast<double>(n) * dt_s_ >= options_.hold_min_s;
@@ -311,18 +396,223 @@ void EngineRunner::HoldStep(const EngineSample& s, double psi_raw) {
     }
     d_correction_ = (end->d - hold_start_.d) / nn;
     m_correction_ = m - gravity_mps2_ * m.normalized();
-    if (pool_n_ == 0.0) pool_n_ = static_cast<double>(static_needed_);  // initial period: 0
+    // The hold's raw gyro mean from its converted one (the conversion is affine in raw and t).
+    const double mean_w = (end->w - hold_start_.w) / nn + gyro_offset_;
+    const double t_mid = 0.5 * (hold_start_.t_s + end->t_s);
+    const double raw_mean = conv_->RawGyroFromOmega(mean_w, t_mid);
     pool_n_ += nn;
-    pool_sum_w_ += end->w - hold_start_.w;
+    pool_sum_raw_ += nn * (raw_mean - PriorGyroOffset());
+    pool_sum_t_ += nn * (t_mid - t0_s_);
     const double cap = options_.offset_memory_s / dt_s_;
     if (pool_n_ > cap) {
-      pool_sum_w_ *= cap / pool_n_;
+      pool_sum_raw_ *= cap / pool_n_;
+      pool_sum_t_ *= cap / pool_n_;
       pool_n_ = cap;
     }
-    omega_correction_ = pool_sum_w_ / pool_n_;
+    UpdateOmegaCorrection();
     ++holds_used_;
+    if (options_.refine_calibration) RefineAtHold(hold_start_, *end);
   }
   ResetHold();
+}
+
+double EngineRunner::PriorGyroOffset() const { return prior_->gyro ? prior_->gyro->offset : 0.0; }
+
+calibration::Hold EngineRunner::ToHold(const RefHold& r) {
+  calibration::Hold h;
+  h.t_begin_s = r.t_begin_s;
+  h.t_end_s = r.t_end_s;
+  h.samples = r.samples;
+  h.mean_gyro = r.mean_gyro;
+  h.var_gyro = r.var_gyro;
+  h.accel_effective_samples = r.accel_effective_samples;
+  h.gyro_effective_samples = r.gyro_effective_samples;
+  h.mean_encoder_rad = std::numeric_limits<double>::quiet_NaN();
+  for (size_t k = 0; k < h.mean_accel.size(); ++k) {
+    const bool present = k < r.mean_accel.size();
+    h.mean_accel[k] =
+        present ? r.mean_accel[k] : Vec2::Constant(std::numeric_limits<double>::quiet_NaN());
+    h.var_accel[k] = present ? r.var_accel[k] : Vec2::Zero();
+  }
+  return h;
+}
+
+std::vector<calibration::Hold> EngineRunner::refinement_holds() const {
+  std::vector<calibration::Hold> out;
+  for (const RefHold& h : ref_holds_) out.push_back(ToHold(h));
+  return out;
+}
+
+std::array<double, 5> EngineRunner::RawOf(const Converted& c) const {
+  const Vec2 a1 = conv_->RawFromSpecificForceInA1(0, c.f1);
+  const Vec2 a2 = conv_->RawFromSpecificForceInA1(1, c.f2);
+  return {conv_->RawGyroFromOmega(c.omega + gyro_offset_, c.t_s), a1.x(), a1.y(), a2.x(), a2.y()};
+}
+
+void EngineRunner::UpdateOmegaCorrection() {
+  // The smoother's input is conv(raw) − gyro_offset_ − omega_correction_ = conv(raw) −
+  // conv(pooled raw mean at its mean time): the pooled holds set the offset, the calibration in
+  // force its drift and scale.
+  if (!(pool_n_ > 0.0)) return;
+  omega_correction_ = conv_->OmegaRadPerS(PriorGyroOffset() + pool_sum_raw_ / pool_n_,
+                                          t0_s_ + pool_sum_t_ / pool_n_) -
+                      gyro_offset_;
+}
+
+void EngineRunner::RefineAtHold(const HoldSums& begin, const HoldSums& end) {
+  using calibration::GyroMoments;
+  const double n = static_cast<double>(end.n - begin.n);
+  RefHold h;
+  h.t_begin_s = begin.t_s;
+  h.t_end_s = end.t_s;
+  h.samples = end.n - begin.n;
+  double mean[5], var[5], scatter[5];
+  for (int i = 0; i < 5; ++i) {
+    const double s1 = end.raw_sum[i] - begin.raw_sum[i];
+    const double s2 = end.raw_sq[i] - begin.raw_sq[i];
+    mean[i] = s1 / n;
+    scatter[i] = std::max(0.0, s2 - s1 * mean[i]);  // Σ (x − mean)²
+    var[i] = scatter[i] / std::max(1.0, n - 1.0);
+  }
+  // Effective samples from the lag-1 autocorrelation, as FindHolds (Hold: an AR(1)
+  // approximation): Σ (x_i − mean)(x_{i−1} − mean) / Σ (x − mean)², expanded exactly (the hold's
+  // first reading, the reference, can be mV from the mean: the lagged sum is not the window's).
+  auto effective = [&](int lag, int ch) {
+    const double s1 = end.raw_sum[ch] - begin.raw_sum[ch];
+    const double sp = end.raw_prev_sum[lag] - begin.raw_prev_sum[lag];
+    const double lagged =
+        end.raw_lag[lag] - begin.raw_lag[lag] - mean[ch] * (s1 + sp) + n * mean[ch] * mean[ch];
+    const double rho = std::clamp(scatter[ch] > 0.0 ? lagged / scatter[ch] : 0.0, 0.0, 0.999);
+    return std::max(1.0, n * (1.0 - rho) / (1.0 + rho));
+  };
+  h.mean_gyro = hold_ref_[0] + mean[0];
+  h.var_gyro = var[0];
+  h.mean_accel[0] = Vec2(hold_ref_[1] + mean[1], hold_ref_[2] + mean[2]);
+  h.mean_accel[1] = Vec2(hold_ref_[3] + mean[3], hold_ref_[4] + mean[4]);
+  h.var_accel[0] = Vec2(var[1], var[2]);
+  h.var_accel[1] = Vec2(var[3], var[4]);
+  h.accel_effective_samples = effective(0, 1);
+  h.gyro_effective_samples = effective(1, 0);
+  // Moments of (raw − stored offset) over [a, b] from the cumulative integrals.
+  auto moments = [&](const HoldSums& a, const HoldSums& b, bool usable) {
+    GyroMoments m;
+    m.t_begin_s = a.t_s;
+    m.t_end_s = b.t_s;
+    m.m0 = b.c0 - a.c0;
+    m.m1 = b.c1 - a.c1 - (a.t_s - t0_s_) * m.m0;
+    m.usable = usable;
+    return m;
+  };
+  const GyroMoments this_hold = moments(begin, end, true);
+  if (have_last_hold_) {
+    calibration::GyroStep step = calibration::MakeGyroStep(
+        last_hold_moments_, moments(last_hold_end_, begin, !gap_since_hold_), this_hold);
+    step.raw_integral += PriorGyroOffset() * step.weight_integral_s;  // back to raw units
+    ref_steps_.push_back(step);
+  }
+  ref_holds_.push_back(h);
+  if (ref_holds_.size() > static_cast<size_t>(options_.refinement_max_holds)) {
+    ref_holds_.erase(ref_holds_.begin());
+    ref_steps_.erase(ref_steps_.begin());
+  }
+  last_hold_moments_ = this_hold;
+  last_hold_end_ = end;
+  have_last_hold_ = true;
+  gap_since_hold_ = false;
+  if (ref_holds_.size() < static_cast<size_t>(std::max(2, options_.refinement.min_holds))) return;
+
+  calibration::SessionRefinementInput in;
+  for (const RefHold& rh : ref_holds_) in.holds.push_back(ToHold(rh));
+  in.steps = ref_steps_;
+  calibration::SessionRefinementOptions ro = options_.refinement;
+  ro.adc_lsb = adc_lsb_;
+  auto refined = calibration::RefineSession(in, *prior_, ro);
+  if (!refined.ok() || !refined->summary.accepted) return;
+  // Material change: some parameter outside refinement_min_change_sigmas of its posterior sd
+  // around the value in force (the first accepted solution always is one).
+  bool material = !last_refinement_;
+  if (!material) {
+    for (const calibration::RefinedParameter& p : refined->parameters) {
+      const auto old =
+          std::find_if(last_refinement_->parameters.begin(), last_refinement_->parameters.end(),
+                       [&](const calibration::RefinedParameter& q) { return q.name == p.name; });
+      if (old == last_refinement_->parameters.end() ||
+          std::abs(p.refined - old->refined) >
+              options_.refinement_min_change_sigmas * p.posterior_sigma) {
+        material = true;
+        break;
+      }
+    }
+  }
+  if (material) ApplyCalibration(std::move(refined).value(), in.holds.back());
+}
+
+void EngineRunner::ApplyCalibration(calibration::SessionRefinementResult refined,
+                                    const calibration::Hold& hold) {
+  auto conv = SensorConverter::Create(refined.calibration, units_, channels_);
+  if (!conv.ok()) return;  // RefineSession validated it; keep the one in force otherwise
+  // The hold's mean specific forces through the old and the new conversion: the angle and the
+  // static residues are re-based on the new one at once (the next hold would do it anyway).
+  auto hold_m = [&](const SensorConverter& cv, Vec2* d) {
+    const Vec2 f1 = cv.SpecificForceInA1(0, hold.mean_accel[0]);
+    const Vec2 f2 = cv.SpecificForceInA1(1, hold.mean_accel[1]);
+    *d = f2 - f1;
+    return Vec2(0.5 * (f1 + f2));
+  };
+  Vec2 d_old, d_new;
+  const Vec2 m_old = hold_m(*conv_, &d_old);
+  const Vec2 m_new = hold_m(*conv, &d_new);
+  const double dpsi = std::atan2(m_new.x(), m_new.y()) - std::atan2(m_old.x(), m_old.y());
+  psi_ += dpsi;
+  psi_raw_ += dpsi;
+  // The samples in the delay line are not yet aligned: convert them anew (their raw readings
+  // through the old calibration).
+  for (Converted& c : delay_) {
+    const std::array<double, 5> raw = RawOf(c);
+    c.omega = conv->OmegaRadPerS(raw[0], c.t_s) - gyro_offset_;
+    c.f1 = conv->SpecificForceInA1(0, Vec2(raw[1], raw[2]));
+    c.f2 = conv->SpecificForceInA1(1, Vec2(raw[3], raw[4]));
+  }
+  const Calibration& old = calibration_in_force();
+  const double old_scale = old.gyro->sensitivity_per_rad_s;
+  const Mat2 old_sensitivity[2] = {old.accelerometers[0]->sensitivity_per_g,
+                                   old.accelerometers[1]->sensitivity_per_g};
+  const double old_delta = old.accelerometers[1]->delta_rad;
+  conv_ = *conv;
+  last_refinement_ =
+      std::make_unique<const calibration::SessionRefinementResult>(std::move(refined));
+  const Calibration& in_force = last_refinement_->calibration;
+  if (in_force.accelerometers[1]) delta_rad_ = in_force.accelerometers[1]->delta_rad;
+  d_correction_ = d_new;
+  m_correction_ = m_new - gravity_mps2_ * m_new.normalized();
+  const double ratio = old_scale / in_force.gyro->sensitivity_per_rad_s;
+  omega_raw_var_ *= ratio * ratio;
+  UpdateOmegaCorrection();
+  // How much the change moves the distances, relatively: the accelerometers' sensitivities
+  // scale d and s, the gyro's scale enters omega² twice, delta turns l (positioning-math.md §3).
+  double change = std::abs(ratio - 1.0) * 2.0;
+  for (int k = 0; k < 2; ++k) {
+    const Mat2& s_old = old_sensitivity[k];
+    const Mat2& s_new = in_force.accelerometers[k]->sensitivity_per_g;
+    change = std::max(change, (s_new - s_old).norm() / s_old.norm());
+  }
+  change = std::max(change, std::abs(in_force.accelerometers[1]->delta_rad - old_delta));
+  last_change_ = change;
+  if (rls_) {
+    rls_->Discount(change > options_.refinement_rls_tolerance
+                       ? options_.refinement_rls_tolerance / change
+                       : 1.0);
+  }
+  // Not the seed's EKF: with its fixed white-jerk Q (ekf_seed.h) any re-opening lets it
+  // re-converge short by the errors-in-variables ratio (thesis seed 2, true calibration: 0.7 %
+  // short without, 1.6 % with a factor of 2, 8 % with 0.5 % of the distance on every change).
+  if (ekf_aug_) {
+    ekf_aug_->ShiftGravityAngle(dpsi);
+    if (change >= options_.refinement_reopen_min_change) {
+      ekf_aug_->InflateDistances(options_.refinement_reopen_factor * change);
+    }
+  }
+  ++calibration_updates_;
 }
 
 void EngineRunner::ProcessRawForRls(const Converted& c) {
@@ -402,6 +692,9 @@ void EngineRunner::ProcessAligned(const EngineSample& s) {
     const double da = s.alpha_rad_s2 - static_alpha_mean_;
     static_alpha_mean_ += da / n;
     static_alpha_scatter_ += da * (s.alpha_rad_s2 - static_alpha_mean_);
+    const double dw = s.omega_rad_s - static_omega_mean_;
+    static_omega_mean_ += dw / n;
+    static_omega_scatter_ += dw * (s.omega_rad_s - static_omega_mean_);
     // The aligned samples of the static block end m samples before its last raw sample.
     if (static_cast<size_t>(static_aligned_n_) + sg_->window_length() - 1 < static_needed_) {
       return;
@@ -413,6 +706,10 @@ void EngineRunner::ProcessAligned(const EngineSample& s) {
              : Mat5::Zero();
     // The smoothed alpha's noise variance (errors in variables of the EKFs' warm start).
     const double alpha_var = static_aligned_n_ > 1 ? std::max(0.0, static_alpha_scatter_ / n) : 0.0;
+    // The holds' stillness threshold: at least 5 sd of the smoothed omega at rest
+    // (EngineRunOptions::hold_strict_rad_s).
+    hold_threshold_rad_s_ = std::max(options_.hold_strict_rad_s,
+                                     5.0 * std::sqrt(std::max(0.0, static_omega_scatter_ / n)));
     if (kind_ == EngineKind::kEkf) {
       EkfSeedOptions o = options_.ekf;
       o.r = r_;
@@ -511,6 +808,8 @@ Result<EngineRunResult> EngineRunner::Finish() {
   m.motion_time_s = monitor_->motion_time_s();
   m.slips_detected = monitor_->slips_detected();
   m.holds_used = holds_used_;
+  m.calibration_updates = calibration_updates_;
+  if (last_refinement_) m.refinement = *last_refinement_;
   m.state = monitor_->state();
   m.last_nis_mean = monitor_->last_nis_mean();
   m.r = r_;
@@ -518,6 +817,12 @@ Result<EngineRunResult> EngineRunner::Finish() {
   r.extra["excitation"] = m.excitation;
   r.extra["motion_time_s"] = m.motion_time_s;
   r.extra["slips_detected"] = m.slips_detected;
+  if (options_.refine_calibration) {
+    // What the in-session refinement put in force (positioning issue: "report what was refined
+    // and by how much"); the stored calibration throughout when calibration_updates is 0.
+    r.extra["calibration_updates"] = calibration_updates_;
+    if (last_refinement_) r.extra["calibration_refinement"] = last_refinement_->ReportJson();
+  }
   m.message =
       fmt::format("{} samples, {} estimates, state {}, E = {:.1f}, motion {:.1f} s", m.samples,
                   m.estimates, ConvergenceStateName(m.state), m.excitation, m.motion_time_s);
@@ -526,6 +831,9 @@ Result<EngineRunResult> EngineRunner::Finish() {
         ", NIS mean {:.2f} (threshold {:.2f}), jump T {:.1f} (threshold {:.1f}), slips {}",
         m.last_nis_mean, monitor_->nis_threshold(), monitor_->last_jump_statistic(),
         monitor_->jump_threshold(), m.slips_detected);
+  }
+  if (options_.refine_calibration) {
+    m.message += fmt::format(", calibration refined {} times", calibration_updates_);
   }
   if (analytic_) {
     const auto& a = analytic_->summary();
@@ -547,8 +855,9 @@ Result<EngineRunResult> RunEngineOnRecording(const Recording& recording,
 }
 
 namespace {
-// "RUN" v4: O(1) alignment statistics; the rls path's hold corrections; long gaps.
-constexpr std::uint32_t kRunnerTag = 0x52554e04;
+// "RUN" v5: O(1) alignment statistics; the rls path's hold corrections; long gaps; in-session
+// refinement (the raw delay line, the raw hold sums and pool, the refinement's holds).
+constexpr std::uint32_t kRunnerTag = 0x52554e05;
 
 void SaveEngineSample(ArchiveWriter* w, const EngineSample& s) {
   for (double v : {s.t_s, s.omega_rad_s, s.alpha_rad_s2, s.omega_gyro_rad_s, s.psi_rad}) w->F64(v);
@@ -592,6 +901,9 @@ void EngineRunner::Save(ArchiveWriter* w) const {
   w->Matrix(static_scatter_);
   w->F64(static_alpha_mean_);
   w->F64(static_alpha_scatter_);
+  w->F64(static_omega_mean_);
+  w->F64(static_omega_scatter_);
+  w->F64(hold_threshold_rad_s_);
   for (double v : {psi_, prev_omega_, prev_t_, gyro_offset_, last_t_s_}) w->F64(v);
   w->Bool(have_prev_);
   w->Bool(engine_started_);
@@ -627,23 +939,14 @@ void EngineRunner::Save(ArchiveWriter* w) const {
   w->Bool(rls_cur_.is_static);
   w->Doubles(rls_latest_, 5);
   w->Bool(rls_latest_ready_);
-  w->I64(hold_n_);
   w->I64(holds_used_);
-  for (const Vec2* v : {&hold_sum_m_, &hold_sum_d_, &d_correction_, &m_correction_}) w->Matrix(*v);
-  for (double v :
-       {hold_sum_psi_, hold_sum_w_, pool_n_, pool_sum_w_, omega_correction_, hold_sum_psi_raw_}) {
-    w->F64(v);
-  }
-  auto save_sums = [&](const HoldSums& h) {
-    w->I64(h.n);
-    w->Matrix(h.m);
-    w->Matrix(h.d);
-    w->F64(h.psi);
-    w->F64(h.w);
-    w->F64(h.psi_raw);
-  };
-  save_sums(hold_start_);
-  for (const HoldSums& h : hold_snap_) save_sums(h);
+  for (const Vec2* v : {&d_correction_, &m_correction_}) w->Matrix(*v);
+  for (double v : {pool_n_, pool_sum_raw_, pool_sum_t_, omega_correction_}) w->F64(v);
+  SaveHoldSums(w, hold_);
+  SaveHoldSums(w, hold_start_);
+  for (const HoldSums& h : hold_snap_) SaveHoldSums(w, h);
+  w->Doubles(hold_ref_.data(), hold_ref_.size());
+  w->Doubles(hold_prev_.data(), hold_prev_.size());
   for (double v : {psi_bridge_, bridge_prev_t_, bridge_prev_omega_, last_output_psi_bridge_}) {
     w->F64(v);
   }
@@ -651,6 +954,7 @@ void EngineRunner::Save(ArchiveWriter* w) const {
   w->Bool(stretch_start_);
   w->Bool(awaiting_hold_);
   w->Bool(reanchor_engines_);
+  SaveRefinement(w);
 }
 
 Status EngineRunner::Load(ArchiveReader* r) {
@@ -698,6 +1002,9 @@ Status EngineRunner::Load(ArchiveReader* r) {
   ACCELPOS_RETURN_IF_ERROR(r->Matrix(&static_scatter_, "aligned static scatter"));
   ACCELPOS_RETURN_IF_ERROR(r->F64(&static_alpha_mean_, "aligned static alpha"));
   ACCELPOS_RETURN_IF_ERROR(r->F64(&static_alpha_scatter_, "aligned static alpha"));
+  ACCELPOS_RETURN_IF_ERROR(r->F64(&static_omega_mean_, "aligned static omega"));
+  ACCELPOS_RETURN_IF_ERROR(r->F64(&static_omega_scatter_, "aligned static omega"));
+  ACCELPOS_RETURN_IF_ERROR(r->F64(&hold_threshold_rad_s_, "hold threshold"));
   for (double* v : {&psi_, &prev_omega_, &prev_t_, &gyro_offset_, &last_t_s_}) {
     ACCELPOS_RETURN_IF_ERROR(r->F64(v, "runner state"));
   }
@@ -763,37 +1070,219 @@ Status EngineRunner::Load(ArchiveReader* r) {
   ACCELPOS_RETURN_IF_ERROR(r->Bool(&rls_cur_.is_static, "rls sample"));
   ACCELPOS_RETURN_IF_ERROR(r->Doubles(rls_latest_, 5, "rls latest"));
   ACCELPOS_RETURN_IF_ERROR(r->Bool(&rls_latest_ready_, "rls latest ready"));
-  std::int64_t hold_n = 0, holds_used = 0;
-  ACCELPOS_RETURN_IF_ERROR(r->I64(&hold_n, "hold samples"));
+  std::int64_t holds_used = 0;
   ACCELPOS_RETURN_IF_ERROR(r->I64(&holds_used, "holds used"));
-  hold_n_ = hold_n;
   holds_used_ = static_cast<int>(holds_used);
-  for (Vec2* v : {&hold_sum_m_, &hold_sum_d_, &d_correction_, &m_correction_}) {
+  for (Vec2* v : {&d_correction_, &m_correction_}) {
     ACCELPOS_RETURN_IF_ERROR(r->Matrix(v, "hold re-anchoring"));
   }
-  for (double* v : {&hold_sum_psi_, &hold_sum_w_, &pool_n_, &pool_sum_w_, &omega_correction_,
-                    &hold_sum_psi_raw_}) {
+  for (double* v : {&pool_n_, &pool_sum_raw_, &pool_sum_t_, &omega_correction_}) {
     ACCELPOS_RETURN_IF_ERROR(r->F64(v, "hold re-anchoring"));
   }
-  auto load_sums = [&](HoldSums* h) -> Status {
-    std::int64_t n = 0;
-    ACCELPOS_RETURN_IF_ERROR(r->I64(&n, "hold sums"));
-    h->n = n;
-    ACCELPOS_RETURN_IF_ERROR(r->Matrix(&h->m, "hold sums"));
-    ACCELPOS_RETURN_IF_ERROR(r->Matrix(&h->d, "hold sums"));
-    ACCELPOS_RETURN_IF_ERROR(r->F64(&h->psi, "hold sums"));
-    ACCELPOS_RETURN_IF_ERROR(r->F64(&h->w, "hold sums"));
-    return r->F64(&h->psi_raw, "hold sums");
-  };
-  ACCELPOS_RETURN_IF_ERROR(load_sums(&hold_start_));
-  for (HoldSums& h : hold_snap_) ACCELPOS_RETURN_IF_ERROR(load_sums(&h));
+  ACCELPOS_RETURN_IF_ERROR(LoadHoldSums(r, &hold_));
+  ACCELPOS_RETURN_IF_ERROR(LoadHoldSums(r, &hold_start_));
+  for (HoldSums& h : hold_snap_) ACCELPOS_RETURN_IF_ERROR(LoadHoldSums(r, &h));
+  ACCELPOS_RETURN_IF_ERROR(r->Doubles(hold_ref_.data(), hold_ref_.size(), "hold reference"));
+  ACCELPOS_RETURN_IF_ERROR(r->Doubles(hold_prev_.data(), hold_prev_.size(), "hold reference"));
   for (double* v : {&psi_bridge_, &bridge_prev_t_, &bridge_prev_omega_, &last_output_psi_bridge_}) {
     ACCELPOS_RETURN_IF_ERROR(r->F64(v, "gap bridge"));
   }
   ACCELPOS_RETURN_IF_ERROR(r->Bool(&have_bridge_prev_, "gap bridge"));
   ACCELPOS_RETURN_IF_ERROR(r->Bool(&stretch_start_, "gap bridge"));
   ACCELPOS_RETURN_IF_ERROR(r->Bool(&awaiting_hold_, "long gap"));
-  return r->Bool(&reanchor_engines_, "long gap");
+  ACCELPOS_RETURN_IF_ERROR(r->Bool(&reanchor_engines_, "long gap"));
+  return LoadRefinement(r);
+}
+
+void EngineRunner::SaveHoldSums(ArchiveWriter* w, const HoldSums& h) {
+  w->I64(h.n);
+  w->Matrix(h.m);
+  w->Matrix(h.d);
+  for (double v : {h.psi, h.w, h.psi_raw, h.c0, h.c1, h.t_s}) w->F64(v);
+  for (const auto* a : {&h.raw_sum, &h.raw_sq}) {
+    for (double v : *a) w->F64(v);
+  }
+  for (const auto* a : {&h.raw_lag, &h.raw_prev_sum}) {
+    for (double v : *a) w->F64(v);
+  }
+}
+
+Status EngineRunner::LoadHoldSums(ArchiveReader* r, HoldSums* h) {
+  std::int64_t n = 0;
+  ACCELPOS_RETURN_IF_ERROR(r->I64(&n, "hold sums"));
+  h->n = n;
+  ACCELPOS_RETURN_IF_ERROR(r->Matrix(&h->m, "hold sums"));
+  ACCELPOS_RETURN_IF_ERROR(r->Matrix(&h->d, "hold sums"));
+  for (double* v : {&h->psi, &h->w, &h->psi_raw, &h->c0, &h->c1, &h->t_s}) {
+    ACCELPOS_RETURN_IF_ERROR(r->F64(v, "hold sums"));
+  }
+  for (auto* a : {&h->raw_sum, &h->raw_sq}) {
+    for (double& v : *a) ACCELPOS_RETURN_IF_ERROR(r->F64(&v, "hold sums"));
+  }
+  for (auto* a : {&h->raw_lag, &h->raw_prev_sum}) {
+    for (double& v : *a) ACCELPOS_RETURN_IF_ERROR(r->F64(&v, "hold sums"));
+  }
+  return Status::Ok();
+}
+
+namespace {
+// The refinement's holds and steps: the fields RefineSession reads.
+void SaveStep(ArchiveWriter* w, const calibration::GyroStep& s) {
+  for (double v : {s.t_begin_s, s.t_end_s, s.raw_integral, s.weight_integral_s, s.time_moment_s2,
+                   s.weight_sq_integral_s}) {
+    w->F64(v);
+  }
+  w->Bool(s.usable);
+}
+Status LoadStep(ArchiveReader* r, calibration::GyroStep* s) {
+  for (double* v : {&s->t_begin_s, &s->t_end_s, &s->raw_integral, &s->weight_integral_s,
+                    &s->time_moment_s2, &s->weight_sq_integral_s}) {
+    ACCELPOS_RETURN_IF_ERROR(r->F64(v, "refinement step"));
+  }
+  return r->Bool(&s->usable, "refinement step");
+}
+// The refinement in force, as CBOR (exact doubles): the calibration and the report.
+std::string RefinementToCbor(const calibration::SessionRefinementResult& x) {
+  nlohmann::json j = x.ReportJson();
+  j["calibration"] = CalibrationToJsonValue(x.calibration);
+  j["psi_rad"] = x.psi_rad;
+  const std::vector<std::uint8_t> bytes = nlohmann::json::to_cbor(j);
+  return {bytes.begin(), bytes.end()};
+}
+Result<calibration::SessionRefinementResult> RefinementFromCbor(const std::string& blob) {
+  const nlohmann::json j = nlohmann::json::from_cbor(blob, true, false);
+  if (j.is_discarded() || !j.contains("refinement") || !j.contains("calibration")) {
+    return DataLoss("checkpoint: the refinement in force is unreadable");
+  }
+  calibration::SessionRefinementResult x;
+  ACCELPOS_ASSIGN_OR_RETURN(x.calibration, CalibrationFromJson(j["calibration"]));
+  try {
+    const nlohmann::json& f = j["refinement"];
+    calibration::SessionRefinementSummary& s = x.summary;
+    s.accepted = f.at("accepted").get<bool>();
+    s.converged = f.at("converged").get<bool>();
+    s.holds = f.at("holds").get<int>();
+    s.steps_used = f.at("steps_used").get<int>();
+    s.hold_angle_spread_rad = f.at("hold_angle_spread_rad").get<double>();
+    s.max_step_rad = f.at("max_step_rad").get<double>();
+    s.iterations = f.at("iterations").get<int>();
+    s.residual_rms = f.at("residual_rms").get<double>();
+    s.residual_rms_accel = f.at("residual_rms_accel").get<double>();
+    s.residual_rms_steps = f.at("residual_rms_steps").get<double>();
+    s.residual_rms_gyro_means = f.at("residual_rms_gyro_means").get<double>();
+    s.chi2 = f.at("chi2").get<double>();
+    s.dof = f.at("dof").get<int>();
+    s.message = f.at("message").get<std::string>();
+    s.warnings = f.at("warnings").get<std::vector<std::string>>();
+    x.t_ref_s = f.at("t_ref_s").get<double>();
+    for (const nlohmann::json& p : f.at("parameters")) {
+      calibration::RefinedParameter q;
+      q.name = p.at("name").get<std::string>();
+      q.unit = p.at("unit").get<std::string>();
+      q.prior = p.at("prior").get<double>();
+      q.refined = p.at("refined").get<double>();
+      q.prior_sigma = p.at("prior_sigma").get<double>();
+      q.posterior_sigma = p.at("posterior_sigma").get<double>();
+      q.prior_dominated = p.at("prior_dominated").get<bool>();
+      x.parameters.push_back(q);
+    }
+    x.psi_rad = j.at("psi_rad").get<std::vector<double>>();
+  } catch (const nlohmann::json::exception& e) {
+    return DataLoss(std::string("checkpoint: the refinement in force: ") + e.what());
+  }
+  return x;
+}
+}  // namespace
+
+void EngineRunner::SaveRefinement(ArchiveWriter* w) const {
+  w->Tag(0x52454601);  // "REF" v1
+  for (double v : {t0_s_, gyro_c0_, gyro_c1_, gyro_prev_t_, gyro_prev_v_}) w->F64(v);
+  w->Bool(have_t0_);
+  w->Bool(have_gyro_prev_);
+  w->I64(static_cast<std::int64_t>(ref_holds_.size()));
+  for (const RefHold& h : ref_holds_) {
+    w->I64(h.samples);
+    for (double v : {h.t_begin_s, h.t_end_s, h.mean_gyro, h.var_gyro, h.accel_effective_samples,
+                     h.gyro_effective_samples}) {
+      w->F64(v);
+    }
+    for (int k = 0; k < 2; ++k) {
+      w->Matrix(h.mean_accel[k]);
+      w->Matrix(h.var_accel[k]);
+    }
+  }
+  w->I64(static_cast<std::int64_t>(ref_steps_.size()));
+  for (const calibration::GyroStep& st : ref_steps_) SaveStep(w, st);
+  for (double v : {last_hold_moments_.t_begin_s, last_hold_moments_.t_end_s, last_hold_moments_.m0,
+                   last_hold_moments_.m1}) {
+    w->F64(v);
+  }
+  w->Bool(last_hold_moments_.usable);
+  SaveHoldSums(w, last_hold_end_);
+  w->Bool(have_last_hold_);
+  w->Bool(gap_since_hold_);
+  w->I64(calibration_updates_);
+  w->Bool(last_refinement_ != nullptr);
+  if (last_refinement_) w->Bytes(RefinementToCbor(*last_refinement_));
+}
+
+Status EngineRunner::LoadRefinement(ArchiveReader* r) {
+  ACCELPOS_RETURN_IF_ERROR(r->Tag(0x52454601, "refinement"));
+  for (double* v : {&t0_s_, &gyro_c0_, &gyro_c1_, &gyro_prev_t_, &gyro_prev_v_}) {
+    ACCELPOS_RETURN_IF_ERROR(r->F64(v, "refinement integrals"));
+  }
+  ACCELPOS_RETURN_IF_ERROR(r->Bool(&have_t0_, "refinement integrals"));
+  ACCELPOS_RETURN_IF_ERROR(r->Bool(&have_gyro_prev_, "refinement integrals"));
+  const auto max_holds = static_cast<std::int64_t>(options_.refinement_max_holds);
+  std::int64_t n = 0;
+  ACCELPOS_RETURN_IF_ERROR(r->I64(&n, "refinement holds"));
+  if (n < 0 || n > max_holds) return DataLoss("checkpoint: too many refinement holds");
+  ref_holds_.assign(static_cast<size_t>(n), RefHold{});
+  for (RefHold& h : ref_holds_) {
+    std::int64_t samples = 0;
+    ACCELPOS_RETURN_IF_ERROR(r->I64(&samples, "refinement hold"));
+    h.samples = samples;
+    for (double* v : {&h.t_begin_s, &h.t_end_s, &h.mean_gyro, &h.var_gyro,
+                      &h.accel_effective_samples, &h.gyro_effective_samples}) {
+      ACCELPOS_RETURN_IF_ERROR(r->F64(v, "refinement hold"));
+    }
+    for (int k = 0; k < 2; ++k) {
+      ACCELPOS_RETURN_IF_ERROR(r->Matrix(&h.mean_accel[k], "refinement hold"));
+      ACCELPOS_RETURN_IF_ERROR(r->Matrix(&h.var_accel[k], "refinement hold"));
+    }
+  }
+  ACCELPOS_RETURN_IF_ERROR(r->I64(&n, "refinement steps"));
+  if (n < 0 || n > max_holds) return DataLoss("checkpoint: too many refinement steps");
+  ref_steps_.assign(static_cast<size_t>(n), calibration::GyroStep{});
+  for (calibration::GyroStep& st : ref_steps_) ACCELPOS_RETURN_IF_ERROR(LoadStep(r, &st));
+  for (double* v : {&last_hold_moments_.t_begin_s, &last_hold_moments_.t_end_s,
+                    &last_hold_moments_.m0, &last_hold_moments_.m1}) {
+    ACCELPOS_RETURN_IF_ERROR(r->F64(v, "refinement last hold"));
+  }
+  ACCELPOS_RETURN_IF_ERROR(r->Bool(&last_hold_moments_.usable, "refinement last hold"));
+  ACCELPOS_RETURN_IF_ERROR(LoadHoldSums(r, &last_hold_end_));
+  ACCELPOS_RETURN_IF_ERROR(r->Bool(&have_last_hold_, "refinement last hold"));
+  ACCELPOS_RETURN_IF_ERROR(r->Bool(&gap_since_hold_, "refinement last hold"));
+  std::int64_t updates = 0;
+  ACCELPOS_RETURN_IF_ERROR(r->I64(&updates, "refinement updates"));
+  calibration_updates_ = static_cast<int>(updates);
+  bool has = false;
+  ACCELPOS_RETURN_IF_ERROR(r->Bool(&has, "refinement in force"));
+  last_refinement_.reset();
+  conv_ = SensorConverter::Create(*prior_, units_, channels_).value();
+  delta_rad_.reset();
+  if (prior_->accelerometers[1]) delta_rad_ = prior_->accelerometers[1]->delta_rad;
+  if (has) {
+    std::string blob;
+    ACCELPOS_RETURN_IF_ERROR(r->Bytes(&blob, 1 << 20, "refinement in force"));
+    ACCELPOS_ASSIGN_OR_RETURN(calibration::SessionRefinementResult x, RefinementFromCbor(blob));
+    auto conv = SensorConverter::Create(x.calibration, units_, channels_);
+    if (!conv.ok()) return DataLoss("checkpoint: the refined calibration does not convert");
+    conv_ = *conv;
+    if (x.calibration.accelerometers[1]) delta_rad_ = x.calibration.accelerometers[1]->delta_rad;
+    last_refinement_ = std::make_unique<const calibration::SessionRefinementResult>(std::move(x));
+  }
+  return Status::Ok();
 }
 
 }  // namespace accelpos::positioning

@@ -12,12 +12,14 @@
 // so the result never depends on how the samples are batched into PushSamples() calls.
 // No allocation per sample.
 
+#include <array>
 #include <functional>
 #include <memory>
 #include <optional>
 #include <string>
 #include <vector>
 
+#include "core/calibration/session_refinement.h"
 #include "core/common/calibration.h"
 #include "core/common/positioning_result.h"
 #include "core/common/recording.h"
@@ -65,7 +67,8 @@ struct EngineRunOptions {
   // ≈ 600. At the end of every static hold with at least hold_min_s of samples whose smoothed
   // |omega| stays below hold_strict_rad_s (rad/s; 5× its noise sd on the thesis, and at the end
   // of a minimum-jerk move the residual tangential acceleration then averages to < 0.5 mrad
-  // over a 2 s hold), psi is reset to the
+  // over a 2 s hold; with a noisier gyro the threshold is 5 sd of the smoothed omega measured in
+  // the initial static period, e.g. `noisy`'s ×3 noise), psi is reset to the
   // hold's accelerometer angle atan2(mx, my) of m = (f1 + f2_in_a1)/2 (§2 at rest), and the
   // gyro offset to the pooled mean of the gyro over all holds so far (the initial static
   // period included), with older holds forgotten after offset_memory_s of hold time. The same
@@ -93,6 +96,35 @@ struct EngineRunOptions {
   // at that sample, EkfSeed/EkfAugmented::Reanchor); before the engines started, the initial
   // static period is collected afresh. SessionPipeline sets it to its max_bridged_gap_s.
   double reanchor_gap_s = 0.1;
+  // In-session calibration refinement (positioning-math.md §10, §11; the positioning issue's
+  // "it decides the accuracy"): every hold that re-anchors (above) is also summarised in the
+  // calibration's raw units (its mean, variance and effective samples per channel, as FindHolds'
+  // Hold) and the raw gyro is integrated between holds (GyroStep), so that at each hold's end
+  // RefineSession re-solves biases, sensitivities, delta, gyro offset, drift and scale over the
+  // last refinement_max_holds holds, with the stored calibration as its prior. An accepted
+  // solution (≥ 3 holds over ≥ 30°, RefineSession's policy) that moves some parameter by more
+  // than refinement_min_change_sigmas of its posterior sd from the calibration in force
+  // replaces it: the converter, the hold corrections and the angles are re-based at once. The
+  // change's size c (relative: the largest of the accelerometers' sensitivity change, twice the
+  // gyro scale's, delta's in rad; what it does to the distances, §3) sets what happens to the
+  // engines' past: the rls sums keep min(1, refinement_rls_tolerance / c) of their weight (their
+  // data were converted with the old calibration; the estimate stands until newer data outweigh
+  // it), the augmented EKF's distance variances grow by (refinement_reopen_factor · c ·
+  // |distance|)² when c ≥ refinement_reopen_min_change. Smaller changes leave the EKFs alone: the
+  // filter is overconfident (its NEES, docs/accuracy.md), and re-opened it wanders by its model
+  // errors more than such a change biases it (measured: thesis seed 41, true calibration, a
+  // 0.13 % change re-opened by 2×: |A1A2| swung by ±0.5 % for 15 s, against a 0.1 % bias
+  // left). The seed's EKF is never re-opened (see ApplyCalibration).
+  bool refine_calibration = true;
+  calibration::SessionRefinementOptions refinement;
+  // The ADC step for the refinement's quantisation term; unset: as RefineCalibrationFromRecording
+  // (14 bits over ±10 V for volts, 1 count, 0 for SI).
+  std::optional<double> refinement_adc_lsb;
+  int refinement_max_holds = 16;  // ≈ 4 min of the thesis' holds; older ones are forgotten
+  double refinement_min_change_sigmas = 1.0;
+  double refinement_rls_tolerance = 1e-3;
+  double refinement_reopen_factor = 2.0;
+  double refinement_reopen_min_change = 5e-3;
   Status Validate() const;
 };
 
@@ -104,7 +136,10 @@ struct EngineRunSummary {
   double excitation = 0.0;
   double motion_time_s = 0.0;
   int slips_detected = 0;
-  int holds_used = 0;  // static holds that re-anchored psi (reanchor_at_holds)
+  int holds_used = 0;           // static holds that re-anchored psi (reanchor_at_holds)
+  int calibration_updates = 0;  // refined calibrations put in force (refine_calibration)
+  // The last refinement put in force (its report: what moved and by how much).
+  std::optional<calibration::SessionRefinementResult> refinement;
   ConvergenceState state = ConvergenceState::kWaitingForStatic;
   double last_nis_mean = 0.0;
   Mat5 r = Mat5::Zero();
@@ -123,6 +158,11 @@ class EngineRunner {
                                                       RawUnits units, const ChannelSet& channels,
                                                       double dt_s, EngineKind kind,
                                                       const EngineRunOptions& options = {});
+  // The same, sharing the stored calibration (the refinement's prior) between the runners of a
+  // session (SessionPipeline): a Calibration is ≈ 6.6 kB.
+  static Result<std::unique_ptr<EngineRunner>> Create(
+      std::shared_ptr<const Calibration> calibration, RawUnits units, const ChannelSet& channels,
+      double dt_s, EngineKind kind, const EngineRunOptions& options = {});
   // Feeds raw samples in time order; any batching gives the same result.
   Status PushSamples(const Sample* samples, size_t n);
   // The current result (formats.md) with convergence and sigmas.
@@ -138,6 +178,19 @@ class EngineRunner {
   // The last time-aligned sample the engine consumed (omega, alpha, t of the estimate).
   const EngineSample& last_sample() const { return last_sample_; }
   EngineKind kind() const { return kind_; }
+  // Refined calibrations put in force so far, and the last one (EngineRunOptions::
+  // refine_calibration); null before the first.
+  int calibration_updates() const { return calibration_updates_; }
+  const calibration::SessionRefinementResult* last_refinement() const {
+    return last_refinement_ ? &*last_refinement_ : nullptr;
+  }
+  // The calibration in force (the stored one until a refinement replaces it).
+  const Calibration& calibration_in_force() const {
+    return last_refinement_ ? last_refinement_->calibration : *prior_;
+  }
+  // The refinement's holds (raw-unit summaries, time order) and the gyro steps between them.
+  std::vector<calibration::Hold> refinement_holds() const;
+  const std::vector<calibration::GyroStep>& refinement_steps() const { return ref_steps_; }
   // The analytic engine itself (its density, for reports); null for the other kinds.
   const AnalyticEngine* analytic_engine() const { return analytic_ ? &*analytic_ : nullptr; }
   // The augmented EKF (its options with R and the warm start's alpha noise filled in); null for
@@ -167,7 +220,23 @@ class EngineRunner {
   void ProcessAligned(const EngineSample& s);
   // Accumulates a strict-static sample, or ends a hold (options_.reanchor_at_holds).
   // psi_raw: the rls path's gravity angle at the same sample (Converted::psi_raw).
-  void HoldStep(const EngineSample& s, double psi_raw);
+  void HoldStep(const EngineSample& s, const Converted& c);
+  // The refinement's side of a hold that ended (its window's sums): records it and its gyro
+  // step, re-solves, and puts a material change in force (EngineRunOptions::refine_calibration).
+  struct HoldSums;
+  void RefineAtHold(const HoldSums& begin, const HoldSums& end);
+  void ApplyCalibration(calibration::SessionRefinementResult refined,
+                        const calibration::Hold& hold);
+  double PriorGyroOffset() const;
+  // The raw readings (gyro, a1 x y, a2 x y) of a converted sample, through the calibration in
+  // force: the conversion is affine and invertible, so the delay line need not keep them.
+  std::array<double, 5> RawOf(const Converted& c) const;
+  // omega_correction_ from the pooled raw gyro mean through the calibration in force.
+  void UpdateOmegaCorrection();
+  static void SaveHoldSums(ArchiveWriter* w, const HoldSums& h);
+  static Status LoadHoldSums(ArchiveReader* r, HoldSums* h);
+  void SaveRefinement(ArchiveWriter* w) const;
+  Status LoadRefinement(ArchiveReader* r);
   // Forgets the running hold (its sums and snapshots).
   void ResetHold();
   void ProcessRaw(const Sample& raw);
@@ -215,6 +284,8 @@ class EngineRunner {
   Vec5 static_mean_ = Vec5::Zero();
   Mat5 static_scatter_ = Mat5::Zero();
   double static_alpha_mean_ = 0.0, static_alpha_scatter_ = 0.0;
+  double static_omega_mean_ = 0.0, static_omega_scatter_ = 0.0;  // the smoothed omega's
+  double hold_threshold_rad_s_ = 0.0;  // hold_strict_rad_s, or 5 sd of the smoothed omega at rest
   double psi_ = 0.0;
   double prev_omega_ = 0.0, prev_t_ = 0.0;
   bool have_prev_ = false;
@@ -237,15 +308,21 @@ class EngineRunner {
     Vec2 m = Vec2::Zero(), d = Vec2::Zero();
     double psi = 0.0, w = 0.0;
     double psi_raw = 0.0;
+    // The refinement's sums over the raw channels (gyro, a1 x y, a2 x y) minus the hold's first
+    // reading (hold_ref_: no cancellation in the variances), lag-1 products of a1 x and the
+    // gyro and the sums of their lagged readings; the cumulative gyro integrals and the time at
+    // this sample (gyro_c0_, gyro_c1_).
+    std::array<double, 5> raw_sum{}, raw_sq{};
+    std::array<double, 2> raw_lag{}, raw_prev_sum{};
+    double c0 = 0.0, c1 = 0.0, t_s = 0.0;
   };
   static constexpr int kHoldSnapshots = 8;
-  HoldSums hold_start_, hold_snap_[kHoldSnapshots];
-  long long hold_n_ = 0;
-  Vec2 hold_sum_m_ = Vec2::Zero(), hold_sum_d_ = Vec2::Zero();
+  HoldSums hold_, hold_start_, hold_snap_[kHoldSnapshots];  // running, window start, snapshots
+  std::array<double, 5> hold_ref_{}, hold_prev_{};
   Vec2 d_correction_ = Vec2::Zero(), m_correction_ = Vec2::Zero();  // m/s², a1 axes
-  double hold_sum_psi_ = 0.0, hold_sum_w_ = 0.0;
-  double hold_sum_psi_raw_ = 0.0;  // the rls path's psi over the hold
-  double pool_n_ = 0.0, pool_sum_w_ = 0.0;
+  // The pooled gyro offset in raw units: Σ (raw − the stored offset) and Σ (t − t0) over the
+  // pooled hold samples, so that any calibration in force converts it (ApplyCalibration).
+  double pool_n_ = 0.0, pool_sum_raw_ = 0.0, pool_sum_t_ = 0.0;
   double omega_correction_ = 0.0;  // rad/s, subtracted from the smoother's input
   int holds_used_ = 0;
 
@@ -276,6 +353,40 @@ class EngineRunner {
   void RestartAlignment();
   double last_output_psi_bridge_ = 0.0;  // psi_bridge of the last smoothed output's sample
   bool stretch_start_ = false;           // the next smoothed output is a stretch's first
+
+  // In-session refinement (EngineRunOptions::refine_calibration). The stored calibration (the
+  // prior) and the one in force; the units and channels to rebuild the converter; t0_s_, the
+  // first raw sample's time (the gyro integrals' origin: t_s may be Unix time).
+  std::shared_ptr<const Calibration> prior_;
+  RawUnits units_ = RawUnits::kVolts;
+  ChannelSet channels_;
+  double adc_lsb_ = 0.0;
+  double t0_s_ = 0.0;
+  bool have_t0_ = false;
+  // ∫ (raw − stored offset) dt and ∫ (raw − stored offset)(t − t0) dt over the aligned samples
+  // (trapezoid), at the last one.
+  double gyro_c0_ = 0.0, gyro_c1_ = 0.0, gyro_prev_t_ = 0.0, gyro_prev_v_ = 0.0;
+  bool have_gyro_prev_ = false;
+  // The holds (time order, at most refinement_max_holds) and the gyro steps between neighbours
+  // (ref_steps_[j] joins ref_holds_[j] and [j + 1]); the last hold's window end (its gyro
+  // moments and cumulative integrals) for the next step; a gap since then spoils that step.
+  // Compact: the two accelerometers only (a calibration::Hold has room for eight, 352 bytes).
+  struct RefHold {
+    double t_begin_s = 0.0, t_end_s = 0.0, mean_gyro = 0.0, var_gyro = 0.0;
+    double accel_effective_samples = 0.0, gyro_effective_samples = 0.0;
+    std::int64_t samples = 0;
+    std::array<Vec2, 2> mean_accel{Vec2::Zero(), Vec2::Zero()};
+    std::array<Vec2, 2> var_accel{Vec2::Zero(), Vec2::Zero()};
+  };
+  static calibration::Hold ToHold(const RefHold& h);
+  std::vector<RefHold> ref_holds_;
+  std::vector<calibration::GyroStep> ref_steps_;
+  calibration::GyroMoments last_hold_moments_;
+  HoldSums last_hold_end_;
+  bool have_last_hold_ = false, gap_since_hold_ = false;
+  int calibration_updates_ = 0;
+  double last_change_ = 0.0;  // relative size of the last change put in force
+  std::unique_ptr<const calibration::SessionRefinementResult> last_refinement_;  // null: none
 };
 
 // Offline: the whole recording through one engine.

@@ -59,7 +59,7 @@ void RlsEngine::Accumulate(Equation* eq, const Mat2& k, const Vec2& b) {
 }
 
 void RlsEngine::Refresh() {
-  const double denom = d_ - static_cast<double>(n_) * options_.alpha_noise_variance;
+  const double denom = d_ - weight_ * options_.alpha_noise_variance;
   if (!(denom > 0.0)) return;
   l_eq_.x = l_eq_.ktb / denom;
   r_eq_.x = r_eq_.ktb / denom;
@@ -72,6 +72,7 @@ void RlsEngine::Push(const RlsSample& s) {
   if (q2 < options_.min_excitation_rad2_s2 * options_.min_excitation_rad2_s2) return;
   const Mat2 k = KinematicMatrix(w2, s.alpha_rad_s2);
   ++n_;
+  weight_ += 1.0;
   d_ += q2;
   Accumulate(&l_eq_, k, s.d_mps2);
   Accumulate(&r_eq_, k, s.s_minus_g_mps2);
@@ -80,10 +81,20 @@ void RlsEngine::Push(const RlsSample& s) {
   }
 }
 
+void RlsEngine::Discount(double fraction) {
+  d_ *= fraction;
+  weight_ *= fraction;
+  for (Equation* eq : {&l_eq_, &r_eq_}) {
+    eq->ktb *= fraction;
+    eq->btb *= fraction;
+  }
+}
+
 void RlsEngine::Save(ArchiveWriter* w) const {
-  w->Tag(0x524c5301);  // "RLS" v1
+  w->Tag(0x524c5302);  // "RLS" v2: the sample weight
   w->F64(options_.alpha_noise_variance);
   w->F64(d_);
+  w->F64(weight_);
   w->I64(n_);
   w->I64(pushed_);
   for (const Equation* eq : {&l_eq_, &r_eq_}) {
@@ -96,9 +107,10 @@ void RlsEngine::Save(ArchiveWriter* w) const {
 }
 
 Status RlsEngine::Load(ArchiveReader* r) {
-  ACCELPOS_RETURN_IF_ERROR(r->Tag(0x524c5301, "rls"));
+  ACCELPOS_RETURN_IF_ERROR(r->Tag(0x524c5302, "rls"));
   ACCELPOS_RETURN_IF_ERROR(r->F64(&options_.alpha_noise_variance, "rls alpha variance"));
   ACCELPOS_RETURN_IF_ERROR(r->F64(&d_, "rls normal scalar"));
+  ACCELPOS_RETURN_IF_ERROR(r->F64(&weight_, "rls weight"));
   std::int64_t n = 0, pushed = 0;
   ACCELPOS_RETURN_IF_ERROR(r->I64(&n, "rls n"));
   ACCELPOS_RETURN_IF_ERROR(r->I64(&pushed, "rls pushed"));
@@ -117,7 +129,7 @@ Status RlsEngine::Load(ArchiveReader* r) {
 EngineEstimate RlsEngine::Estimate() const {
   EngineEstimate e;
   e.samples = n_;
-  const double denom = d_ - static_cast<double>(n_) * options_.alpha_noise_variance;
+  const double denom = d_ - weight_ * options_.alpha_noise_variance;
   if (n_ < options_.min_samples || !(denom > 0.0)) return e;
   e.valid = true;
   e.l_in_a1 = l_eq_.ktb / denom;
@@ -125,7 +137,7 @@ EngineEstimate RlsEngine::Estimate() const {
   // Residual sum Σ|b − K x|² = Σ|b|² − 2 x·Σ Kᵀb + |x|² Σ (omega⁴ + alpha²), per component.
   auto variance = [&](const Equation& eq, const Vec2& x) {
     const double rss = std::max(0.0, eq.btb - 2.0 * x.dot(eq.ktb) + x.squaredNorm() * d_);
-    const double sigma2 = rss / std::max(1.0, 2.0 * static_cast<double>(n_) - 2.0);
+    const double sigma2 = rss / std::max(weight_ / n_, 2.0 * weight_ - 2.0 * weight_ / n_);
     return sigma2 * eq.Tau() / denom;
   };
   e.cov_rl.setZero();

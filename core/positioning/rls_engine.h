@@ -54,6 +54,10 @@ class RlsEngine {
   static Result<RlsEngine> Create(const RlsEngineOptions& options);
 
   void Push(const RlsSample& s);
+  // Keeps this fraction of the weight of the samples so far (a calibration change: their data
+  // were converted with the old one). The estimate is unchanged until new samples arrive, which
+  // then count 1/fraction times as much; its variance grows by 1/fraction. 0 forgets them.
+  void Discount(double fraction);
   EngineEstimate Estimate() const;
   long long samples_used() const { return n_; }
   void Save(ArchiveWriter* w) const;
@@ -74,8 +78,9 @@ class RlsEngine {
   void Refresh();
 
   RlsEngineOptions options_;
-  double d_ = 0.0;  // Σ (omega⁴ + alpha²) − n var_alpha-terms (the normal scalar)
+  double d_ = 0.0;  // Σ w (omega⁴ + alpha²) (the normal scalar before errors in variables)
   long long n_ = 0;
+  double weight_ = 0.0;  // Σ w of the samples used (n_ until a Discount())
   long long pushed_ = 0;
   Equation l_eq_, r_eq_;
 };

@@ -52,9 +52,11 @@ Result<std::unique_ptr<SessionPipeline>> SessionPipeline::Create(const Calibrati
   ro.estimate_every = options.estimate_every_samples;
   ro.gap_factor = options.max_period_factor;  // what Validate lets through as a gap
   ro.reanchor_gap_s = options.max_bridged_gap_s;
+  // One copy of the stored calibration for every runner (each refines from it).
+  const auto shared_calibration = std::make_shared<const Calibration>(calibration);
   for (EngineKind kind : options.engines) {
     ACCELPOS_ASSIGN_OR_RETURN(auto runner,
-                              positioning::EngineRunner::Create(calibration, units, channels,
+                              positioning::EngineRunner::Create(shared_calibration, units, channels,
                                                                 p->nominal_period_s_, kind, ro));
     p->runners_.push_back(std::move(runner));
     p->states_.push_back(p->runners_.back()->state());
@@ -119,6 +121,17 @@ Status SessionPipeline::Push(const Sample* samples, size_t n, SessionSink* sink)
       positioning::EngineRunner& r = *runners_[e];
       // Validated above, so the runner cannot refuse the sample.
       (void)r.PushSamples(&samples[i], 1);
+      if (e == 0 && r.calibration_updates() != calibration_updates_seen_) {
+        calibration_updates_seen_ = r.calibration_updates();
+        if (sink && r.last_refinement()) {
+          CalibrationUpdateEvent ev;
+          ev.sample_count = samples_;
+          ev.t_s = samples[i].t_s;
+          ev.update = calibration_updates_seen_;
+          ev.refinement = r.last_refinement();
+          sink->OnCalibrationUpdate(ev);
+        }
+      }
       const ConvergenceState now = r.state();
       if (now != states_[e]) {
         if (sink) {
@@ -157,8 +170,9 @@ namespace {
 constexpr char kCheckpointMagic[4] = {'A', 'P', 'C', 'K'};
 // 2: the engine runners' gap bridge (psi across gaps). 3: the EKF warm start's motion time.
 // 4: the analytic engine's window of paired samples and float reservoir; bounded runner and
-// convergence buffers.
-constexpr std::uint32_t kCheckpointVersion = 4;
+// convergence buffers. 5: in-session calibration refinement (the runners' holds and the
+// calibration in force).
+constexpr std::uint32_t kCheckpointVersion = 5;
 }  // namespace
 
 std::string SessionPipeline::Checkpoint() const {
@@ -169,6 +183,7 @@ std::string SessionPipeline::Checkpoint() const {
   w.U32(kCheckpointVersion);
   w.I64(samples_);
   w.F64(last_t_s_);
+  w.I64(calibration_updates_seen_);
   w.I64(static_cast<std::int64_t>(runners_.size()));
   for (size_t e = 0; e < runners_.size(); ++e) {
     w.I64(static_cast<std::int64_t>(states_[e]));
@@ -192,6 +207,9 @@ Status SessionPipeline::Restore(const std::string& blob) {
   std::int64_t samples = 0, engines = 0;
   ACCELPOS_RETURN_IF_ERROR(r.I64(&samples, "samples"));
   ACCELPOS_RETURN_IF_ERROR(r.F64(&last_t_s_, "last t"));
+  std::int64_t updates = 0;
+  ACCELPOS_RETURN_IF_ERROR(r.I64(&updates, "calibration updates"));
+  calibration_updates_seen_ = static_cast<int>(updates);
   ACCELPOS_RETURN_IF_ERROR(r.I64(&engines, "engines"));
   if (engines != static_cast<std::int64_t>(runners_.size())) {
     return DataLoss("checkpoint: the engine list differs from the session's configuration");

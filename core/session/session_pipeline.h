@@ -64,11 +64,23 @@ struct ConvergenceEvent {
   positioning::ConvergenceState to = positioning::ConvergenceState::kWaitingForStatic;
 };
 
+// The in-session refinement put a new calibration in force (EngineRunOptions::
+// refine_calibration): what moved and by how much. One per update per session: every runner
+// refines the same holds to the same calibration, so the event follows the first engine's.
+struct CalibrationUpdateEvent {
+  long long sample_count = 0;
+  double t_s = 0.0;  // time of the raw sample after which it is in force
+  int update = 0;    // 1 for the first update of the session, then 2, 3, ...
+  // Valid during the call only.
+  const calibration::SessionRefinementResult* refinement = nullptr;
+};
+
 class SessionSink {
  public:
   virtual ~SessionSink() = default;
   virtual void OnEstimate(const EstimateEvent& e) = 0;
   virtual void OnConvergence(const ConvergenceEvent& e) = 0;
+  virtual void OnCalibrationUpdate(const CalibrationUpdateEvent& /*e*/) {}
 };
 
 // One engine's final outcome: a result, or why there is none (e.g. no static period).
@@ -110,6 +122,7 @@ class SessionPipeline {
   std::vector<std::unique_ptr<positioning::EngineRunner>> runners_;
   std::vector<positioning::ConvergenceState> states_;
   std::vector<long long> estimates_seen_;
+  int calibration_updates_seen_ = 0;
   long long samples_ = 0;
   double last_t_s_ = 0.0;
 };

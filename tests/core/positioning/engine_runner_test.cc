@@ -30,8 +30,9 @@ double WorstRelativeError(const PositioningResult& r, const nlohmann::json& trut
   return worst;
 }
 
-// Fixed seed 5, 90 s, full sensor model. Measured worst errors: analytic 0.54 %, ekf 0.65 %,
-// ekf-aug 0.11 % (0.21 % with a fixed q_jerk) (was 22 %, 53 %, 47 % before the static-hold
+// Fixed seed 5, 90 s, full sensor model. Measured worst errors: analytic 1.51 %, ekf 1.32 %,
+// ekf-aug 0.14 % (0.54 %, 0.65 %, 0.11 % before the in-session refinement, which moves even the
+// true calibration by its resolution on few holds; 22 %, 53 %, 47 % before the static-hold
 // re-anchoring of psi and the EKFs' least-squares warm start, engine_runner.h, ekf_seed.h). The
 // bound is the 3 %.
 TEST(EngineRunner, NoisyThesisWithTrueCalibrationWithinThreePercent) {
@@ -52,8 +53,8 @@ TEST(EngineRunner, NoisyThesisWithTrueCalibrationWithinThreePercent) {
 // Slow and crane-like swings (scenarios.md slow: 0.1–0.5 Hz, peak 20 °/s; long_arm: 1.5–3 m,
 // 0.08–0.3 Hz), full sensor model, true calibration, fixed seed 7. Before the warm start by
 // motion time and the adapted q_jerk (ekf_seed.h) the augmented EKF ended 57 % and 84 % short
-// (worst of the accuracy bench's 5 seeds); measured here 0.89 % and 0.18 %
-// (worst of the three distances). Bounds: the
+// (worst of the accuracy bench's 5 seeds); measured here 0.65 % and 0.33 % (0.89 % and
+// 0.18 % before the in-session refinement) (worst of the three distances). Bounds: the
 // issue's 2 % for slow, its 1 % for the others.
 TEST(EngineRunner, AugmentedEkfOnSlowAndCraneLikeSwingsWithTrueCalibration) {
   for (auto [scenario, tolerance] : {std::pair{"slow", 0.02}, std::pair{"long_arm", 0.01}}) {
@@ -71,7 +72,8 @@ TEST(EngineRunner, AugmentedEkfOnSlowAndCraneLikeSwingsWithTrueCalibration) {
 
 // The rls path gets the static holds' corrections too (its own gravity angle re-anchored at each
 // hold, the pooled gyro offset residue, the accelerometers' static residue): tilted seed 7 with
-// the perturbed calibration, full sensor model. Measured worst error 0.52 % (1.68 % before;
+// the perturbed calibration, full sensor model. Measured worst error 0.13 % with the in-session
+// refinement, 0.52 % with the corrections alone (1.68 % before them;
 // the accuracy bench's worst of 5 seeds went 6.99 → 1.50 % on tilted, 2.94 → 1.62 % on the
 // thesis). Bound: the 1 % for tilted.
 TEST(EngineRunner, RlsUsesTheHoldCorrectionsWithAPerturbedCalibration) {

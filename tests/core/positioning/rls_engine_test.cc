@@ -64,6 +64,55 @@ TEST(RlsEngine, ExactKinematicsRecoverGeometry) {
   EXPECT_NEAR((est.r_in_a1 - r).norm(), 0.0, kRoundingTolerance_m);
 }
 
+// Discount (a calibration change, engine_runner.h): the estimate stands until new samples
+// arrive (ratios of sums scaled alike: to rounding), its variance grows by 1/fraction, and new
+// samples then count 1/fraction times as much: after the discount, samples of a different
+// geometry pull the estimate towards it by their weight share.
+TEST(RlsEngine, DiscountKeepsTheEstimateWidensItsVarianceAndFavoursNewSamples) {
+  RlsEngineOptions o;
+  o.alpha_noise_variance = 0.01;
+  auto e = RlsEngine::Create(o);
+  ASSERT_TRUE(e.ok());
+  auto push = [&](const Vec2& l, const Vec2& r, int from, int n) {
+    for (int i = from; i < from + n; ++i) {
+      const double t = i * 1e-3;
+      const double omega = 1.2 * std::sin(2.0 * M_PI * 0.7 * t);
+      RlsSample s;
+      s.omega_sq_rad2_s2 = omega * omega;
+      s.alpha_rad_s2 = 1.2 * 2.0 * M_PI * 0.7 * std::cos(2.0 * M_PI * 0.7 * t);
+      Mat2 k;
+      k << -s.omega_sq_rad2_s2, -s.alpha_rad_s2, s.alpha_rad_s2, -s.omega_sq_rad2_s2;
+      // A residual that is not in the model (so the variance is not zero).
+      const Vec2 noise(0.01 * std::sin(37.0 * t), 0.01 * std::cos(53.0 * t));
+      s.d_mps2 = k * l + noise;
+      s.s_minus_g_mps2 = k * r + noise;
+      e->Push(s);
+    }
+  };
+  const Vec2 l(0.43, -0.06), r(0.21, 0.62);
+  push(l, r, 0, 5000);
+  const EngineEstimate before = e->Estimate();
+  e->Discount(0.25);
+  const EngineEstimate after = e->Estimate();
+  ASSERT_TRUE(before.valid && after.valid);
+  constexpr double kRounding = 1e-12;
+  EXPECT_NEAR((after.l_in_a1 - before.l_in_a1).norm(), 0.0, kRounding);
+  EXPECT_NEAR((after.r_in_a1 - before.r_in_a1).norm(), 0.0, kRounding);
+  EXPECT_NEAR(after.cov_rl(3, 3) / before.cov_rl(3, 3), 4.0, 1e-9);
+  // 5000 samples of a geometry 1 cm longer: with the old ones at a quarter of their weight
+  // (the excitation of both stretches is the same full cycles), the estimate moves 4/5 of the
+  // way; undiscounted it would move half of it. Without the errors-in-variables term here,
+  // which would scale the whole estimate (there is no alpha noise in these samples).
+  e = RlsEngine::Create({});
+  ASSERT_TRUE(e.ok());
+  push(l, r, 0, 5000);
+  e->Discount(0.25);
+  const Vec2 l2 = l * (1.0 + 0.01 / l.norm());
+  push(l2, r, 5000, 5000);
+  const double moved = (e->Estimate().l_in_a1 - l).norm() / (l2 - l).norm();
+  EXPECT_NEAR(moved, 0.8, 0.02);  // the stretches' excitations differ by a part in 1e3
+}
+
 // Ideal recording through the whole driver (conversion, five streaming smoothers, delay line,
 // psi): every term is smoothed alike, so the residue is the central difference's gain error
 // and the sample-level psi integration (measured 5e-6); 1e-4 leaves a margin of 20. Before
@@ -76,15 +125,20 @@ TEST(RlsEngine, IdealThesisRecoveredThroughDriver) {
   EXPECT_LT(WorstRelativeError(run->result, sim.truth), kIdealTolerance);
 }
 
-// Noisy thesis (datasheet noise, 14-bit ADC, sensor filters) with the true calibration:
-// measured worst errors 0.03 % (seed 1) and 0.05 % (seed 5) with sigma(|A1A2|) ≈ 0.3 mm
-// (0.07 %); 0.5 % is the best-engine target on thesis and ≈ 7 sigma. The perturbed
-// calibration's error (1.5–2.2 %, without in-session refinement) is printed, not asserted.
+// Noisy thesis (datasheet noise, 14-bit ADC, sensor filters) with the true calibration and the
+// in-session refinement off (this is the least squares itself; the refinement, which moves even
+// a true calibration by its own resolution, is streaming_refinement_test.cc's): measured worst
+// errors 0.03 % (seed 1) and 0.05 % (seed 5) with sigma(|A1A2|) ≈ 0.3 mm (0.07 %); 0.5 % is
+// the best-engine target on thesis and ≈ 7 sigma. The perturbed calibration's error
+// with the refinement on (0.28 %, 0.27 %) is printed, not asserted.
 TEST(RlsEngine, NoisyThesisTrueCalibrationWithinHalfPercent) {
   constexpr double kTrueCalibrationTolerance = 0.005;
   for (std::uint64_t seed : {1, 5}) {
     const auto sim = testing::SimulateScenario("thesis", seed, /*ideal=*/false);
-    auto run = RunEngineOnRecording(sim.recording, sim.true_calibration, EngineKind::kRls);
+    EngineRunOptions unrefined;
+    unrefined.refine_calibration = false;
+    auto run =
+        RunEngineOnRecording(sim.recording, sim.true_calibration, EngineKind::kRls, unrefined);
     ASSERT_TRUE(run.ok()) << run.status().ToString();
     const double worst = WorstRelativeError(run->result, sim.truth);
     auto pert = RunEngineOnRecording(sim.recording, sim.perturbed_calibration, EngineKind::kRls);

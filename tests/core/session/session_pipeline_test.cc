@@ -31,8 +31,15 @@ sim::SimulationOutput SimulateThesis(double duration_s) {
 struct Recorder : SessionSink {
   std::vector<EstimateEvent> estimates;
   std::vector<ConvergenceEvent> changes;
+  std::vector<CalibrationUpdateEvent> updates;  // refinement pointers not kept (call-scoped)
   void OnEstimate(const EstimateEvent& e) override { estimates.push_back(e); }
   void OnConvergence(const ConvergenceEvent& e) override { changes.push_back(e); }
+  void OnCalibrationUpdate(const CalibrationUpdateEvent& e) override {
+    ASSERT_NE(e.refinement, nullptr);
+    EXPECT_TRUE(e.refinement->summary.accepted);
+    updates.push_back(e);
+    updates.back().refinement = nullptr;
+  }
 };
 
 std::unique_ptr<SessionPipeline> MakePipeline(const sim::SimulationOutput& sim) {
@@ -373,6 +380,70 @@ TEST(SessionPipeline, RestoredCheckpointContinuesBitIdentically) {
     if (cut == samples.size() / 2) {
       std::printf("checkpoint of 4 engines in motion: %zu bytes\n", blob.size());
     }
+  }
+}
+
+// In-session refinement (EngineRunOptions::refine_calibration) with the perturbed calibration:
+// the pipeline reports each calibration put in force once (not once per engine), every engine
+// ends on the same calibration, and a checkpoint taken just after an update (the runners'
+// holds, steps and the refinement in force) restores bit-identically.
+TEST(SessionPipeline, CalibrationUpdatesAreReportedOnceAndSurviveACheckpoint) {
+  sim::ScenarioOptions so;
+  so.name = "thesis";
+  so.seed = 3;
+  auto simulated = sim::Simulate(so);
+  ASSERT_TRUE(simulated.ok());
+  const auto& sim = *simulated;
+  const auto& samples = sim.recording.samples;
+  SessionOptions options;
+  options.engines = {EngineKind::kRls, EngineKind::kEkfAugmented};
+  auto make = [&] {
+    auto p = SessionPipeline::Create(sim.perturbed_calibration, sim.recording.header.units,
+                                     sim.recording.header.channels, 1000.0, options);
+    EXPECT_TRUE(p.ok()) << p.status().ToString();
+    return std::move(p).value();
+  };
+  Recorder whole;
+  auto reference = make();
+  ASSERT_TRUE(reference->Push(samples.data(), samples.size(), &whole).ok());
+  ASSERT_GE(whole.updates.size(), 1u);
+  for (size_t i = 0; i < whole.updates.size(); ++i) {
+    EXPECT_EQ(whole.updates[i].update, static_cast<int>(i) + 1);
+  }
+  const auto final_reference = reference->Results();
+  ASSERT_EQ(final_reference.size(), 2u);
+  for (const auto& o : final_reference) {
+    ASSERT_TRUE(o.status.ok());
+    ASSERT_TRUE(o.run.summary.refinement.has_value());
+    EXPECT_EQ(o.run.summary.calibration_updates, static_cast<int>(whole.updates.size()));
+    EXPECT_EQ(o.run.summary.refinement->calibration,
+              final_reference[0].run.summary.refinement->calibration);
+  }
+  const size_t cut = static_cast<size_t>(whole.updates.front().sample_count) + 1;
+  Recorder before, after;
+  auto first = make();
+  ASSERT_TRUE(first->Push(samples.data(), cut, &before).ok());
+  ASSERT_EQ(before.updates.size(), 1u);
+  const std::string blob = first->Checkpoint();
+  std::printf("checkpoint of rls + ekf-aug after a calibration update: %zu bytes\n", blob.size());
+  auto second = make();
+  ASSERT_TRUE(second->Restore(blob).ok());
+  ASSERT_TRUE(second->Push(samples.data() + cut, samples.size() - cut, &after).ok());
+  ASSERT_EQ(before.estimates.size() + after.estimates.size(), whole.estimates.size());
+  ASSERT_EQ(before.updates.size() + after.updates.size(), whole.updates.size());
+  for (size_t i = 0; i < after.estimates.size(); ++i) {
+    const auto& a = after.estimates[i];
+    const auto& w = whole.estimates[before.estimates.size() + i];
+    ASSERT_EQ(a.sample_count, w.sample_count);
+    ASSERT_EQ(a.estimate.l_in_a1, w.estimate.l_in_a1);
+    ASSERT_EQ(a.estimate.r_in_a1, w.estimate.r_in_a1);
+    ASSERT_EQ(a.estimate.cov_rl, w.estimate.cov_rl);
+  }
+  const auto final_restored = second->Results();
+  for (size_t e = 0; e < final_reference.size(); ++e) {
+    EXPECT_EQ(final_restored[e].run.result, final_reference[e].run.result);
+    EXPECT_EQ(final_restored[e].run.summary.refinement->calibration,
+              final_reference[e].run.summary.refinement->calibration);
   }
 }
 
