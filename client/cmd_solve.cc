@@ -25,7 +25,7 @@ struct SolveOptions {
   std::string method;  // empty: the engine the product trusts most for the data
   std::string truth;   // a simulator truth.json: print relative errors against it
   bool json = false;
-  bool no_refine = false;  // batch-ls: use the stored calibration as it is
+  bool no_refine = false;  // use the stored calibration as it is (every engine)
   bool slip_test = false;
 };
 
@@ -63,6 +63,16 @@ int RunSolve(const SolveOptions& options) {
           std::printf("%s\n", j.dump().c_str());
         }
         std::fprintf(stderr, "accelpos solve: calibration not refined: %s\n", why.c_str());
+      }
+    }
+    if (solved->streaming_refinement) {
+      // The streaming engines' in-session refinement in force at the end, the same way.
+      const auto& ref = *solved->streaming_refinement;
+      if (options.json) {
+        std::printf("%s\n", ref.ReportJson().dump().c_str());
+      } else {
+        std::printf("in-session refinement, %d update(s); the last:\n%s",
+                    solved->calibration_updates, ref.ReportText().c_str());
       }
     }
     *r = std::move(solved->result);
@@ -151,10 +161,12 @@ ACCELPOS_REGISTER_COMMAND(solve, [](CLI::App& app) -> std::function<int()> {
                   "simulator truth.json: also print the relative errors against it")
       ->check(CLI::ExistingFile);
   cmd->add_flag("--json", options->json,
-                "print JSON lines only: the refinement report (batch-ls) and, last, the result");
+                "print JSON lines only: the refinement report (batch-ls; the streaming engines' "
+                "in-session refinement in force) and, last, the result");
   cmd->add_flag(
       "--no-refine", options->no_refine,
-      "batch-ls, norm, rts: do not refine the calibration from the recording's static holds");
+      "do not refine the calibration from the recording's static holds (batch-ls, norm, rts: "
+      "before solving; the streaming engines: in-session, hold by hold)");
   cmd->add_flag(
       "--slip-test", options->slip_test,
       "ekf, ekf-aug: detect a sensor that slips on the link (a jump of l) and re-converge; "

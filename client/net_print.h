@@ -1,7 +1,8 @@
 #pragma once
 // The live view of a session's ServerMessages shared by `accelpos stream` and `accelpos
-// watch`: one line per update (estimates, convergence changes; with --json one JSON object per
-// line), rejections on stderr, and the final results of the closed message.
+// watch`: one line per update (estimates, convergence changes, calibration updates; with --json
+// one JSON object per line), rejections on stderr, and the final results of the closed message.
+#include <cmath>
 #include <cstdio>
 #include <mutex>
 #include <string>
@@ -72,6 +73,38 @@ inline void PrintMessage(const accelpos::v1::ServerMessage& m, bool json, Stream
     } else {
       std::printf("t=%7.2f s %-8s %s -> %s\n", c.t_s(), c.engine().c_str(), c.from_state().c_str(),
                   c.to_state().c_str());
+    }
+  } else if (m.has_calibration_update()) {
+    const accelpos::v1::CalibrationUpdate& c = m.calibration_update();
+    if (json) {
+      nlohmann::ordered_json params = nlohmann::ordered_json::array();
+      for (const auto& p : c.parameters()) {
+        params.push_back({{"name", p.name()},
+                          {"unit", p.unit()},
+                          {"prior", p.prior()},
+                          {"refined", p.refined()},
+                          {"posterior_sigma", p.posterior_sigma()}});
+      }
+      std::printf("%s\n", nlohmann::ordered_json{{"event", "calibration_update"},
+                                                 {"t_s", c.t_s()},
+                                                 {"update", c.update()},
+                                                 {"holds", c.holds()},
+                                                 {"parameters", params}}
+                              .dump()
+                              .c_str());
+    } else {
+      // The parameters that moved by more than their posterior sd, from the stored value.
+      std::string moved;
+      for (const auto& p : c.parameters()) {
+        const double change = p.refined() - p.prior();
+        if (!(std::abs(change) > p.posterior_sigma())) continue;
+        char buf[128];
+        std::snprintf(buf, sizeof buf, " %s %+.3g %s;", p.name().c_str(), change, p.unit().c_str());
+        moved += buf;
+      }
+      std::printf("t=%7.2f s calibration update %d (%d holds over %.0f deg):%s\n", c.t_s(),
+                  c.update(), c.holds(), c.hold_angle_spread_rad() * 180.0 / 3.141592653589793,
+                  moved.empty() ? " nothing beyond its sd" : moved.c_str());
     }
   } else if (m.has_rejected()) {
     std::lock_guard<std::mutex> lock(state->mu);

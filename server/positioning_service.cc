@@ -306,6 +306,12 @@ class StreamState final : public session::SessionSink,
     session_->observers.Notify(m, false);
     Enqueue(std::move(m), false);
   }
+  void OnCalibrationUpdate(const session::CalibrationUpdateEvent& e) override {
+    v1::ServerMessage m;
+    CalibrationUpdateToProto(e, m.mutable_calibration_update());
+    session_->observers.Notify(m, false);
+    Enqueue(std::move(m), false);
+  }
 
   // SessionWriter (the session's worker): the idle sweeper checkpointed and expired it.
   void SessionExpired(const std::string& why) override {

@@ -1,5 +1,6 @@
 #include "server/session_messages.h"
 
+#include "core/io/calibration_json.h"
 #include "core/session/estimate_history.h"
 
 namespace accelpos::server {
@@ -32,6 +33,28 @@ void ConvergenceToProto(const session::ConvergenceEvent& e, v1::ConvergenceChang
   out->set_t_s(e.t_s);
   out->set_from_state(positioning::ConvergenceStateName(e.from));
   out->set_to_state(positioning::ConvergenceStateName(e.to));
+}
+
+void CalibrationUpdateToProto(const session::CalibrationUpdateEvent& e,
+                              v1::CalibrationUpdate* out) {
+  out->set_t_s(e.t_s);
+  out->set_update(e.update);
+  if (!e.refinement) return;
+  const calibration::SessionRefinementResult& r = *e.refinement;
+  out->set_holds(r.summary.holds);
+  out->set_hold_angle_spread_rad(r.summary.hold_angle_spread_rad);
+  for (const calibration::RefinedParameter& p : r.parameters) {
+    v1::RefinedParameter* q = out->add_parameters();
+    q->set_name(p.name);
+    q->set_unit(p.unit);
+    q->set_prior(p.prior);
+    q->set_refined(p.refined);
+    q->set_prior_sigma(p.prior_sigma);
+    q->set_posterior_sigma(p.posterior_sigma);
+    q->set_prior_dominated(p.prior_dominated);
+  }
+  out->set_calibration_json(CalibrationToJson(r.calibration, -1));
+  out->set_message(r.summary.message);
 }
 
 storage::StoredResult PeriodicResultOf(const std::string& session_id,

@@ -12,6 +12,7 @@ namespace accelpos::server {
 
 void EstimateToProto(const session::EstimateEvent& e, v1::Estimate* out);
 void ConvergenceToProto(const session::ConvergenceEvent& e, v1::ConvergenceChange* out);
+void CalibrationUpdateToProto(const session::CalibrationUpdateEvent& e, v1::CalibrationUpdate* out);
 
 // The stored rows of a session's results: an estimate of its convergence history ("periodic",
 // at the estimate's data time) and an engine's final result (at the session's last sample).

@@ -818,10 +818,10 @@ Result<EngineRunResult> EngineRunner::Finish() {
   r.extra["motion_time_s"] = m.motion_time_s;
   r.extra["slips_detected"] = m.slips_detected;
   if (options_.refine_calibration) {
-    // What the in-session refinement put in force (positioning issue: "report what was refined
-    // and by how much"); the stored calibration throughout when calibration_updates is 0.
+    // How many refined calibrations went into force (0: the stored one throughout); what moved
+    // is summary.refinement (accelpos solve prints its report before the result, the service
+    // streams each update).
     r.extra["calibration_updates"] = calibration_updates_;
-    if (last_refinement_) r.extra["calibration_refinement"] = last_refinement_->ReportJson();
   }
   m.message =
       fmt::format("{} samples, {} estimates, state {}, E = {:.1f}, motion {:.1f} s", m.samples,

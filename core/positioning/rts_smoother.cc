@@ -234,10 +234,14 @@ Result<RtsSolveResult> SolveRts(const Recording& recording, const Calibration& c
                                 const RtsSolveOptions& options) {
   ACCELPOS_RETURN_IF_ERROR(options.Validate());
   ACCELPOS_ASSIGN_OR_RETURN(const TimeBaseInfo time_base, AnalyzeTimeBase(recording));
+  // The samples kept for the smoother's passes must share one conversion: no calibration change
+  // mid-run (the caller refines from the whole recording first, solve_methods.cc).
+  EngineRunOptions engine = options.engine;
+  engine.refine_calibration = false;
   ACCELPOS_ASSIGN_OR_RETURN(
       auto runner,
       EngineRunner::Create(calibration, recording.header.units, recording.header.channels,
-                           time_base.median_dt_s, EngineKind::kEkfAugmented, options.engine));
+                           time_base.median_dt_s, EngineKind::kEkfAugmented, engine));
   std::vector<EngineSample> samples;
   samples.reserve(recording.samples.size());  // the stream is never longer than the recording
   runner->set_sample_observer([&samples](const EngineSample& s) { samples.push_back(s); });

@@ -87,6 +87,7 @@ Result<MethodOutcome> SolveWithMethod(const Recording& recording, const Calibrat
   SessionOptions so;
   so.engines = {kind};
   so.engine.convergence.jump_test = options.slip_test;
+  so.engine.refine_calibration = options.refine;
   std::optional<EstimateHistory> history;
   if (options.history_every_s > 0.0) {
     history.emplace(EstimateHistoryOptions{options.history_every_s});
@@ -103,6 +104,8 @@ Result<MethodOutcome> SolveWithMethod(const Recording& recording, const Calibrat
   if (!o.status.ok()) return o.status;
   out.result = std::move(o.run.result);
   out.message = o.run.summary.message;
+  out.streaming_refinement = std::move(o.run.summary.refinement);
+  out.calibration_updates = o.run.summary.calibration_updates;
   return out;
 }
 

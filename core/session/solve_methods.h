@@ -20,7 +20,9 @@
 namespace accelpos::session {
 
 struct SolveMethodOptions {
-  bool refine = true;  // batch-ls, norm, rts: refine the calibration from the recording's holds
+  // batch-ls, norm, rts: refine the calibration from the recording's holds; the streaming
+  // engines: refine it in-session as the holds come (EngineRunOptions::refine_calibration)
+  bool refine = true;
   // ekf, ekf-aug: also run the jump test for a slipped sensor (ConvergenceOptions::jump_test;
   // off by default, convergence.h says why).
   bool slip_test = false;
@@ -38,6 +40,10 @@ struct MethodOutcome {
   bool refinement_attempted = false;
   std::optional<calibration::RecordingRefinementResult> refinement;
   Status refinement_status;
+  // Streaming engines with refine: the in-session refinement in force at the end (none when no
+  // refined calibration went into force) and how many times one did.
+  std::optional<calibration::SessionRefinementResult> streaming_refinement;
+  int calibration_updates = 0;
   // With SolveMethodOptions::history_every_s (streaming engines only), in event order.
   std::vector<EstimateEvent> history;
   std::vector<ConvergenceEvent> convergence;

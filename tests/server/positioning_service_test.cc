@@ -16,6 +16,7 @@
 #include <grpcpp/grpcpp.h>
 
 #include "accelpos/v1/positioning.grpc.pb.h"
+#include "core/io/calibration_json.h"
 #include "core/io/result_json.h"
 #include "core/sim/simulator.h"
 #include "server/server.h"
@@ -144,6 +145,47 @@ TEST_F(PositioningServiceTest, HappyPathStoresTheFinalResult) {
   EXPECT_EQ(session->state, storage::SessionState::kClosed);
 }
 
+// The in-session refinement's updates travel in the stream (issue 7: "online calibration
+// updates"): 60 s of the thesis with the perturbed calibration reach the third static hold
+// (≈ 38–40 s), where the first refined calibration goes into force; the message carries what
+// moved and the calibration now in force, which differs from the stored one.
+TEST_F(PositioningServiceTest, CalibrationUpdatesAreStreamed) {
+  const auto& sim = server_testing::CachedThesis(2, 60.0);
+  std::vector<v1::GatewayMessage> in = {
+      server_testing::GatewayOpen("refined-1", &sim.perturbed_calibration)};
+  const auto& samples = sim.recording.samples;
+  std::uint64_t seq = 0;
+  for (size_t i = 0; i < samples.size(); i += 50) {
+    in.push_back(server_testing::GatewayBatch(samples, ++seq, i, 50));
+  }
+  in.push_back(GatewayClose());
+  const Exchange ex = Run(in, "refined-1");
+  ASSERT_TRUE(ex.status.ok()) << ex.status.error_message();
+  ASSERT_GE(ex.Count(v1::ServerMessage::kCalibrationUpdate), 1);
+  const v1::CalibrationUpdate* first = nullptr;
+  for (const auto& m : ex.messages) {
+    if (m.has_calibration_update()) {
+      first = &m.calibration_update();
+      break;
+    }
+  }
+  ASSERT_NE(first, nullptr);
+  EXPECT_EQ(first->update(), 1);
+  EXPECT_GE(first->holds(), 3);
+  EXPECT_GT(first->t_s(), 30.0);
+  EXPECT_GT(first->parameters_size(), 10);  // 5 per accelerometer, delta, 3 for the gyro
+  auto in_force = ParseCalibrationJson(first->calibration_json());
+  ASSERT_TRUE(in_force.ok()) << in_force.status().ToString();
+  EXPECT_NE(in_force->gyro->sensitivity_per_rad_s,
+            sim.perturbed_calibration.gyro->sensitivity_per_rad_s);
+  const v1::SessionClosed* closed = ex.closed();
+  ASSERT_NE(closed, nullptr);
+  auto result = ParsePositioningResultJson(closed->results(0).result_json());
+  ASSERT_TRUE(result.ok());
+  EXPECT_EQ(result->extra.at("calibration_updates").get<int>(),
+            ex.Count(v1::ServerMessage::kCalibrationUpdate));
+}
+
 TEST_F(PositioningServiceTest, FirstMessageMustOpenOrResume) {
   const Exchange ex = Run({BatchMessage(1, 0, 10)});
   EXPECT_EQ(ex.status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
@@ -259,8 +301,9 @@ TEST_F(PositioningServiceTest, ResumeAfterDisconnectGivesTheSameResult) {
     v1::ServerMessage m;
     ASSERT_TRUE(stream->Read(&m));
     session_id = m.opened().session_id();
-    for (; sent < batches / 3; ++sent)
+    for (; sent < batches / 3; ++sent) {
       ASSERT_TRUE(stream->Write(BatchMessage(sent + 1, sent * 50, 50)));
+    }
     context.TryCancel();  // the connection drops
     while (stream->Read(&m)) {
     }
@@ -308,7 +351,8 @@ TEST(PositioningServiceRestart, ResumeAfterRestartGivesTheSameResult) {
     EXPECT_TRUE(server.ok()) << server.status().ToString();
     return std::move(server).value();
   };
-  auto run_all = [&](v1::PositioningService::Stub* stub, std::vector<v1::GatewayMessage> in) {
+  auto run_all = [&](v1::PositioningService::Stub* stub,
+                     const std::vector<v1::GatewayMessage>& in) {
     grpc::ClientContext context;
     auto stream = stub->Stream(&context);
     for (const auto& m : in) stream->Write(m);
@@ -413,8 +457,9 @@ TEST_F(PositioningServiceTest, QueriesAndCloseOfAnAbandonedSession) {
     v1::ServerMessage m;
     ASSERT_TRUE(stream->Read(&m));
     abandoned = m.opened().session_id();
-    for (std::uint64_t b = 0; b < 400; ++b)
+    for (std::uint64_t b = 0; b < 400; ++b) {
       ASSERT_TRUE(stream->Write(BatchMessage(b + 1, b * 50, 50)));
+    }
     stream->WritesDone();
     while (stream->Read(&m)) {
     }

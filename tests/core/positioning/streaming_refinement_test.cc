@@ -135,7 +135,6 @@ TEST(StreamingRefinement, RecoversThePerturbedGyroScaleAndKeepsDelta) {
     EXPECT_TRUE(run->summary.refinement->summary.accepted);
     EXPECT_EQ(run->result.extra.at("calibration_updates").get<int>(),
               runner->calibration_updates());
-    EXPECT_TRUE(run->result.extra.contains("calibration_refinement"));
   }
 }
 
