@@ -5,7 +5,8 @@
 // never reads past the end: a short or corrupt blob is a DataLoss status naming the field.
 //
 // Layout: "APCK" magic, u32 format version, then the fields in the order the Save() methods
-// write them; every section starts with a u32 tag so that a mismatch is caught at once.
+// write them; every section starts with a u32 tag so that a mismatch is caught at once. The
+// session pipeline stores it deflated (session_pipeline.cc, "APCZ").
 
 #include <cstdint>
 #include <cstring>

@@ -101,7 +101,8 @@ class SessionPipeline {
   // Every engine's current result (the session goes on; call at close for the final one).
   std::vector<EngineOutcome> Results();
 
-  // The full state in a versioned binary form (core/common/archive.h), for checkpoints.
+  // The full state in a versioned binary form (core/common/archive.h), deflated (zlib), for
+  // checkpoints.
   // Restore() needs a pipeline created with the same calibration, units, channels, rate and
   // options; continuing after it gives bit-identical events to never having stopped. A blob
   // that does not fit is refused (DataLoss) and leaves the pipeline unusable.
