@@ -15,6 +15,7 @@
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
+#include "core/calibration/compute.h"
 #include "core/io/calibration_json.h"
 #include "core/io/result_json.h"
 #include "core/session/session_pipeline.h"
@@ -24,6 +25,7 @@
 #include "server/log.h"
 #include "server/sample_batch.h"
 #include "server/session_messages.h"
+#include "storage/calibration_components.h"
 
 namespace accelpos::server {
 
@@ -125,6 +127,63 @@ void CheckpointLocked(storage::Store* store, const std::shared_ptr<LiveSession>&
 
 }  // namespace
 
+namespace {
+
+// The positioning issue: the in-session refinement "becomes a proposed new calibration version
+// in the service". The components the last refinement in force changed (provenance
+// "session-refinement"; every engine of the session refines to the same calibration, so the
+// first engine's) are proposed in one transaction. Synchronous on the session's worker: once
+// per session, a few ms.
+void ProposeRefinedCalibration(storage::Store* store, const LiveSession& s,
+                               const std::vector<session::EngineOutcome>& outcomes,
+                               v1::SessionClosed* closed) {
+  const calibration::SessionRefinementResult* refined = nullptr;
+  for (const auto& o : outcomes) {
+    if (o.status.ok() && o.run.summary.refinement) {
+      refined = &*o.run.summary.refinement;
+      break;
+    }
+  }
+  if (!refined) return;
+  const std::string now = calibration::NowIso8601Utc();
+  std::vector<storage::ComponentValue> components =
+      storage::SplitIntoComponents(refined->calibration);
+  auto refined_here = [](const storage::ComponentValue& c) {
+    return c.provenance && c.provenance->method == "session-refinement";
+  };
+  // Sized once and filled in place (no element moves).
+  std::vector<storage::CalibrationVersion> proposals(
+      static_cast<size_t>(std::count_if(components.begin(), components.end(), refined_here)));
+  size_t next = 0;
+  for (const storage::ComponentValue& c : components) {
+    if (!refined_here(c)) continue;
+    storage::CalibrationVersion& v = proposals[next++];
+    v.sensor_set = s.sensor_set;
+    v.component = c.component;
+    v.value = c.value;
+    v.sigma = c.sigma;
+    v.provenance = c.provenance;
+    v.provenance->by = "session " + s.id;
+    v.provenance->created_at = now;
+    v.session_id = s.id;
+  }
+  if (proposals.empty()) return;
+  auto stored = store->ProposeCalibrations(proposals);
+  if (!stored.ok()) {
+    if (s.metrics) s.metrics->DatabaseError();
+    LogError("proposing the refined calibration failed",
+             {{"session", s.id}, {"error", stored.status().message()}});
+    return;
+  }
+  for (const storage::CalibrationVersion& v : *stored) {
+    v1::CalibrationVersionRef* ref = closed->add_proposed_calibration_versions();
+    ref->set_component(v.component);
+    ref->set_version(v.version);
+  }
+}
+
+}  // namespace
+
 void FinalizeSessionLocked(storage::Store* store, const std::shared_ptr<LiveSession>& s,
                            SessionClosedCallback stored) {
   auto message = std::make_shared<v1::ServerMessage>();
@@ -132,7 +191,8 @@ void FinalizeSessionLocked(storage::Store* store, const std::shared_ptr<LiveSess
   closed->set_session_id(s->id);
   closed->set_applied_seq(s->applied_seq);
   std::vector<storage::StoredResult> finals;
-  for (const auto& outcome : s->pipeline->Results()) {
+  const std::vector<session::EngineOutcome> outcomes = s->pipeline->Results();
+  for (const auto& outcome : outcomes) {
     v1::EngineResult* r = closed->add_results();
     r->set_engine(EngineKindName(outcome.engine));
     if (!outcome.status.ok()) {
@@ -142,6 +202,7 @@ void FinalizeSessionLocked(storage::Store* store, const std::shared_ptr<LiveSess
     r->set_result_json(PositioningResultToJsonLine(outcome.run.result));
     finals.push_back(FinalResultOf(s->id, s->pipeline->last_t_s(), outcome.run.result));
   }
+  ProposeRefinedCalibration(store, *s, outcomes, closed);
   s->closed = true;
   store->CloseSessionAsync(s->id, std::move(finals),
                            [s, message, stored = std::move(stored)](const Status& st) {

@@ -54,6 +54,9 @@ const char* CalibrationStatusName(CalibrationStatus status);  // "proposed", "ac
 
 // One version of one component (formats.md table: "gyro.offset", "accel.a2.bias", ...).
 // Versions are never overwritten: a new value is a new row with version = previous + 1.
+// Its implicit constructors are noexcept by the members' declarations; clang-tidy follows
+// nlohmann::json's null construction into code that can throw only for other value types.
+// NOLINTNEXTLINE(bugprone-exception-escape)
 struct CalibrationVersion {
   std::int64_t id = 0;  // store-wide row id, set by the store
   std::string sensor_set;

@@ -148,7 +148,8 @@ TEST_F(PositioningServiceTest, HappyPathStoresTheFinalResult) {
 // The in-session refinement's updates travel in the stream (issue 7: "online calibration
 // updates"): 60 s of the thesis with the perturbed calibration reach the third static hold
 // (≈ 38–40 s), where the first refined calibration goes into force; the message carries what
-// moved and the calibration now in force, which differs from the stored one.
+// moved and the calibration now in force, which differs from the stored one; at close the last
+// one is filed as proposed calibration versions.
 TEST_F(PositioningServiceTest, CalibrationUpdatesAreStreamed) {
   const auto& sim = server_testing::CachedThesis(2, 60.0);
   std::vector<v1::GatewayMessage> in = {
@@ -184,6 +185,21 @@ TEST_F(PositioningServiceTest, CalibrationUpdatesAreStreamed) {
   ASSERT_TRUE(result.ok());
   EXPECT_EQ(result->extra.at("calibration_updates").get<int>(),
             ex.Count(v1::ServerMessage::kCalibrationUpdate));
+  // The last refined calibration is filed as proposed versions of the sensor set (not in force
+  // until accepted): biases and sensitivities of both accelerometers, a2's alignment, the
+  // gyro's offset and sensitivity.
+  ASSERT_GE(closed->proposed_calibration_versions_size(), 7);
+  auto history = server_->store().CalibrationHistory("refined-1", "");
+  ASSERT_TRUE(history.ok()) << history.status().ToString();
+  int proposed = 0;
+  for (const storage::CalibrationVersion& v : *history) {
+    if (v.status != storage::CalibrationStatus::kProposed) continue;
+    ++proposed;
+    EXPECT_EQ(v.session_id, closed->session_id());
+    ASSERT_TRUE(v.provenance.has_value());
+    EXPECT_EQ(v.provenance->method, "session-refinement");
+  }
+  EXPECT_EQ(proposed, closed->proposed_calibration_versions_size());
 }
 
 TEST_F(PositioningServiceTest, FirstMessageMustOpenOrResume) {

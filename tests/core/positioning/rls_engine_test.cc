@@ -128,7 +128,7 @@ TEST(RlsEngine, IdealThesisRecoveredThroughDriver) {
 // Noisy thesis (datasheet noise, 14-bit ADC, sensor filters) with the true calibration and the
 // in-session refinement off (this is the least squares itself; the refinement, which moves even
 // a true calibration by its own resolution, is streaming_refinement_test.cc's): measured worst
-// errors 0.03 % (seed 1) and 0.05 % (seed 5) with sigma(|A1A2|) ≈ 0.3 mm (0.07 %); 0.5 % is
+// errors 0.004 % (seed 1) and 0.07 % (seed 5) with sigma(|A1A2|) ≈ 0.3 mm (0.07 %); 0.5 % is
 // the best-engine target on thesis and ≈ 7 sigma. The perturbed calibration's error
 // with the refinement on (0.28 %, 0.27 %) is printed, not asserted.
 TEST(RlsEngine, NoisyThesisTrueCalibrationWithinHalfPercent) {
