@@ -786,6 +786,18 @@ Status RecordingRefinementOptions::Validate() const {
   return Status::Ok();
 }
 
+double DefaultAdcLsb(RawUnits units) {
+  switch (units) {
+    case RawUnits::kVolts:
+      return 20.0 / 16384.0;
+    case RawUnits::kCounts:
+      return 1.0;
+    case RawUnits::kSi:
+      return 0.0;
+  }
+  return 0.0;
+}
+
 Result<RecordingRefinementResult> RefineCalibrationFromRecording(
     const Recording& recording, const Calibration& calibration,
     const RecordingRefinementOptions& options) {
@@ -799,14 +811,7 @@ Result<RecordingRefinementResult> RefineCalibrationFromRecording(
   }
   const auto& samples = recording.samples;
   RecordingRefinementResult out;
-  double lsb = 0.0;
-  if (options.adc_lsb) {
-    lsb = *options.adc_lsb;
-  } else if (recording.header.units == RawUnits::kVolts) {
-    lsb = 20.0 / 16384.0;
-  } else if (recording.header.units == RawUnits::kCounts) {
-    lsb = 1.0;
-  }
+  const double lsb = options.adc_lsb.value_or(DefaultAdcLsb(recording.header.units));
   HoldOptions hold_options = options.holds;
   // The detector's noise floor (its step²/4 rule) needs the ADC step too, unless given.
   if (hold_options.detector.accel_adc_step <= 0.0) hold_options.detector.accel_adc_step = lsb;

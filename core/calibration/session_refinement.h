@@ -249,6 +249,10 @@ Result<std::vector<Hold>> TrimHolds(const std::vector<Sample>& samples, const Ch
                                     double min_duration_s, double adc_lsb,
                                     std::vector<std::string>* reasons);
 
+// The ADC step assumed when none is given: 14 bits over ±10 V for volts (the seed's NI
+// USB-6009 and the simulator), 1 count for counts, 0 for SI.
+double DefaultAdcLsb(RawUnits units);
+
 struct RecordingRefinementOptions {
   HoldOptions holds;
   double max_gyro_variance_ratio = 1.5;  // TrimHolds (≈ 5 σ of a 1 s hold's variance)

@@ -96,13 +96,7 @@ Result<std::unique_ptr<EngineRunner>> EngineRunner::Create(
   r->prior_ = std::move(shared_calibration);
   r->units_ = units;
   r->channels_ = need;
-  if (options.refinement_adc_lsb) {
-    r->adc_lsb_ = *options.refinement_adc_lsb;
-  } else if (units == RawUnits::kVolts) {
-    r->adc_lsb_ = 20.0 / 16384.0;  // as RefineCalibrationFromRecording
-  } else if (units == RawUnits::kCounts) {
-    r->adc_lsb_ = 1.0;
-  }
+  r->adc_lsb_ = options.refinement_adc_lsb.value_or(calibration::DefaultAdcLsb(units));
   // A refinement needs the gyro's and both accelerometers' stored calibration (an SI
   // recording without one converts through the identity, which is no prior).
   if (!calibration.gyro || !calibration.accelerometers[0] || !calibration.accelerometers[1]) {
@@ -597,7 +591,6 @@ void EngineRunner::ApplyCalibration(calibration::SessionRefinementResult refined
     change = std::max(change, (s_new - s_old).norm() / s_old.norm());
   }
   change = std::max(change, std::abs(in_force.accelerometers[1]->delta_rad - old_delta));
-  last_change_ = change;
   if (rls_) {
     rls_->Discount(change > options_.refinement_rls_tolerance
                        ? options_.refinement_rls_tolerance / change

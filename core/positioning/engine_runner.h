@@ -117,8 +117,7 @@ struct EngineRunOptions {
   // left). The seed's EKF is never re-opened (see ApplyCalibration).
   bool refine_calibration = true;
   calibration::SessionRefinementOptions refinement;
-  // The ADC step for the refinement's quantisation term; unset: as RefineCalibrationFromRecording
-  // (14 bits over ±10 V for volts, 1 count, 0 for SI).
+  // The ADC step for the refinement's quantisation term; unset: calibration::DefaultAdcLsb.
   std::optional<double> refinement_adc_lsb;
   int refinement_max_holds = 16;  // ≈ 4 min of the thesis' holds; older ones are forgotten
   double refinement_min_change_sigmas = 1.0;
@@ -385,7 +384,6 @@ class EngineRunner {
   HoldSums last_hold_end_;
   bool have_last_hold_ = false, gap_since_hold_ = false;
   int calibration_updates_ = 0;
-  double last_change_ = 0.0;  // relative size of the last change put in force
   std::unique_ptr<const calibration::SessionRefinementResult> last_refinement_;  // null: none
 };
 

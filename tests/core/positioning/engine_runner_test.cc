@@ -13,22 +13,13 @@
 namespace accelpos::positioning {
 namespace {
 
+using testing::WorstRelativeError;
+
 // The target: the seed's EKF and analytic engines within 3 % on the thesis with the
 // true calibration (datasheet noise, 14-bit ADC, sensor filters).
 constexpr double kThesisTrueCalibrationTolerance = 0.03;
 // The target for the augmented EKF: converged within 60 s of motion.
 constexpr double kAugmentedMaxMotionToConverge_s = 60.0;
-
-double WorstRelativeError(const PositioningResult& r, const nlohmann::json& truth) {
-  double worst = 0.0;
-  for (const auto& [key, estimate] : {std::pair{"distance_a1_a2_m", r.distance_a1_a2_m},
-                                      std::pair{"distance_joint_a1_m", r.distance_joint_a1_m},
-                                      std::pair{"distance_joint_a2_m", r.distance_joint_a2_m}}) {
-    const double t = truth[key].get<double>();
-    worst = std::max(worst, std::abs(estimate - t) / t);
-  }
-  return worst;
-}
 
 // Fixed seed 5, 90 s, full sensor model. Measured worst errors: analytic 1.51 %, ekf 1.32 %,
 // ekf-aug 0.14 % (0.54 %, 0.65 %, 0.11 % before the in-session refinement, which moves even the

@@ -1,7 +1,9 @@
 #include "tests/core/positioning/engines_testing.h"
 
+#include <algorithm>
 #include <cmath>
 #include <random>
+#include <utility>
 
 #include <gtest/gtest.h>
 
@@ -79,6 +81,18 @@ sim::SimulationOutput SimulateScenario(const std::string& scenario, std::uint64_
   auto out = sim::Simulate(options);
   EXPECT_TRUE(out.ok()) << out.status().ToString();
   return out.ok() ? std::move(out).value() : sim::SimulationOutput{};
+}
+
+double WorstRelativeError(const PositioningResult& result, const nlohmann::json& truth) {
+  double worst = 0.0;
+  for (const auto& [key, estimate] :
+       {std::pair{"distance_a1_a2_m", result.distance_a1_a2_m},
+        std::pair{"distance_joint_a1_m", result.distance_joint_a1_m},
+        std::pair{"distance_joint_a2_m", result.distance_joint_a2_m}}) {
+    const double t = truth.at(key).get<double>();
+    worst = std::max(worst, std::abs(estimate - t) / t);
+  }
+  return worst;
 }
 
 }  // namespace accelpos::positioning::testing

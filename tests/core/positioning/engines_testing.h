@@ -10,6 +10,7 @@
 #include <nlohmann/json.hpp>
 
 #include "core/common/eigen_types.h"
+#include "core/common/positioning_result.h"
 #include "core/positioning/engine_sample.h"
 #include "core/sim/simulator.h"
 
@@ -40,6 +41,10 @@ ExactInputs MakeExactInputs(const ExactInputOptions& options);
 // nullopt draws it from the scenario's range (scenarios.md). A failure fails the test.
 sim::SimulationOutput SimulateScenario(const std::string& scenario, std::uint64_t seed, bool ideal,
                                        std::optional<double> duration_s = std::nullopt);
+
+// The largest relative error of |A1A2|, |O A1|, |O A2| against a simulator truth.json
+// (positioning-math.md §12's accuracy measure).
+double WorstRelativeError(const PositioningResult& result, const nlohmann::json& truth);
 
 // The R of the white noise above, for the five EKF channels (d, s − g, gyro).
 Mat5 WhiteNoiseR(double sigma_accel_mps2, double sigma_gyro_rad_s);

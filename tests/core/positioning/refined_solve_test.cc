@@ -10,16 +10,7 @@
 namespace accelpos::positioning {
 namespace {
 
-double WorstRelativeError(const PositioningResult& r, const nlohmann::json& truth) {
-  double worst = 0.0;
-  for (const auto& [key, estimate] : {std::pair{"distance_a1_a2_m", r.distance_a1_a2_m},
-                                      std::pair{"distance_joint_a1_m", r.distance_joint_a1_m},
-                                      std::pair{"distance_joint_a2_m", r.distance_joint_a2_m}}) {
-    const double t = truth[key].get<double>();
-    worst = std::max(worst, std::abs(estimate - t) / t);
-  }
-  return worst;
-}
+using testing::WorstRelativeError;
 
 // Ideal data with the perturbed calibration: the refinement recovers the calibration to
 // ≈ 1e-5 (session_refinement_test), which leaves the batch solver's own discretisation

@@ -13,16 +13,7 @@
 namespace accelpos::positioning {
 namespace {
 
-double WorstRelativeError(const PositioningResult& r, const nlohmann::json& truth) {
-  double worst = 0.0;
-  for (const auto& [key, estimate] : {std::pair{"distance_a1_a2_m", r.distance_a1_a2_m},
-                                      std::pair{"distance_joint_a1_m", r.distance_joint_a1_m},
-                                      std::pair{"distance_joint_a2_m", r.distance_joint_a2_m}}) {
-    const double t = truth.at(key).get<double>();
-    worst = std::max(worst, std::abs(estimate - t) / t);
-  }
-  return worst;
-}
+using testing::WorstRelativeError;
 
 TEST(RlsEngine, OptionsRejectNegativeVariance) {
   RlsEngineOptions o;
@@ -40,23 +31,27 @@ TEST(RlsEngine, NoEstimateBeforeMinimumSamples) {
   EXPECT_FALSE(e->Estimate().valid);
 }
 
+// Sample i (1 kHz) of a 0.7 Hz, 1.2 rad/s swing with exact §3 forces for l and r, plus a
+// residual on both force terms.
+RlsSample SwingSample(int i, const Vec2& l, const Vec2& r, const Vec2& residual = Vec2::Zero()) {
+  const double t = i * 1e-3;
+  const double omega = 1.2 * std::sin(2.0 * M_PI * 0.7 * t);
+  RlsSample s;
+  s.omega_sq_rad2_s2 = omega * omega;
+  s.alpha_rad_s2 = 1.2 * 2.0 * M_PI * 0.7 * std::cos(2.0 * M_PI * 0.7 * t);
+  Mat2 k;
+  k << -s.omega_sq_rad2_s2, -s.alpha_rad_s2, s.alpha_rad_s2, -s.omega_sq_rad2_s2;
+  s.d_mps2 = k * l + residual;
+  s.s_minus_g_mps2 = k * r + residual;
+  return s;
+}
+
 // Exact kinematics (no smoother, no noise): l and r are recovered to rounding.
 TEST(RlsEngine, ExactKinematicsRecoverGeometry) {
   auto e = RlsEngine::Create({});
   ASSERT_TRUE(e.ok());
   const Vec2 l(0.43, -0.06), r(0.21, 0.62);
-  for (int i = 0; i < 5000; ++i) {
-    const double t = i * 1e-3;
-    const double omega = 1.2 * std::sin(2.0 * M_PI * 0.7 * t);
-    RlsSample s;
-    s.omega_sq_rad2_s2 = omega * omega;
-    s.alpha_rad_s2 = 1.2 * 2.0 * M_PI * 0.7 * std::cos(2.0 * M_PI * 0.7 * t);
-    Mat2 k;
-    k << -s.omega_sq_rad2_s2, -s.alpha_rad_s2, s.alpha_rad_s2, -s.omega_sq_rad2_s2;
-    s.d_mps2 = k * l;
-    s.s_minus_g_mps2 = k * r;
-    e->Push(s);
-  }
+  for (int i = 0; i < 5000; ++i) e->Push(SwingSample(i, l, r));
   const EngineEstimate est = e->Estimate();
   ASSERT_TRUE(est.valid);
   constexpr double kRoundingTolerance_m = 1e-12;  // sums of 5000 exact products
@@ -76,17 +71,8 @@ TEST(RlsEngine, DiscountKeepsTheEstimateWidensItsVarianceAndFavoursNewSamples) {
   auto push = [&](const Vec2& l, const Vec2& r, int from, int n) {
     for (int i = from; i < from + n; ++i) {
       const double t = i * 1e-3;
-      const double omega = 1.2 * std::sin(2.0 * M_PI * 0.7 * t);
-      RlsSample s;
-      s.omega_sq_rad2_s2 = omega * omega;
-      s.alpha_rad_s2 = 1.2 * 2.0 * M_PI * 0.7 * std::cos(2.0 * M_PI * 0.7 * t);
-      Mat2 k;
-      k << -s.omega_sq_rad2_s2, -s.alpha_rad_s2, s.alpha_rad_s2, -s.omega_sq_rad2_s2;
       // A residual that is not in the model (so the variance is not zero).
-      const Vec2 noise(0.01 * std::sin(37.0 * t), 0.01 * std::cos(53.0 * t));
-      s.d_mps2 = k * l + noise;
-      s.s_minus_g_mps2 = k * r + noise;
-      e->Push(s);
+      e->Push(SwingSample(i, l, r, Vec2(0.01 * std::sin(37.0 * t), 0.01 * std::cos(53.0 * t))));
     }
   };
   const Vec2 l(0.43, -0.06), r(0.21, 0.62);

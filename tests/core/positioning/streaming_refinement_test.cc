@@ -15,16 +15,7 @@
 namespace accelpos::positioning {
 namespace {
 
-double WorstRelativeError(const PositioningResult& r, const nlohmann::json& truth) {
-  double worst = 0.0;
-  for (const auto& [key, estimate] : {std::pair{"distance_a1_a2_m", r.distance_a1_a2_m},
-                                      std::pair{"distance_joint_a1_m", r.distance_joint_a1_m},
-                                      std::pair{"distance_joint_a2_m", r.distance_joint_a2_m}}) {
-    const double t = truth[key].get<double>();
-    worst = std::max(worst, std::abs(estimate - t) / t);
-  }
-  return worst;
-}
+using testing::WorstRelativeError;
 
 std::unique_ptr<EngineRunner> RunOn(const sim::SimulationOutput& sim, const Calibration& cal,
                                     EngineKind kind, const EngineRunOptions& options = {}) {

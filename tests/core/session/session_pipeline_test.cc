@@ -332,6 +332,22 @@ TEST(SessionPipeline, OfflineRunGivesEveryEngine) {
 namespace accelpos::session {
 namespace {
 
+// The estimates of a run cut at a checkpoint (`before` it, `after` the restore) against the
+// uninterrupted run's: the same number, and every one after the cut bit-identical.
+void ExpectRestoredEstimatesMatch(const Recorder& whole, const Recorder& before,
+                                  const Recorder& after) {
+  ASSERT_EQ(before.estimates.size() + after.estimates.size(), whole.estimates.size());
+  for (size_t i = 0; i < after.estimates.size(); ++i) {
+    const auto& a = after.estimates[i];
+    const auto& w = whole.estimates[before.estimates.size() + i];
+    ASSERT_EQ(a.engine, w.engine);
+    ASSERT_EQ(a.sample_count, w.sample_count);
+    ASSERT_EQ(a.estimate.l_in_a1, w.estimate.l_in_a1);
+    ASSERT_EQ(a.estimate.r_in_a1, w.estimate.r_in_a1);
+    ASSERT_EQ(a.estimate.cov_rl, w.estimate.cov_rl);
+  }
+}
+
 // Checkpoint at several points, restore into a fresh pipeline, continue: every later event and
 // the final result are bit-identical to the uninterrupted run (positioning issue). Covers every
 // engine kind, before the alignment, during it and in motion.
@@ -361,16 +377,8 @@ TEST(SessionPipeline, RestoredCheckpointContinuesBitIdentically) {
     auto second = make();
     ASSERT_TRUE(second->Restore(blob).ok());
     ASSERT_TRUE(second->Push(samples.data() + cut, samples.size() - cut, &after).ok());
-    ASSERT_EQ(before.estimates.size() + after.estimates.size(), whole.estimates.size());
-    for (size_t i = 0; i < after.estimates.size(); ++i) {
-      const auto& a = after.estimates[i];
-      const auto& w = whole.estimates[before.estimates.size() + i];
-      ASSERT_EQ(a.engine, w.engine);
-      ASSERT_EQ(a.sample_count, w.sample_count);
-      ASSERT_EQ(a.estimate.l_in_a1, w.estimate.l_in_a1);
-      ASSERT_EQ(a.estimate.r_in_a1, w.estimate.r_in_a1);
-      ASSERT_EQ(a.estimate.cov_rl, w.estimate.cov_rl);
-    }
+    ExpectRestoredEstimatesMatch(whole, before, after);
+    ASSERT_FALSE(::testing::Test::HasFatalFailure());
     const auto final_restored = second->Results();
     ASSERT_EQ(final_restored.size(), final_reference.size());
     for (size_t e = 0; e < final_reference.size(); ++e) {
@@ -429,16 +437,9 @@ TEST(SessionPipeline, CalibrationUpdatesAreReportedOnceAndSurviveACheckpoint) {
   auto second = make();
   ASSERT_TRUE(second->Restore(blob).ok());
   ASSERT_TRUE(second->Push(samples.data() + cut, samples.size() - cut, &after).ok());
-  ASSERT_EQ(before.estimates.size() + after.estimates.size(), whole.estimates.size());
   ASSERT_EQ(before.updates.size() + after.updates.size(), whole.updates.size());
-  for (size_t i = 0; i < after.estimates.size(); ++i) {
-    const auto& a = after.estimates[i];
-    const auto& w = whole.estimates[before.estimates.size() + i];
-    ASSERT_EQ(a.sample_count, w.sample_count);
-    ASSERT_EQ(a.estimate.l_in_a1, w.estimate.l_in_a1);
-    ASSERT_EQ(a.estimate.r_in_a1, w.estimate.r_in_a1);
-    ASSERT_EQ(a.estimate.cov_rl, w.estimate.cov_rl);
-  }
+  ExpectRestoredEstimatesMatch(whole, before, after);
+  ASSERT_FALSE(::testing::Test::HasFatalFailure());
   const auto final_restored = second->Results();
   for (size_t e = 0; e < final_reference.size(); ++e) {
     EXPECT_EQ(final_restored[e].run.result, final_reference[e].run.result);
