@@ -1,16 +1,20 @@
-// `accelpos solve`: runs a positioning engine offline on a recording and prints the result
-// (formats.md "Positioning result"); with --json the last line is that JSON object.
+// `accelpos solve`: runs a positioning engine offline on a recording and prints the in-session
+// refinement, the streaming engines' convergence history and the result (formats.md "Positioning
+// result"); with --json the last line is that JSON object.
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <limits>
 #include <memory>
 #include <string>
 #include <utility>
+#include <vector>
 
 #include <fmt/format.h>
 
 #include "client/cli_common.h"
 #include "client/command_registry.h"
+#include "client/event_lines.h"
 #include "core/common/calibration.h"
 #include "core/io/recording_csv.h"
 #include "core/io/result_json.h"
@@ -27,7 +31,58 @@ struct SolveOptions {
   bool json = false;
   bool no_refine = false;  // use the stored calibration as it is (every engine)
   bool slip_test = false;
+  // Streaming engines: s of data between the convergence history's estimates (0: no history).
+  double history_every_s = 1.0;
 };
+
+// The text view thins the history to one estimate per this much data time (and every state
+// change); --json prints each estimate the history kept.
+constexpr double kTextHistoryEveryS = 10.0;
+
+// A streaming engine's convergence history in the order the pipeline raised it: each state
+// change and calibration update before the first estimate taken at or after its raw sample
+// (by sample count: an estimate's t_s is its delay-aligned sample's, a change's the raw
+// sample's). The lines `accelpos stream` prints live.
+void PrintHistory(const session::MethodOutcome& outcome, bool json) {
+  if (outcome.history.empty() && outcome.convergence.empty()) return;
+  if (!json) std::printf("convergence history:\n");
+  std::size_t change = 0, update = 0;
+  auto print_changes_until = [&](long long sample_count) {
+    const auto& changes = outcome.convergence;
+    const auto& updates = outcome.calibration_update_history;
+    while ((change < changes.size() && changes[change].sample_count <= sample_count) ||
+           (update < updates.size() && updates[update].sample_count <= sample_count)) {
+      if (update < updates.size() &&
+          (change == changes.size() ||
+           updates[update].sample_count <= changes[change].sample_count)) {
+        const session::CalibrationUpdateRecord& u = updates[update++];
+        std::vector<EventParameter> params;
+        for (const calibration::RefinedParameter& p : u.parameters) {
+          params.push_back({p.name, p.unit, p.prior, p.refined, p.posterior_sigma});
+        }
+        PrintCalibrationUpdateLine(u.t_s, u.update, u.holds, u.hold_angle_spread_rad, params, json);
+        continue;
+      }
+      const session::ConvergenceEvent& c = changes[change++];
+      PrintConvergenceLine(positioning::EngineKindName(c.engine), c.t_s,
+                           positioning::ConvergenceStateName(c.from),
+                           positioning::ConvergenceStateName(c.to), json);
+    }
+  };
+  double last_shown_t_s = -1e300;
+  for (std::size_t i = 0; i < outcome.history.size(); ++i) {
+    const session::EstimateEvent& e = outcome.history[i];
+    print_changes_until(e.sample_count);
+    const bool last = i + 1 == outcome.history.size();
+    if (!json && !last && e.t_s < last_shown_t_s + kTextHistoryEveryS) continue;
+    last_shown_t_s = e.t_s;
+    const positioning::DistanceTriple& d = e.distances;
+    PrintEstimateLine(
+        positioning::EngineKindName(e.engine), e.t_s, positioning::ConvergenceStateName(e.state),
+        {d.a1_a2, d.joint_a1, d.joint_a2, d.sigma_a1_a2, d.sigma_joint_a1, d.sigma_joint_a2}, json);
+  }
+  print_changes_until(std::numeric_limits<long long>::max());
+}
 
 int RunSolve(const SolveOptions& options) {
   auto recording = ReadRecordingCsv(options.recording);
@@ -45,6 +100,7 @@ int RunSolve(const SolveOptions& options) {
     session::SolveMethodOptions so;
     so.refine = !options.no_refine;
     so.slip_test = options.slip_test;
+    so.history_every_s = options.history_every_s;
     auto solved = session::SolveWithMethod(*recording, calibration, method, so);
     if (!solved.ok()) return solved.status();
     if (solved->refinement_attempted) {
@@ -75,6 +131,7 @@ int RunSolve(const SolveOptions& options) {
                     solved->calibration_updates, ref.ReportText().c_str());
       }
     }
+    PrintHistory(*solved, options.json);
     *r = std::move(solved->result);
     *message = std::move(solved->message);
     return Status::Ok();
@@ -162,7 +219,13 @@ ACCELPOS_REGISTER_COMMAND(solve, [](CLI::App& app) -> std::function<int()> {
       ->check(CLI::ExistingFile);
   cmd->add_flag("--json", options->json,
                 "print JSON lines only: the refinement report (batch-ls; the streaming engines' "
-                "in-session refinement in force) and, last, the result");
+                "in-session refinement in force), the streaming engines' convergence history "
+                "(estimate and convergence event lines, as `accelpos stream --json` prints "
+                "them) and, last, the result");
+  cmd->add_option("--history-every", options->history_every_s,
+                  "streaming engines: s of data between the convergence history's estimates "
+                  "(0: no history; the text view shows one per 10 s and every state change)")
+      ->check(CLI::NonNegativeNumber);
   cmd->add_flag(
       "--no-refine", options->no_refine,
       "do not refine the calibration from the recording's static holds (batch-ls, norm, rts: "

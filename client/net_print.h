@@ -6,10 +6,12 @@
 #include <cstdio>
 #include <mutex>
 #include <string>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 
 #include "accelpos/v1/positioning.pb.h"
+#include "client/event_lines.h"
 
 namespace accelpos::cli {
 
@@ -40,72 +42,22 @@ inline void PrintMessage(const accelpos::v1::ServerMessage& m, bool json, Stream
     }
   } else if (m.has_estimate()) {
     const accelpos::v1::Estimate& e = m.estimate();
-    if (json) {
-      nlohmann::ordered_json j = {{"event", "estimate"},
-                                  {"engine", e.engine()},
-                                  {"t_s", e.t_s()},
-                                  {"state", e.state()},
-                                  {"distance_a1_a2_m", e.distance_a1_a2_m()},
-                                  {"distance_joint_a1_m", e.distance_joint_a1_m()},
-                                  {"distance_joint_a2_m", e.distance_joint_a2_m()},
-                                  {"sigma",
-                                   {{"distance_a1_a2_m", e.sigma_distance_a1_a2_m()},
-                                    {"distance_joint_a1_m", e.sigma_distance_joint_a1_m()},
-                                    {"distance_joint_a2_m", e.sigma_distance_joint_a2_m()}}}};
-      std::printf("%s\n", j.dump().c_str());
-    } else {
-      std::printf("t=%7.2f s %-8s %-24s |A1A2| %.4f±%.4f  |OA1| %.4f±%.4f  |OA2| %.4f±%.4f m\n",
-                  e.t_s(), e.engine().c_str(), e.state().c_str(), e.distance_a1_a2_m(),
-                  e.sigma_distance_a1_a2_m(), e.distance_joint_a1_m(),
-                  e.sigma_distance_joint_a1_m(), e.distance_joint_a2_m(),
-                  e.sigma_distance_joint_a2_m());
-    }
+    PrintEstimateLine(
+        e.engine(), e.t_s(), e.state(),
+        {e.distance_a1_a2_m(), e.distance_joint_a1_m(), e.distance_joint_a2_m(),
+         e.sigma_distance_a1_a2_m(), e.sigma_distance_joint_a1_m(), e.sigma_distance_joint_a2_m()},
+        json);
   } else if (m.has_convergence()) {
     const accelpos::v1::ConvergenceChange& c = m.convergence();
-    if (json) {
-      std::printf("%s\n", nlohmann::json{{"event", "convergence"},
-                                         {"engine", c.engine()},
-                                         {"t_s", c.t_s()},
-                                         {"from", c.from_state()},
-                                         {"to", c.to_state()}}
-                              .dump()
-                              .c_str());
-    } else {
-      std::printf("t=%7.2f s %-8s %s -> %s\n", c.t_s(), c.engine().c_str(), c.from_state().c_str(),
-                  c.to_state().c_str());
-    }
+    PrintConvergenceLine(c.engine(), c.t_s(), c.from_state(), c.to_state(), json);
   } else if (m.has_calibration_update()) {
     const accelpos::v1::CalibrationUpdate& c = m.calibration_update();
-    if (json) {
-      nlohmann::ordered_json params = nlohmann::ordered_json::array();
-      for (const auto& p : c.parameters()) {
-        params.push_back({{"name", p.name()},
-                          {"unit", p.unit()},
-                          {"prior", p.prior()},
-                          {"refined", p.refined()},
-                          {"posterior_sigma", p.posterior_sigma()}});
-      }
-      std::printf("%s\n", nlohmann::ordered_json{{"event", "calibration_update"},
-                                                 {"t_s", c.t_s()},
-                                                 {"update", c.update()},
-                                                 {"holds", c.holds()},
-                                                 {"parameters", params}}
-                              .dump()
-                              .c_str());
-    } else {
-      // The parameters that moved by more than their posterior sd, from the stored value.
-      std::string moved;
-      for (const auto& p : c.parameters()) {
-        const double change = p.refined() - p.prior();
-        if (!(std::abs(change) > p.posterior_sigma())) continue;
-        char buf[128];
-        std::snprintf(buf, sizeof buf, " %s %+.3g %s;", p.name().c_str(), change, p.unit().c_str());
-        moved += buf;
-      }
-      std::printf("t=%7.2f s calibration update %d (%d holds over %.0f deg):%s\n", c.t_s(),
-                  c.update(), c.holds(), c.hold_angle_spread_rad() * 180.0 / 3.141592653589793,
-                  moved.empty() ? " nothing beyond its sd" : moved.c_str());
+    std::vector<EventParameter> params;
+    for (const auto& p : c.parameters()) {
+      params.push_back({p.name(), p.unit(), p.prior(), p.refined(), p.posterior_sigma()});
     }
+    PrintCalibrationUpdateLine(c.t_s(), c.update(), c.holds(), c.hold_angle_spread_rad(), params,
+                               json);
   } else if (m.has_rejected()) {
     std::lock_guard<std::mutex> lock(state->mu);
     ++state->rejected;

@@ -1,6 +1,7 @@
 #include "core/session/estimate_history.h"
 
 #include <cmath>
+#include <utility>
 
 namespace accelpos::session {
 
@@ -32,6 +33,19 @@ void EstimateHistory::OnEstimate(const EstimateEvent& e) {
 }
 
 void EstimateHistory::OnConvergence(const ConvergenceEvent& e) { changes_.push_back(e); }
+
+void EstimateHistory::OnCalibrationUpdate(const CalibrationUpdateEvent& e) {
+  CalibrationUpdateRecord r;
+  r.sample_count = e.sample_count;
+  r.t_s = e.t_s;
+  r.update = e.update;
+  if (e.refinement != nullptr) {
+    r.holds = e.refinement->summary.holds;
+    r.hold_angle_spread_rad = e.refinement->summary.hold_angle_spread_rad;
+    r.parameters = e.refinement->parameters;
+  }
+  updates_.push_back(std::move(r));
+}
 
 void EstimateHistory::Finish() {
   for (PerEngine& p : engines_) {

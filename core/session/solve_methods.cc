@@ -98,6 +98,7 @@ Result<MethodOutcome> SolveWithMethod(const Recording& recording, const Calibrat
     history->Finish();
     out.history = history->estimates();
     out.convergence = history->changes();
+    out.calibration_update_history = history->calibration_updates();
   }
   if (outcomes.empty()) return Internal("the session pipeline returned no engine outcome");
   EngineOutcome& o = outcomes.front();

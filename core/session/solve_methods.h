@@ -15,6 +15,7 @@
 #include "core/common/positioning_result.h"
 #include "core/common/recording.h"
 #include "core/common/status.h"
+#include "core/session/estimate_history.h"
 #include "core/session/session_pipeline.h"
 
 namespace accelpos::session {
@@ -47,6 +48,7 @@ struct MethodOutcome {
   // With SolveMethodOptions::history_every_s (streaming engines only), in event order.
   std::vector<EstimateEvent> history;
   std::vector<ConvergenceEvent> convergence;
+  std::vector<CalibrationUpdateRecord> calibration_update_history;
 };
 
 // "analytic", "ekf", "ekf-aug", "rls", "norm", "batch-ls", "rts" (rts_smoother.h; like norm it

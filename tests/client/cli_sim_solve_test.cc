@@ -61,6 +61,61 @@ TEST_F(CliSimSolve, SolveRecoversTheSimulatedGeometry) {
   }
 }
 
+// A streaming engine's convergence history comes before the result: state changes that chain
+// (each from the previous one's to) and end in the result's state, estimates in data-time order,
+// one calibration_update line per in-session update the result counts; none with
+// --history-every 0. The perturbed calibration makes the refinement put updates in force.
+TEST_F(CliSimSolve, SolvePrintsTheStreamingEnginesConvergenceHistory) {
+  const fs::path out = dir_ / "thesis";
+  ASSERT_EQ(RunCli("sim --scenario thesis --seed 7 --duration 60 --out " + out.string()).exit_code,
+            0);
+  const std::string args = "solve " + (out / "recording.csv").string() + " --calibration " +
+                           (out / "calibration_perturbed.json").string() + " --method rls";
+  CliRun solve = RunCli(args + " --json");
+  ASSERT_EQ(solve.exit_code, 0) << solve.out;
+  const auto result = nlohmann::json::parse(LastLine(solve.out));
+  std::istringstream lines(solve.out);
+  std::string line, state = "waiting_for_static";
+  int estimates = 0, changes = 0, updates = 0;
+  double last_estimate_t_s = -1.0;
+  while (std::getline(lines, line)) {
+    if (line.empty() || line[0] != '{') continue;
+    const auto j = nlohmann::json::parse(line);
+    if (!j.contains("event")) continue;
+    if (j["event"] == "estimate") {
+      EXPECT_EQ(j["engine"], "rls");
+      EXPECT_GE(j["t_s"].get<double>(), last_estimate_t_s);
+      last_estimate_t_s = j["t_s"].get<double>();
+      EXPECT_EQ(j["state"], state) << line;  // changes come before the estimate showing them
+      ++estimates;
+    } else if (j["event"] == "convergence") {
+      EXPECT_EQ(j["from"], state) << line;
+      state = j["to"].get<std::string>();
+      ++changes;
+    } else if (j["event"] == "calibration_update") {
+      EXPECT_EQ(j["update"].get<int>(), ++updates) << line;
+      EXPECT_FALSE(j["parameters"].empty()) << line;
+    }
+  }
+  // 60 s at one estimate per s of data (the default --history-every 1), give or take the
+  // initial static period before the first.
+  EXPECT_GE(estimates, 50);
+  EXPECT_GE(changes, 2);  // out of waiting_for_static, and on towards convergence
+  EXPECT_EQ(state, result["state"]);
+  EXPECT_EQ(updates, result["calibration_updates"].get<int>());
+  EXPECT_GE(updates, 1);
+
+  CliRun text = RunCli(args);
+  ASSERT_EQ(text.exit_code, 0) << text.out;
+  EXPECT_NE(text.out.find("convergence history:"), std::string::npos) << text.out;
+  EXPECT_NE(text.out.find("waiting_for_static -> "), std::string::npos) << text.out;
+  EXPECT_NE(text.out.find("calibration update 1 ("), std::string::npos) << text.out;
+
+  CliRun none = RunCli(args + " --json --history-every 0");
+  ASSERT_EQ(none.exit_code, 0) << none.out;
+  EXPECT_EQ(none.out.find("\"event\""), std::string::npos) << none.out;
+}
+
 TEST_F(CliSimSolve, SimWritesIdenticalBytesForTheSameSeed) {
   ASSERT_EQ(RunCli("sim --scenario short_arm --seed 3 --duration 12 --out " + (dir_ / "a").string())
                 .exit_code,
