@@ -2,8 +2,6 @@
 
 #include <cmath>
 
-#include <Eigen/Cholesky>
-
 #include "core/positioning/measurement_noise.h"
 
 namespace accelpos::positioning {
@@ -30,6 +28,7 @@ Result<EkfAugmented> EkfAugmented::Create(const EkfAugmentedOptions& options) {
   EkfAugmented e;
   e.options_ = options;
   e.r_ = RegularisedMeasurementNoise(options.r, options.r_floor);
+  e.whitening_ = WhiteningOf(e.r_);
   e.Reset();
   return e;
 }
@@ -206,29 +205,7 @@ EkfStepInfo EkfAugmented::PushImpl(const EngineSample& s, EkfAugmentedPrior* pri
   Mat58 h = MeasurementJacobian(x_, g);
   if (warm) h.col(6).setZero();
   EkfStepInfo info;
-  info.innovation = y - Measurement(x_, g);
-  // Coefficient-based products and S⁻¹ applied row by row: at these sizes Eigen's GEMM and
-  // blocked triangular-solve paths (packing, dynamic kernels) cost more than the arithmetic.
-  const Mat85 pht = p_.lazyProduct(h.transpose());
-  Mat5 sm = h.lazyProduct(pht) + r_;
-  sm = 0.5 * (sm + sm.transpose());
-  const Eigen::LDLT<Mat5> ldlt(sm);
-  Mat85 k;
-  for (int i = 0; i < 8; ++i) k.row(i) = ldlt.solve(pht.row(i).transpose()).transpose();
-  info.nis = info.innovation.dot(ldlt.solve(info.innovation));
-  {  // ekf_seed.h EkfStepInfo::score_l
-    const Mat2 h_dl = h.block<2, 2>(0, 4);
-    const Mat2 s_inv_h = sm.block<2, 2>(0, 0).ldlt().solve(h_dl);
-    info.score_l.noalias() = s_inv_h.transpose() * info.innovation.head<2>();
-    info.information_l.noalias() = h_dl.transpose() * s_inv_h;
-  }
-  x_.noalias() += k * info.innovation;
-  const Mat8 ikh = Mat8::Identity() - k.lazyProduct(h);
-  const Mat8 ikh_p = ikh.lazyProduct(p_);
-  const Mat85 kr = k.lazyProduct(r_);
-  p_ = ikh_p.lazyProduct(ikh.transpose());
-  p_.noalias() += kr.lazyProduct(k.transpose());
-  p_ = 0.5 * (p_ + p_.transpose());
+  SequentialJosephUpdate<8>(h, y - Measurement(x_, g), r_, whitening_, &x_, &p_, &info);
   if (warm) {
     x_[6] = s.psi_rad;  // the zeroed column leaves psi uncorrected; keep the input exactly
   }
@@ -268,6 +245,7 @@ Status EkfAugmented::Load(ArchiveReader* r) {
   ACCELPOS_RETURN_IF_ERROR(r->Matrix(&x_, "EkfAugmented x"));
   ACCELPOS_RETURN_IF_ERROR(r->Matrix(&p_, "EkfAugmented P"));
   ACCELPOS_RETURN_IF_ERROR(r->Matrix(&r_, "EkfAugmented R"));
+  whitening_ = WhiteningOf(r_);
   ACCELPOS_RETURN_IF_ERROR(r->F64(&last_t_s_, "EkfAugmented t"));
   std::int64_t n = 0;
   ACCELPOS_RETURN_IF_ERROR(r->I64(&n, "EkfAugmented samples"));

@@ -10,8 +10,9 @@
 // corrects the bias: static holds re-anchor the integral instead of being discarded.
 // Q: the [psi, omega, alpha] block is the white-jerk model q_jerk·[[dt⁵/20, dt⁴/8, dt³/6],
 // [dt⁴/8, dt³/3, dt²/2], [dt³/6, dt²/2, dt]], q_jerk adapted to the motion after the warm
-// start (ekf_seed.h JerkTracker); distances q_distance·dt; bias q_bias·dt. Joseph-form update,
-// symmetrised covariance, fixed-size 8×8 matrices, no allocation.
+// start (ekf_seed.h JerkTracker); distances q_distance·dt; bias q_bias·dt. Joseph-form update one
+// whitened measurement at a time (ekf_seed.h SequentialJosephUpdate), fixed-size 8×8 matrices, no
+// allocation.
 //
 // Warm-up: while any distance state's sd exceeds warmup_sigma_m, psi is an input as in the
 // seed EKF: the driver's integrated gyro angle (EngineSample::psi_rad), uncorrelated, with sd
@@ -121,6 +122,7 @@ class EkfAugmented {
   Vec8 x_ = Vec8::Zero();
   Mat8 p_ = Mat8::Zero();
   Mat5 r_ = Mat5::Identity();
+  Mat5 whitening_ = Mat5::Identity();  // WhiteningOf(r_): not saved, derived from r_
   double last_t_s_ = 0.0;
   long long samples_ = 0;
   EkfWarmStart warm_;

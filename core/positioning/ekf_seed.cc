@@ -3,8 +3,6 @@
 #include <algorithm>
 #include <cmath>
 
-#include <Eigen/Cholesky>
-
 #include "core/positioning/measurement_noise.h"
 
 namespace accelpos::positioning {
@@ -145,6 +143,7 @@ Result<EkfSeed> EkfSeed::Create(const EkfSeedOptions& options) {
   EkfSeed e;
   e.options_ = options;
   e.r_ = RegularisedMeasurementNoise(options.r, options.r_floor);
+  e.whitening_ = WhiteningOf(e.r_);
   e.Reset();
   return e;
 }
@@ -264,30 +263,7 @@ EkfStepInfo EkfSeed::Push(const EngineSample& s) {
   Mat56 h = MeasurementJacobian(x_);
   if (!options_.accel_updates_kinematics) h.block<4, 2>(0, 0).setZero();
   EkfStepInfo info;
-  info.innovation = y - Measurement(x_);
-  // Coefficient-based products and S⁻¹ applied row by row (ekf_augmented.cc: Eigen's GEMM
-  // and blocked solve paths cost more than the arithmetic at these sizes).
-  const Mat65 pht = p_.lazyProduct(h.transpose());
-  Mat5 sm = h.lazyProduct(pht) + r_;
-  sm = 0.5 * (sm + sm.transpose());
-  const Eigen::LDLT<Mat5> ldlt(sm);
-  Mat65 k;
-  for (int i = 0; i < 6; ++i) k.row(i) = ldlt.solve(pht.row(i).transpose()).transpose();
-  info.nis = info.innovation.dot(ldlt.solve(info.innovation));
-  {  // ekf_seed.h EkfStepInfo::score_l
-    const Mat2 h_dl = h.block<2, 2>(0, 4);
-    const Mat2 s_inv_h = sm.block<2, 2>(0, 0).ldlt().solve(h_dl);
-    info.score_l.noalias() = s_inv_h.transpose() * info.innovation.head<2>();
-    info.information_l.noalias() = h_dl.transpose() * s_inv_h;
-  }
-  x_.noalias() += k * info.innovation;
-  // Joseph form: P = (I − KH) P (I − KH)ᵀ + K R Kᵀ (stays positive semi-definite).
-  const Mat6 ikh = Mat6::Identity() - k.lazyProduct(h);
-  const Mat6 ikh_p = ikh.lazyProduct(p_);
-  const Mat65 kr = k.lazyProduct(r_);
-  p_ = ikh_p.lazyProduct(ikh.transpose());
-  p_.noalias() += kr.lazyProduct(k.transpose());
-  p_ = 0.5 * (p_ + p_.transpose());
+  SequentialJosephUpdate<6>(h, y - Measurement(x_), r_, whitening_, &x_, &p_, &info);
   return info;
 }
 
@@ -319,6 +295,7 @@ Status EkfSeed::Load(ArchiveReader* r) {
   ACCELPOS_RETURN_IF_ERROR(r->Matrix(&x_, "EkfSeed x"));
   ACCELPOS_RETURN_IF_ERROR(r->Matrix(&p_, "EkfSeed P"));
   ACCELPOS_RETURN_IF_ERROR(r->Matrix(&r_, "EkfSeed R"));
+  whitening_ = WhiteningOf(r_);
   ACCELPOS_RETURN_IF_ERROR(r->F64(&last_t_s_, "EkfSeed t"));
   std::int64_t n = 0;
   ACCELPOS_RETURN_IF_ERROR(r->I64(&n, "EkfSeed samples"));

@@ -11,8 +11,8 @@
 // sensor can still be tracked once the innovation test (convergence.h) re-opens P.
 // R: the covariance of the five measurement channels over a static period with the means
 // removed (EkfSeed::StaticMeasurementCovariance), floored at r_floor on the diagonal.
-// Update: Joseph form, covariance symmetrised after every step. Fixed-size Eigen only, no
-// allocation in Push().
+// Update: Joseph form, one whitened measurement at a time (SequentialJosephUpdate below).
+// Fixed-size Eigen only, no allocation in Push().
 
 #include <algorithm>
 #include <cmath>
@@ -210,6 +210,7 @@ class EkfSeed {
   Vec6 x_ = Vec6::Zero();
   Mat6 p_ = Mat6::Zero();
   Mat5 r_ = Mat5::Identity();
+  Mat5 whitening_ = Mat5::Identity();  // WhiteningOf(r_): not saved, derived from r_
   double last_t_s_ = 0.0;
   long long samples_ = 0;
   EkfWarmStart warm_;
@@ -252,6 +253,65 @@ void ApplyWarmStart(const EkfWarmStart& w, Eigen::Matrix<double, N, 1>* x,
     const double sd = i < 4 ? sd_r : sd_l;
     ResetStateCovariance<N>(i, sd * sd, p);
   }
+}
+
+// The EKF measurement update of both filters: the five measurements whitened (W = L⁻¹,
+// R = L Lᵀ, measurement_noise.h WhiteningOf) and applied one scalar at a time with H kept at the
+// prior x. In exact arithmetic that is the joint update (same x, P and NIS: the sequential
+// innovations are independent with variances s_i); it costs O(5 N²) instead of the joint
+// form's dense N×N products and 5×5 factorisation, which were most of the filters' time.
+// Each scalar update is the Joseph form, expanded: with a = P hᵀ, s = h a + 1,
+//   P ← (I − k h) P (I − k h)ᵀ + k kᵀ = P − k aᵀ − a kᵀ + s k kᵀ,
+// whose error is second order in the gain's (the Joseph form's point) and which is symmetric by
+// construction (the lower triangle computed, the upper mirrored). `h` and `innovation` are the
+// unwhitened ones (rows [dx, dy, sx, sy, omega_gyro]); info gets the innovation, the NIS
+// νᵀ S⁻¹ ν (Σ ν̃ᵢ² / sᵢ) and score_l / information_l (from the prior P).
+template <int N>
+void SequentialJosephUpdate(const Eigen::Matrix<double, 5, N>& h, const Vec5& innovation,
+                            const Mat5& r, const Mat5& whitening, Eigen::Matrix<double, N, 1>* x,
+                            Eigen::Matrix<double, N, N>* p, EkfStepInfo* info) {
+  using RowN = Eigen::Matrix<double, 1, N>;
+  using VecN = Eigen::Matrix<double, N, 1>;
+  info->innovation = innovation;
+  {  // EkfStepInfo::score_l: the d rows' own S block, S_dd = H_d P H_dᵀ + R_dd.
+    const Eigen::Matrix<double, N, 2> p_hdt = p->lazyProduct(h.template topRows<2>().transpose());
+    Mat2 s_dd = h.template topRows<2>().lazyProduct(p_hdt) + r.template block<2, 2>(0, 0);
+    s_dd(0, 1) = s_dd(1, 0) = 0.5 * (s_dd(0, 1) + s_dd(1, 0));
+    const Mat2 h_dl = h.template block<2, 2>(0, 4);
+    const Mat2 s_inv_h = s_dd.inverse() * h_dl;  // 2×2, positive definite
+    info->score_l.noalias() = s_inv_h.transpose() * innovation.template head<2>();
+    info->information_l.noalias() = h_dl.transpose() * s_inv_h;
+  }
+  Eigen::Matrix<double, 5, N> hw;
+  Vec5 nu;
+  for (int i = 0; i < 5; ++i) {  // W lower triangular
+    hw.row(i) = whitening(i, 0) * h.row(0);
+    nu[i] = whitening(i, 0) * innovation[0];
+    for (int j = 1; j <= i; ++j) {
+      hw.row(i) += whitening(i, j) * h.row(j);
+      nu[i] += whitening(i, j) * innovation[j];
+    }
+  }
+  double nis = 0.0;
+  for (int i = 0; i < 5; ++i) {
+    const RowN hi = hw.row(i);
+    const VecN a = p->lazyProduct(hi.transpose());
+    const double s = hi.dot(a) + 1.0;
+    const VecN k = a / s;
+    const double v = nu[i];
+    nis += v * v / s;
+    x->noalias() += v * k;
+    // The later measurements' innovations at the updated x (H fixed at the prior).
+    for (int j = i + 1; j < 5; ++j) nu[j] -= hw.row(j).dot(k) * v;
+    for (int c = 0; c < N; ++c) {
+      for (int rr = c; rr < N; ++rr) {
+        const double value = (*p)(rr, c) - k[rr] * a[c] - a[rr] * k[c] + s * k[rr] * k[c];
+        (*p)(rr, c) = value;
+        (*p)(c, rr) = value;
+      }
+    }
+  }
+  info->nis = nis;
 }
 
 }  // namespace accelpos::positioning

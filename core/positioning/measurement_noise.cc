@@ -21,4 +21,11 @@ Mat5 RegularisedMeasurementNoise(const Mat5& r, double r_floor) {
   return 0.5 * (r + r.transpose()) + r_floor * Mat5::Identity();
 }
 
+Mat5 WhiteningOf(const Mat5& r) {
+  const Eigen::LLT<Mat5> llt(r);
+  Mat5 w = Mat5::Identity();
+  llt.matrixL().solveInPlace(w);
+  return w;
+}
+
 }  // namespace accelpos::positioning

@@ -11,5 +11,9 @@ namespace accelpos::positioning {
 Status ValidateMeasurementNoise(const Mat5& r, double r_floor, const char* engine);
 // (R + Rᵀ)/2 + r_floor·I: the symmetric, floored R the filters use.
 Mat5 RegularisedMeasurementNoise(const Mat5& r, double r_floor);
+// W = L⁻¹ for R = L Lᵀ (Cholesky; R regularised, so positive definite): W y has unit,
+// uncorrelated noise, so the EKFs can take the five measurements one scalar at a time
+// (SequentialJosephUpdate, ekf_seed.h). Lower triangular.
+Mat5 WhiteningOf(const Mat5& r);
 
 }  // namespace accelpos::positioning

@@ -3,11 +3,13 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <numbers>
 
 #include "core/positioning/analytic_engine.h"
 #include "core/positioning/ekf_augmented.h"
 #include "core/positioning/ekf_seed.h"
+#include "core/positioning/measurement_noise.h"
 #include "tests/core/positioning/engines_testing.h"
 #include "tests/core/positioning/numerical_jacobian_testing.h"
 
@@ -135,6 +137,48 @@ TEST(EkfAugmented, JacobianMatchesCentralDifferences) {
 // Ideal data, exact inputs, tiny R: the EKF is a (nearly) exact nonlinear least-squares solver
 // once alpha is tracked. What limits it is the constant-alpha model: alpha lags the true
 // alpha by the filter's tracking error, which the tiny R forces into the state instead.
+// The one-scalar-at-a-time Joseph update against the joint textbook one, K = P Hᵀ S⁻¹,
+// P⁺ = (I − K H) P (I − K H)ᵀ + K R Kᵀ: the same x, P and NIS in exact arithmetic, so equal to
+// rounding (1e-10 relative: 8×8 products of O(1) entries, S conditioned to ≈ 1e3 here) on
+// random draws with a correlated R, the filters' real case (the static covariance).
+TEST(SequentialJosephUpdate, EqualsTheJointJosephUpdate) {
+  std::srand(7);
+  for (int trial = 0; trial < 20; ++trial) {
+    const Mat8 a = Mat8::Random();
+    const Mat8 p = a * a.transpose() + 0.1 * Mat8::Identity();
+    const Mat5 b = Mat5::Random();
+    const Mat5 r = 0.01 * (b * b.transpose() + 0.05 * Mat5::Identity());
+    const Eigen::Matrix<double, 5, 8> h = Eigen::Matrix<double, 5, 8>::Random();
+    const Vec5 nu = Vec5::Random();
+    const Vec8 x0 = Vec8::Random();
+
+    const Mat5 s = h * p * h.transpose() + r;
+    const Eigen::Matrix<double, 8, 5> k = p * h.transpose() * s.inverse();
+    const Vec8 x_joint = x0 + k * nu;
+    const Mat8 ikh = Mat8::Identity() - k * h;
+    const Mat8 p_joint = ikh * p * ikh.transpose() + k * r * k.transpose();
+    const double nis_joint = nu.dot(s.inverse() * nu);
+
+    Vec8 x = x0;
+    Mat8 p_seq = p;
+    EkfStepInfo info;
+    SequentialJosephUpdate<8>(h, nu, r, WhiteningOf(r), &x, &p_seq, &info);
+    EXPECT_LE((x - x_joint).norm(), 1e-10 * x_joint.norm()) << trial;
+    EXPECT_LE((p_seq - p_joint).norm(), 1e-10 * p.norm()) << trial;
+    EXPECT_NEAR(info.nis, nis_joint, 1e-10 * nis_joint) << trial;
+    EXPECT_EQ(p_seq, p_seq.transpose()) << trial;  // symmetric by construction, exactly
+    // score_l / information_l: the d rows' own block of S.
+    const Mat2 s_dd_inv = s.block<2, 2>(0, 0).inverse();
+    const Mat2 h_dl = h.block<2, 2>(0, 4);
+    EXPECT_LE((info.information_l - h_dl.transpose() * s_dd_inv * h_dl).norm(),
+              1e-10 * info.information_l.norm())
+        << trial;
+    EXPECT_LE((info.score_l - h_dl.transpose() * s_dd_inv * nu.head<2>()).norm(),
+              1e-10 * info.score_l.norm())
+        << trial;
+  }
+}
+
 TEST(EkfSeed, ConvergesOnExactInputs) {
   ExactInputOptions o;
   o.duration_s = 40.0;
