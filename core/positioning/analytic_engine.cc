@@ -45,7 +45,6 @@ Result<AnalyticEngine> AnalyticEngine::Create(const AnalyticEngineOptions& optio
   e.two_moment_.min_excitation = 1e-12;
   e.window_.resize(WindowCapacity(options));
   e.reservoir_.resize(4 * static_cast<size_t>(options.reservoir_size));
-  e.values_.resize(options.reservoir_size);
   e.scratch_.resize(options.reservoir_size);
   return e;
 }
@@ -115,22 +114,78 @@ void AnalyticEngine::Push(const EngineSample& s) {
   }
 }
 
-double AnalyticEngine::KdeMode(const double* values, int n, int grid, double* scratch,
-                               double* bandwidth, double* robust_sd) {
-  // Quantiles by selection, the same order statistics a sort gives (a full sort cost a tenth
-  // of the seed configuration's pipeline): the median first, then each quartile within the
-  // half the median's selection left it in.
-  std::copy(values, values + n, scratch);
+void AnalyticEngine::SelectQuartiles(const float* values, int n, float* scratch, const float* hint,
+                                     float* quartiles) {
   auto index_of = [n](double q) {
     return std::clamp(static_cast<int>(std::lround(q * (n - 1))), 0, n - 1);
   };
-  const int i50 = index_of(0.5), i25 = index_of(0.25), i75 = index_of(0.75);
-  std::nth_element(scratch, scratch + i50, scratch + n);
-  const double median = scratch[i50];
-  if (i25 < i50) std::nth_element(scratch, scratch + i25, scratch + i50);
-  const double q25 = scratch[i25];
-  if (i75 > i50) std::nth_element(scratch + i50 + 1, scratch + i75, scratch + n);
-  const double iqr = scratch[i75] - q25;
+  const int idx[3] = {index_of(0.25), index_of(0.5), index_of(0.75)};
+  bool found[3] = {false, false, false};
+  std::copy(values, values + n, scratch);
+  const float width = hint != nullptr ? 0.05F * (hint[2] - hint[0]) : 0.0F;
+  float edge[6];  // band q is [edge[2q], edge[2q + 1]]
+  for (int q = 0; q < 3 && width > 0.0F; ++q) {
+    edge[2 * q] = hint[q] - width;
+    edge[2 * q + 1] = hint[q] + width;
+  }
+  if (width > 0.0F && edge[1] < edge[2] && edge[3] < edge[4]) {
+    // Bucket b(v) = the number of edges below v (a band's own edges included): 0 … 6, the
+    // bands are 1, 3, 5, and every value of bucket b is below every value of bucket b + 1, so
+    // the value of global rank r lies in the bucket whose range of positions holds r.
+    auto bucket = [&edge](float v) {
+      return static_cast<int>(v >= edge[0]) + static_cast<int>(v > edge[1]) +
+             static_cast<int>(v >= edge[2]) + static_cast<int>(v > edge[3]) +
+             static_cast<int>(v >= edge[4]) + static_cast<int>(v > edge[5]);
+    };
+    int start[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+    for (int i = 0; i < n; ++i) ++start[bucket(values[i]) + 1];
+    for (int b = 1; b < 8; ++b) start[b] += start[b - 1];
+    int next[7];
+    std::copy(start, start + 7, next);
+    for (int i = 0; i < n; ++i) scratch[next[bucket(values[i])]++] = values[i];
+    for (int q = 0; q < 3; ++q) {
+      const int lo = start[2 * q + 1], hi = start[2 * q + 2];
+      if (idx[q] < lo || idx[q] >= hi) continue;  // the hint was off: the whole set below
+      std::nth_element(scratch + lo, scratch + idx[q], scratch + hi);
+      quartiles[q] = scratch[idx[q]];
+      found[q] = true;
+    }
+  }
+  // Without a usable hint: the median first, then each quartile within the half the median's
+  // selection left it in. (scratch is a permutation of the values in either case.)
+  if (!found[1]) {
+    std::nth_element(scratch, scratch + idx[1], scratch + n);
+    quartiles[1] = scratch[idx[1]];
+    if (!found[0]) {
+      if (idx[0] < idx[1]) std::nth_element(scratch, scratch + idx[0], scratch + idx[1]);
+      quartiles[0] = scratch[idx[0]];
+      found[0] = true;
+    }
+    if (!found[2]) {
+      if (idx[2] > idx[1]) std::nth_element(scratch + idx[1] + 1, scratch + idx[2], scratch + n);
+      quartiles[2] = scratch[idx[2]];
+      found[2] = true;
+    }
+  }
+  for (int q : {0, 2}) {
+    if (found[q]) continue;
+    std::nth_element(scratch, scratch + idx[q], scratch + n);
+    quartiles[q] = scratch[idx[q]];
+  }
+}
+
+double AnalyticEngine::KdeMode(const float* values, int n, int grid, float* scratch,
+                               double* bandwidth, double* robust_sd, const float* quartile_hint,
+                               float* quartiles) {
+  // Quartiles by selection, the same order statistics a sort gives (a full sort cost a tenth
+  // of the seed configuration's pipeline; the selection alone was still 18 % of it until it
+  // took the previous estimate's quartiles as hints).
+  float q[3];
+  SelectQuartiles(values, n, scratch, quartile_hint, q);
+  if (quartiles != nullptr) std::copy(q, q + 3, quartiles);
+  const double median = q[1];
+  const double q25 = q[0];
+  const double iqr = static_cast<double>(q[2]) - q25;
   double mean = 0.0;
   for (int i = 0; i < n; ++i) mean += values[i];
   mean /= n;
@@ -165,31 +220,66 @@ double AnalyticEngine::KdeMode(const double* values, int n, int grid, double* sc
   std::vector<double> kernel(static_cast<size_t>(half) + 1);
   for (int j = 0; j <= half; ++j) kernel[j] = std::exp(-(j * step) * (j * step) * inv2h2);
   double best_x = median, best_f = -1.0;
+  int best_g = -1;
+  double f_prev = 0.0, f_best_prev = 0.0, f_best_next = 0.0;
   for (int g = 0; g < grid; ++g) {
     double f = 0.0;
     for (int j = std::max(0, g - half); j <= std::min(grid - 1, g + half); ++j) {
       f += counts[j] * kernel[std::abs(j - g)];
     }
+    if (g == best_g + 1) f_best_next = f;
     if (f > best_f) {
       best_f = f;
       best_x = lo + step * g;
+      best_g = g;
+      f_best_prev = f_prev;
+    }
+    f_prev = f;
+  }
+  // The parabola through the best node and its neighbours puts the start within a small
+  // fraction of a node of the peak: Newton below then needs a step fewer (it took 3.25 on
+  // average from the node).
+  if (best_g > 0 && best_g < grid - 1) {
+    const double curvature = f_best_prev - 2.0 * best_f + f_best_next;
+    if (curvature < 0.0) {
+      const double offset = 0.5 * (f_best_prev - f_best_next) / curvature;
+      if (std::abs(offset) <= 0.5) best_x += offset * step;
     }
   }
-  // The exact KDE's local maximum next to that node, over the values within ±4 h of x (the
+  // The exact KDE's local maximum next to that start, over the values within ±4 h of x (the
   // kernel beyond is < e^-8 of its peak), stopping when a step is below 1e-6 h: far below the
   // estimate's own spread. With S0 = Σk, S1 = Σk·z, S2 = Σk·z² (z = v − x): f ∝ S0,
   // f' ∝ S1/h², f'' ∝ (S2/h² − S0)/h². Newton's step −f'/f'' = S1 / (S0 − S2/h²) where f is
-  // concave (quadratic convergence: 3–5 steps), else the mean-shift step S1/S0 (always uphill,
+  // concave (quadratic convergence: 2–4 steps), else the mean-shift step S1/S0 (always uphill,
   // but linear: it took tens of steps, each ~n/2 exponentials, and was 40 % of the seed
   // configuration's pipeline). Both stop at the same stationary point.
+  // The sums run over the values within ±(4 h + margin) of the centre they were gathered at,
+  // in their original order, so they are the sums over all n values (bit for bit) while x
+  // stays within `margin` of that centre; they are gathered again when it leaves.
+  const double margin = 2.0 * h;
+  double centre = best_x;
+  int m = 0;
+  auto gather = [&] {
+    const double reach = 4.0 * h + margin;
+    m = 0;
+    for (int i = 0; i < n; ++i) {
+      scratch[m] = values[i];
+      m += std::abs(values[i] - centre) <= reach ? 1 : 0;
+    }
+  };
+  gather();
   double x = best_x;
   const double inv_h2 = 2.0 * inv2h2;
   for (int it = 0; it < 200; ++it) {
+    if (std::abs(x - centre) > margin) {
+      centre = x;
+      gather();
+    }
     double s0 = 0.0, s1 = 0.0, s2 = 0.0;
-    for (int i = 0; i < n; ++i) {
-      const double z = values[i] - x;
+    for (int i = 0; i < m; ++i) {
+      const double z = scratch[i] - x;
       if (std::abs(z) > 4.0 * h) continue;
-      const double k = std::exp(-z * z * inv2h2);
+      const double k = std::exp(static_cast<float>(-z * z * inv2h2));
       s0 += k;
       s1 += k * z;
       s2 += k * z * z;
@@ -217,11 +307,16 @@ EngineEstimate AnalyticEngine::Estimate() {
   const double n_eff = std::max(1.0, static_cast<double>(n) / options_.pairs_per_sample);
   for (int p = 0; p < 4; ++p) {
     double h = 0.0, sd = 0.0;
-    std::copy_n(reservoir_.begin() + static_cast<std::ptrdiff_t>(p * k), n, values_.begin());
-    mode[p] = KdeMode(values_.data(), n, options_.kde_grid, scratch_.data(), &h, &sd);
+    // The previous estimate's quartiles as selection hints: the reservoir moves little between
+    // estimates. They only speed the selection up (its result is exact either way), so they
+    // are not checkpointed.
+    const float* hint = have_quartile_hints_ ? quartile_hints_[p].data() : nullptr;
+    mode[p] = KdeMode(reservoir_.data() + p * k, n, options_.kde_grid, scratch_.data(), &h, &sd,
+                      hint, quartile_hints_[p].data());
     summary_.bandwidth[p] = h;
     e.cov_rl(p, p) = sd * sd / n_eff;
   }
+  have_quartile_hints_ = true;
   e.r_in_a1 = Vec2(mode[0], mode[1]);
   e.l_in_a1 = Vec2(mode[2], mode[3]);
   e.valid = true;

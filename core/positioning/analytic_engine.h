@@ -10,8 +10,8 @@
 // range and re-binning, while the reservoir gives the exact KDE; (b) a sliding reservoir
 // forgets an old placement after `reservoir_size` pairs, which is what re-convergence after
 // a slipped sensor needs. Cost: 4·reservoir_size floats (a float's 6e-8 relative step is
-// 0.06 µm at 1 m, far below any pair's scatter) plus reservoir_size doubles of scratch for
-// each parameter's copy and its selections; the KDE is evaluated only in Estimate()
+// 0.06 µm at 1 m, far below any pair's scatter) plus reservoir_size floats of scratch for the
+// selections (the KDE reads the reservoir in place); the KDE is evaluated only in Estimate()
 // (O(reservoir_size · grid)), never in Push().
 //
 // Pair rule: every `pair_stride`-th dynamic sample (|omega| ≥ min_omega_rad_s, not flagged
@@ -29,6 +29,7 @@
 //
 // Push() never allocates (the window and reservoir are preallocated in Create()).
 
+#include <array>
 #include <span>
 #include <vector>
 
@@ -82,10 +83,21 @@ class AnalyticEngine {
             static_cast<std::size_t>(reservoir_count_)};
   }
 
-  // Mode of a Gaussian KDE with Silverman's bandwidth (exposed for tests). `scratch` must hold
-  // n values; `bandwidth` receives h.
-  static double KdeMode(const double* values, int n, int grid, double* scratch, double* bandwidth,
-                        double* robust_sd);
+  // Mode of a Gaussian KDE with Silverman's bandwidth (exposed for tests), of the reservoir's
+  // float values (the arithmetic in double). `scratch` must hold n values; `bandwidth`
+  // receives h.
+  // `quartile_hint` (optional): quartiles of a similar set, to speed up the selection
+  // (SelectQuartiles); `quartiles` (optional) receives this set's.
+  static double KdeMode(const float* values, int n, int grid, float* scratch, double* bandwidth,
+                        double* robust_sd, const float* quartile_hint = nullptr,
+                        float* quartiles = nullptr);
+  // The order statistics of ranks round(q (n − 1)), q = 1/4, 1/2, 3/4 (exactly what a sort
+  // gives) into quartiles[0..2]; scratch holds n values. With `hint` (quartiles of a similar
+  // set, e.g. the previous estimate's) each is selected within a band of ±5 % of the hinted
+  // IQR around its hint after one bucketing pass, and from the whole set when its rank falls
+  // outside the band: the hint changes the cost, never the result.
+  static void SelectQuartiles(const float* values, int n, float* scratch, const float* hint,
+                              float* quartiles);
 
  private:
   AnalyticEngine() = default;
@@ -104,8 +116,9 @@ class AnalyticEngine {
   std::vector<float> reservoir_;  // 4 × reservoir_size, parameter-major
   int reservoir_write_ = 0;
   int reservoir_count_ = 0;
-  std::vector<double> values_;  // one parameter's reservoir in double, for KdeMode
-  std::vector<double> scratch_;
+  std::vector<float> scratch_;  // KdeMode's selections and gathered values
+  std::array<std::array<float, 3>, 4> quartile_hints_{};  // the last Estimate()'s, per parameter
+  bool have_quartile_hints_ = false;
   long long samples_ = 0;
   AnalyticEngineSummary summary_;
 };

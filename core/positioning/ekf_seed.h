@@ -262,10 +262,10 @@ void ApplyWarmStart(const EkfWarmStart& w, Eigen::Matrix<double, N, 1>* x,
 // form's dense N×N products and 5×5 factorisation, which were most of the filters' time.
 // Each scalar update is the Joseph form, expanded: with a = P hᵀ, s = h a + 1,
 //   P ← (I − k h) P (I − k h)ᵀ + k kᵀ = P − k aᵀ − a kᵀ + s k kᵀ,
-// whose error is second order in the gain's (the Joseph form's point) and which is symmetric by
-// construction (the lower triangle computed, the upper mirrored). `h` and `innovation` are the
-// unwhitened ones (rows [dx, dy, sx, sy, omega_gyro]); info gets the innovation, the NIS
-// νᵀ S⁻¹ ν (Σ ν̃ᵢ² / sᵢ) and score_l / information_l (from the prior P).
+// whose error is second order in the gain's (the Joseph form's point) and which keeps P exactly
+// symmetric (each element's expression is symmetric in its two indices, bit for bit). `h` and
+// `innovation` are the unwhitened ones (rows [dx, dy, sx, sy, omega_gyro]); info gets the
+// innovation, the NIS νᵀ S⁻¹ ν (Σ ν̃ᵢ² / sᵢ) and score_l / information_l (from the prior P).
 template <int N>
 void SequentialJosephUpdate(const Eigen::Matrix<double, 5, N>& h, const Vec5& innovation,
                             const Mat5& r, const Mat5& whitening, Eigen::Matrix<double, N, 1>* x,
@@ -303,11 +303,11 @@ void SequentialJosephUpdate(const Eigen::Matrix<double, 5, N>& h, const Vec5& in
     x->noalias() += v * k;
     // The later measurements' innovations at the updated x (H fixed at the prior).
     for (int j = i + 1; j < 5; ++j) nu[j] -= hw.row(j).dot(k) * v;
+    // Every element, column by column (vectorised); (r, c) and (c, r) get bit-identical
+    // values: each product is commutative and the two cross terms are summed before use.
     for (int c = 0; c < N; ++c) {
-      for (int rr = c; rr < N; ++rr) {
-        const double value = (*p)(rr, c) - k[rr] * a[c] - a[rr] * k[c] + s * k[rr] * k[c];
-        (*p)(rr, c) = value;
-        (*p)(c, rr) = value;
+      for (int rr = 0; rr < N; ++rr) {
+        (*p)(rr, c) += (k[rr] * k[c]) * s - (k[rr] * a[c] + a[rr] * k[c]);
       }
     }
   }

@@ -48,11 +48,39 @@ TEST(AnalyticEngine, RecoversTheGeometryFromExactInputs) {
   }
 }
 
+// The quartiles are the sort's order statistics whatever the hint: none, the set's own, one a
+// little off, one far off, a degenerate one, and on data with many ties (exact equality: the
+// selection only reorders floats).
+TEST(AnalyticEngine, SelectQuartilesEqualsTheSortWithAnyHint) {
+  std::srand(11);
+  for (int n : {20, 101, 4096}) {
+    for (bool ties : {false, true}) {
+      std::vector<float> v(static_cast<std::size_t>(n)), scratch(v.size());
+      for (float& x : v) {
+        const float u = static_cast<float>(std::rand()) / static_cast<float>(RAND_MAX);
+        x = ties ? std::round(8.0F * u) / 8.0F : 0.3F + 0.1F * std::tan(2.5F * (u - 0.5F));
+      }
+      std::vector<float> sorted = v;
+      std::sort(sorted.begin(), sorted.end());
+      auto at = [&](double q) { return sorted[std::lround(q * (n - 1))]; };
+      const float truth[3] = {at(0.25), at(0.5), at(0.75)};
+      const float shifted[3] = {truth[0] + 0.01F, truth[1] - 0.01F, truth[2] + 0.02F};
+      const float far[3] = {truth[0] + 5.0F, truth[1] + 6.0F, truth[2] + 7.0F};
+      const float flat[3] = {truth[1], truth[1], truth[1]};
+      for (const float* hint : {static_cast<const float*>(nullptr), truth, shifted, far, flat}) {
+        float q[3] = {-1.0F, -1.0F, -1.0F};
+        AnalyticEngine::SelectQuartiles(v.data(), n, scratch.data(), hint, q);
+        for (int k = 0; k < 3; ++k) EXPECT_EQ(q[k], truth[k]) << "n " << n << " ties " << ties;
+      }
+    }
+  }
+}
+
 TEST(AnalyticEngine, KdeModeFindsThePeakNotTheMean) {
   // 900 values near 1.0 and 300 near 3.0: the mean (1.5) is far from the peak.
-  std::vector<double> v, scratch(1200);
-  for (int i = 0; i < 900; ++i) v.push_back(1.0 + 0.01 * std::sin(i * 0.7));
-  for (int i = 0; i < 300; ++i) v.push_back(3.0 + 0.01 * std::cos(i * 1.3));
+  std::vector<float> v, scratch(1200);
+  for (int i = 0; i < 900; ++i) v.push_back(static_cast<float>(1.0 + 0.01 * std::sin(i * 0.7)));
+  for (int i = 0; i < 300; ++i) v.push_back(static_cast<float>(3.0 + 0.01 * std::cos(i * 1.3)));
   double h = 0.0, sd = 0.0;
   const double mode = AnalyticEngine::KdeMode(v.data(), 1200, 128, scratch.data(), &h, &sd);
   // The peak of the first cluster: within its ±0.01 spread.
@@ -67,12 +95,13 @@ TEST(AnalyticEngine, KdeModeFindsThePeakNotTheMean) {
 // Tolerances: the solver stops at a step of 1e-6 h and ignores values beyond 4 h (kernel
 // < e^-8), which moves the stationary point by well under 1e-3 h; the scan's step is 1e-3 h.
 TEST(AnalyticEngine, KdeModeIsTheExactDensitysLocalMaximum) {
-  std::vector<double> v, scratch(4096);
+  std::vector<float> v, scratch(4096);  // floats, as the engine's reservoir holds them
   for (int i = 0; i < 4096; ++i) {
     const double u = (i + 0.5) / 4096.0;  // deterministic quantiles, shuffled below
-    v.push_back(i % 5 == 0 ? 0.3 + 0.05 * std::tan(3.0 * (u - 0.5))
-                           : 0.25 + 0.02 * std::sqrt(-2.0 * std::log(u)) *
-                                        std::cos(2.0 * std::numbers::pi * u * 7.0));
+    v.push_back(static_cast<float>(i % 5 == 0
+                                       ? 0.3 + 0.05 * std::tan(3.0 * (u - 0.5))
+                                       : 0.25 + 0.02 * std::sqrt(-2.0 * std::log(u)) *
+                                                    std::cos(2.0 * std::numbers::pi * u * 7.0)));
   }
   double h = 0.0, sd = 0.0;
   const double mode = AnalyticEngine::KdeMode(v.data(), 4096, 128, scratch.data(), &h, &sd);
