@@ -247,7 +247,7 @@ double AnalyticEngine::KdeMode(const float* values, int n, int grid, float* scra
     }
   }
   // The exact KDE's local maximum next to that start, over the values within ±4 h of x (the
-  // kernel beyond is < e^-8 of its peak), stopping when a step is below 1e-6 h: far below the
+  // kernel beyond is < e^-8 of its peak), stopping when it is within ≈ 1e-6 h: far below the
   // estimate's own spread. With S0 = Σk, S1 = Σk·z, S2 = Σk·z² (z = v − x): f ∝ S0,
   // f' ∝ S1/h², f'' ∝ (S2/h² − S0)/h². Newton's step −f'/f'' = S1 / (S0 − S2/h²) where f is
   // concave (quadratic convergence: 2–4 steps), else the mean-shift step S1/S0 (always uphill,
@@ -287,12 +287,19 @@ double AnalyticEngine::KdeMode(const float* values, int n, int grid, float* scra
     if (!(s0 > 0.0)) break;
     const double curvature = s0 - s2 * inv_h2;  // −f'' (up to the positive factor)
     double dx = s1 / s0;                        // mean-shift
+    bool newton_step = false;
     if (curvature > 0.0) {
       const double newton = s1 / curvature;
-      if (std::abs(newton) <= h) dx = newton;  // trust Newton within one bandwidth
+      if (std::abs(newton) <= h) {  // trust Newton within one bandwidth
+        dx = newton;
+        newton_step = true;
+      }
     }
     x += dx;
-    if (std::abs(dx) <= 1e-6 * h) break;
+    // A Newton step of e leaves an error of order e²/h (quadratic convergence, the KDE's
+    // derivatives scaling with h): below 1e-6 h after a step of 1e-3 h, without the pass
+    // that would only confirm it.
+    if (std::abs(dx) <= (newton_step ? 1e-3 : 1e-6) * h) break;
   }
   return x;
 }

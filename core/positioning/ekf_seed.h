@@ -270,7 +270,6 @@ template <int N>
 void SequentialJosephUpdate(const Eigen::Matrix<double, 5, N>& h, const Vec5& innovation,
                             const Mat5& r, const Mat5& whitening, Eigen::Matrix<double, N, 1>* x,
                             Eigen::Matrix<double, N, N>* p, EkfStepInfo* info) {
-  using RowN = Eigen::Matrix<double, 1, N>;
   using VecN = Eigen::Matrix<double, N, 1>;
   info->innovation = innovation;
   {  // EkfStepInfo::score_l: the d rows' own S block, S_dd = H_d P H_dᵀ + R_dd.
@@ -282,27 +281,29 @@ void SequentialJosephUpdate(const Eigen::Matrix<double, 5, N>& h, const Vec5& in
     info->score_l.noalias() = s_inv_h.transpose() * innovation.template head<2>();
     info->information_l.noalias() = h_dl.transpose() * s_inv_h;
   }
-  Eigen::Matrix<double, 5, N> hw;
+  // Column i: the whitened measurement i's Jacobian row (contiguous for the products below).
+  Eigen::Matrix<double, N, 5> hw;
   Vec5 nu;
   for (int i = 0; i < 5; ++i) {  // W lower triangular
-    hw.row(i) = whitening(i, 0) * h.row(0);
+    hw.col(i) = whitening(i, 0) * h.row(0).transpose();
     nu[i] = whitening(i, 0) * innovation[0];
     for (int j = 1; j <= i; ++j) {
-      hw.row(i) += whitening(i, j) * h.row(j);
+      hw.col(i) += whitening(i, j) * h.row(j).transpose();
       nu[i] += whitening(i, j) * innovation[j];
     }
   }
   double nis = 0.0;
   for (int i = 0; i < 5; ++i) {
-    const RowN hi = hw.row(i);
-    const VecN a = p->lazyProduct(hi.transpose());
+    const VecN hi = hw.col(i);
+    VecN a;  // P hᵀ, as Pᵀ hᵀ (P is exactly symmetric): contiguous column dot products
+    for (int rr = 0; rr < N; ++rr) a[rr] = p->col(rr).dot(hi);
     const double s = hi.dot(a) + 1.0;
     const VecN k = a / s;
     const double v = nu[i];
     nis += v * v / s;
     x->noalias() += v * k;
     // The later measurements' innovations at the updated x (H fixed at the prior).
-    for (int j = i + 1; j < 5; ++j) nu[j] -= hw.row(j).dot(k) * v;
+    for (int j = i + 1; j < 5; ++j) nu[j] -= hw.col(j).dot(k) * v;
     // Every element, column by column (vectorised); (r, c) and (c, r) get bit-identical
     // values: each product is commutative and the two cross terms are summed before use.
     for (int c = 0; c < N; ++c) {

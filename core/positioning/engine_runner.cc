@@ -367,6 +367,10 @@ void EngineRunner::HoldStep(const EngineSample& s, const Converted& c) {
     if (h.n % block == 0) hold_snap_[(h.n / block) % kHoldSnapshots] = h;
     return;
   }
+  // No hold running: its sums and snapshots are all still as ResetHold() left them (a hold
+  // of 0 samples is never long enough: hold_min_s > 0), so there is nothing to end. The
+  // common case in motion, which reset 2 kB of sums at every sample.
+  if (hold_.n == 0) return;
   // The newest snapshot at least `edge` samples before the hold's end.
   const HoldSums* end = nullptr;
   for (const HoldSums& h : hold_snap_) {
