@@ -628,9 +628,8 @@ void EngineRunner::ProcessRawForRls(const Converted& c) {
   double out[5];
   bool ready = true;
   for (int i = 0; i < 5; ++i) {
-    signal::SavitzkyGolayEstimate e;
-    ready = rls_sg_[i].Push(in[i], &e) && ready;
-    out[i] = e.value;
+    out[i] = 0.0;
+    ready = rls_sg_[i].PushValue(in[i], &out[i]) && ready;  // no derivative needed
   }
   // Same window as sg_: these outputs refer to the same delayed sample as sg_'s next output.
   for (int i = 0; i < 5; ++i) rls_latest_[i] = out[i];

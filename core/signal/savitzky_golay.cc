@@ -168,6 +168,39 @@ void FoldedDualDot(const double* __restrict old, const double* __restrict young,
   *deriv = s1;
 }
 
+double FoldedDot(const double* __restrict old, const double* __restrict young,
+                 const double* __restrict c0f, int m, double c0_mid, double x_mid) {
+  int k = 0;
+  double s0;
+#if defined(__SSE2__)
+  __m128d a0 = _mm_setzero_pd(), a1 = a0, a2 = a0, a3 = a0;
+  for (; k + 8 <= m; k += 8) {
+    a0 = _mm_add_pd(a0, _mm_mul_pd(_mm_loadu_pd(c0f + k),
+                                   _mm_add_pd(_mm_loadu_pd(old + k), _mm_loadu_pd(young + k))));
+    a1 = _mm_add_pd(a1,
+                    _mm_mul_pd(_mm_loadu_pd(c0f + k + 2),
+                               _mm_add_pd(_mm_loadu_pd(old + k + 2), _mm_loadu_pd(young + k + 2))));
+    a2 = _mm_add_pd(a2,
+                    _mm_mul_pd(_mm_loadu_pd(c0f + k + 4),
+                               _mm_add_pd(_mm_loadu_pd(old + k + 4), _mm_loadu_pd(young + k + 4))));
+    a3 = _mm_add_pd(a3,
+                    _mm_mul_pd(_mm_loadu_pd(c0f + k + 6),
+                               _mm_add_pd(_mm_loadu_pd(old + k + 6), _mm_loadu_pd(young + k + 6))));
+  }
+  double lanes[2];
+  _mm_storeu_pd(lanes, _mm_add_pd(_mm_add_pd(a0, a2), _mm_add_pd(a1, a3)));
+  s0 = lanes[0] + lanes[1];
+#else
+  double a[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+  for (; k + 8 <= m; k += 8) {
+    for (int j = 0; j < 8; ++j) a[j] += c0f[k + j] * (old[k + j] + young[k + j]);
+  }
+  s0 = ((a[0] + a[4]) + (a[2] + a[6])) + ((a[1] + a[5]) + (a[3] + a[7]));
+#endif
+  for (; k < m; ++k) s0 += c0f[k] * (old[k] + young[k]);
+  return s0 + c0_mid * x_mid;
+}
+
 double SingleDot(const double* x, const double* c, int n) {
   double s = 0.0;
   DotKernel<false>(x, c, c, n, &s, nullptr);
@@ -414,6 +447,20 @@ bool StreamingSavitzkyGolay::Push(double x, SavitzkyGolayEstimate* estimate) {
   internal::FoldedDualDot(old, young, c.c0_folded.data(), c.c1_folded.data(), half_width_,
                           c.c0(half_width_), old[half_width_], &estimate->value,
                           &estimate->first_derivative);
+  return true;
+}
+
+bool StreamingSavitzkyGolay::PushValue(double x, double* value) {
+  ring_[write_] = ring_[write_ + window_] = x;
+  reversed_[write_reversed_] = reversed_[write_reversed_ + window_] = x;
+  const double* young = reversed_.data() + write_reversed_;
+  if (++write_ == window_) write_ = 0;
+  if (--write_reversed_ < 0) write_reversed_ = window_ - 1;
+  if (++count_ < window_) return false;
+  const double* old = ring_.data() + write_;
+  const Coefficients& c = *coefficients_;
+  *value = internal::FoldedDot(old, young, c.c0_folded.data(), half_width_, c.c0(half_width_),
+                               old[half_width_]);
   return true;
 }
 

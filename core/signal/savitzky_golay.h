@@ -102,6 +102,9 @@ class StreamingSavitzkyGolay {
 
   // Returns false while the window is filling (estimate untouched).
   bool Push(double x, SavitzkyGolayEstimate* estimate);
+  // The same without the derivative (half the arithmetic): *value is bit-identical to Push()'s
+  // estimate.value.
+  bool PushValue(double x, double* value);
   void Reset();
   // Checkpoint (session pipeline): the window's samples and positions; Load() needs a filter
   // created with the same options.
@@ -145,6 +148,9 @@ double SingleDot(const double* x, const double* c, int n);
 // deriv = Σ_{k<m} c1f[k]·(old[k] − young[k]); old oldest-first, young newest-first.
 void FoldedDualDot(const double* old, const double* young, const double* c0f, const double* c1f,
                    int m, double c0_mid, double x_mid, double* value, double* deriv);
+// FoldedDualDot's value alone, with the same lanes: bit-identical to its `value`.
+double FoldedDot(const double* old, const double* young, const double* c0f, int m, double c0_mid,
+                 double x_mid);
 }  // namespace internal
 
 }  // namespace accelpos::signal

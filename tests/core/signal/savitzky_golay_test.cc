@@ -163,6 +163,26 @@ TEST(StreamingSavitzkyGolay, ResetRestartsTheWindow) {
   EXPECT_NEAR(e.first_derivative, 0.0, kConstantAbsTol);
 }
 
+// The value-only path (the rls front end's five smoothers) gives Push()'s value bit for bit,
+// window filling included, for a window whose half is and is not a multiple of the 8 lanes.
+TEST(StreamingSavitzkyGolay, PushValueIsPushsValueExactly) {
+  for (int window : {301, 21, 7}) {
+    auto both = StreamingSavitzkyGolay::Create(Options(window, window > 5 ? 4 : 2));
+    ASSERT_TRUE(both.ok());
+    auto value_only = *both;
+    for (int i = 0; i < 2000; ++i) {
+      const double x = std::sin(0.013 * i) + 0.1 * std::cos(1.7 * i * i);
+      SavitzkyGolayEstimate e;
+      double v = -1.0;
+      const bool ready = both->Push(x, &e);
+      ASSERT_EQ(value_only.PushValue(x, &v), ready) << i;
+      if (ready) {
+        EXPECT_EQ(v, e.value) << window << " at " << i;
+      }
+    }
+  }
+}
+
 TEST(SavitzkyGolayCutoff, SchaferFormulaGives526HzFor4And301At1kHz) {
   const auto fc = SchaferCutoffHz(Options(301, 4), 1000.0);
   ASSERT_TRUE(fc.ok());
