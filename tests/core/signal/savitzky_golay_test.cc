@@ -23,10 +23,6 @@ constexpr double kCoeffRelTol = 1e-12;
 // Order >= 10: the square equispaced Vandermonde (window 13, order 12) has cond ~1e4–1e5
 // even when scaled, so cond·eps ≈ 1e-11; 1e-10.
 constexpr double kHighOrderCoeffRelTol = 1e-10;
-// Coefficients vs SciPy's own savgol_coeffs (short windows only): SciPy's SVD on the unscaled
-// Vandermonde loses digits as cond grows (~2.5e-8 relative at window 301, measured against
-// the exact values); for the stored windows <= 21 it stays below 1e-10.
-constexpr double kScipyCoeffRelTol = 1e-10;
 // Filtered outputs (interior from exact coefficients, edges from SciPy's np.polyfit): sums of
 // 301 products of O(1) data; our edges go through a QR instead of polyfit's lstsq.
 // 1e-9 relative to the largest output.
