@@ -9,6 +9,7 @@
 #include <benchmark/benchmark.h>
 #include <malloc.h>
 
+#include <string>
 #include <vector>
 
 #include "core/session/session_pipeline.h"
@@ -83,6 +84,36 @@ void BM_SessionDefault(benchmark::State& s) {
 void BM_SessionSeedConfiguration(benchmark::State& s) {
   RunPipeline(s, {EngineKind::kAnalytic, EngineKind::kEkf, EngineKind::kEkfAugmented});
 }
+// What a server's checkpoint costs the session's worker (every 5 s of data, service.md):
+// Checkpoint() at the end of the recording, serialisation and deflate (the store's write is
+// on its own thread and not timed here).
+void CheckpointCost(benchmark::State& state, std::vector<EngineKind> engines) {
+  const auto& sim = Thesis();
+  const auto& samples = sim.recording.samples;
+  SessionOptions options;
+  options.engines = std::move(engines);
+  auto p = SessionPipeline::Create(sim.true_calibration, sim.recording.header.units,
+                                   sim.recording.header.channels, 1000.0, options);
+  if (samples.empty() || !p.ok() || !(*p)->Push(samples.data(), samples.size(), nullptr).ok()) {
+    state.SkipWithError("pipeline failed");
+    return;
+  }
+  size_t bytes = 0;
+  for (auto _ : state) {
+    const std::string c = (*p)->Checkpoint();
+    bytes = c.size();
+    benchmark::DoNotOptimize(c.data());
+  }
+  state.counters["checkpoint_bytes"] = static_cast<double>(bytes);
+  state.SetLabel(ACCELPOS_BUILD_TYPE);
+}
+void BM_CheckpointRls(benchmark::State& s) { CheckpointCost(s, {EngineKind::kRls}); }
+void BM_CheckpointDefault(benchmark::State& s) {
+  CheckpointCost(s, {EngineKind::kRls, EngineKind::kEkfAugmented});
+}
+BENCHMARK(BM_CheckpointRls)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_CheckpointDefault)->Unit(benchmark::kMicrosecond);
+
 BENCHMARK(BM_SessionRls)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_SessionDefault)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_SessionSeedConfiguration)->Unit(benchmark::kMillisecond);
