@@ -609,8 +609,9 @@ grpc::ServerUnaryReactor* CalibrationServiceImpl::Pin(grpc::CallbackServerContex
             const std::vector<CalibrationVersion> in_force,
             store_->VersionsInForce(request->sensor_set(), storage::kEndOfTime));
         for (const auto& v : in_force) {
-          if (v.component == request->component())
+          if (v.component == request->component()) {
             *response->mutable_in_force() = VersionToProto(v);
+          }
         }
         return Status::Ok();
       });

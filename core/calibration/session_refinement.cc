@@ -78,7 +78,7 @@ Weights MakeWeights(const SessionRefinementInput& in, const Calibration& prior,
         }
       }
       const Vec2 var = h.var_accel[k] / std::max(1.0, h.accel_effective_samples) + q;
-      row.push_back(var.cwiseMax(1e-24).cwiseSqrt());
+      row.emplace_back(var.cwiseMax(1e-24).cwiseSqrt());
     }
     w.accel_sigma.push_back(std::move(row));
   }
@@ -444,7 +444,7 @@ void FillRefinementResult(const SessionRefinementInput& in, const Calibration& p
     }
   }
   if (lay.gyro && in.steps.empty()) {
-    sum.warnings.push_back("no gyro steps: the gyro scale keeps its prior");
+    sum.warnings.emplace_back("no gyro steps: the gyro scale keeps its prior");
   }
   if (n < opt.good_holds || sum.hold_angle_spread_rad < opt.good_spread_rad) {
     sum.warnings.push_back(

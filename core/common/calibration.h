@@ -20,7 +20,10 @@ namespace accelpos {
 
 inline constexpr double kStandardGravityMps2 = 9.80665;
 
-// Where a calibration value came from (formats.md "provenance").
+// Where a calibration value came from (formats.md "provenance"). Its implicit constructors are
+// noexcept by the members' declarations; clang-tidy follows nlohmann::json's null construction
+// into code that can throw only for other value types (as for storage's CalibrationVersion).
+// NOLINTNEXTLINE(bugprone-exception-escape)
 struct Provenance {
   std::string method;            // e.g. "integral-correction", "dual-position/joint"
   std::string recording_sha256;  // hex digest of the source recording, empty if none
