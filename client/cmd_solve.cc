@@ -35,10 +35,6 @@ struct SolveOptions {
   double history_every_s = 1.0;
 };
 
-// The text view thins the history to one estimate per this much data time (and every state
-// change); --json prints each estimate the history kept.
-constexpr double kTextHistoryEveryS = 10.0;
-
 // A streaming engine's convergence history in the order the pipeline raised it: each state
 // change and calibration update before the first estimate taken at or after its raw sample
 // (by sample count: an estimate's t_s is its delay-aligned sample's, a change's the raw

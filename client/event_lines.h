@@ -7,12 +7,17 @@
 // formats.md results, which carry "method").
 #include <cmath>
 #include <cstdio>
+#include <numbers>
 #include <string>
 #include <vector>
 
 #include <nlohmann/json.hpp>
 
 namespace accelpos::cli {
+
+// A convergence history's text view (`solve`, `upload`): one estimate line per engine per this
+// much data time, and every state change; --json prints every estimate the history kept.
+inline constexpr double kTextHistoryEveryS = 10.0;
 
 // The three distances of an estimate and their standard deviations, m.
 struct EventDistances {
@@ -97,7 +102,7 @@ inline void PrintCalibrationUpdateLine(double t_s, int update, int holds,
     moved += buf;
   }
   std::printf("t=%7.2f s calibration update %d (%d holds over %.0f deg):%s\n", t_s, update, holds,
-              hold_angle_spread_rad * 180.0 / 3.141592653589793,
+              hold_angle_spread_rad * 180.0 / std::numbers::pi,
               moved.empty() ? " nothing beyond its sd" : moved.c_str());
 }
 

@@ -22,6 +22,7 @@
 
 #include "accelpos/v1/positioning.grpc.pb.h"
 #include "client/command_registry.h"
+#include "client/event_lines.h"
 #include "client/net_common.h"
 #include "client/net_print.h"
 #include "core/io/recording_csv.h"
@@ -34,9 +35,6 @@ namespace v1 = accelpos::v1;
 constexpr std::size_t kChunkBytes = std::size_t{1} << 20;  // 1 MiB per message
 constexpr double kProgressEveryS = 0.2;                    // TTY progress refresh period
 constexpr double kPlainProgressEveryS = 2.0;               // not a TTY: one line per period
-// The text view of the convergence history: one estimate line per engine per this much data
-// time (and every state change); --json prints every estimate the server returned.
-constexpr double kTextHistoryEveryS = 10.0;
 
 struct UploadOptions {
   std::string recording;

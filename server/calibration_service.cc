@@ -346,12 +346,7 @@ Result<v1::ComputeCalibrationResponse> ComputeAndPropose(storage::Store* store,
   v1::ComputeCalibrationResponse response;
   std::vector<CalibrationVersion> versions;
   for (const auto& c : produced) {
-    CalibrationVersion v;
-    v.sensor_set = start.sensor_set();
-    v.component = c.component;
-    v.value = c.value;
-    v.sigma = c.sigma;
-    v.provenance = c.provenance;
+    CalibrationVersion v = storage::ProposedVersionOf(start.sensor_set(), c);
     v.recording_file = start.recording_file();
     v.created_by = created_by;
     versions.push_back(std::move(v));

@@ -148,24 +148,14 @@ void ProposeRefinedCalibration(storage::Store* store, const LiveSession& s,
   const std::string now = calibration::NowIso8601Utc();
   std::vector<storage::ComponentValue> components =
       storage::SplitIntoComponents(refined->calibration);
-  auto refined_here = [](const storage::ComponentValue& c) {
-    return c.provenance && c.provenance->method == "session-refinement";
-  };
-  // Sized once and filled in place (no element moves).
-  std::vector<storage::CalibrationVersion> proposals(
-      static_cast<size_t>(std::count_if(components.begin(), components.end(), refined_here)));
-  size_t next = 0;
+  std::vector<storage::CalibrationVersion> proposals;
   for (const storage::ComponentValue& c : components) {
-    if (!refined_here(c)) continue;
-    storage::CalibrationVersion& v = proposals[next++];
-    v.sensor_set = s.sensor_set;
-    v.component = c.component;
-    v.value = c.value;
-    v.sigma = c.sigma;
-    v.provenance = c.provenance;
+    if (!c.provenance || c.provenance->method != "session-refinement") continue;
+    storage::CalibrationVersion v = storage::ProposedVersionOf(s.sensor_set, c);
     v.provenance->by = "session " + s.id;
     v.provenance->created_at = now;
     v.session_id = s.id;
+    proposals.push_back(std::move(v));
   }
   if (proposals.empty()) return;
   auto stored = store->ProposeCalibrations(proposals);

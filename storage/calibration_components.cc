@@ -76,8 +76,9 @@ Result<std::optional<double>> SigmaNumber(const json& sigma, const std::string& 
                                           const char* field) {
   const json s = SigmaField(sigma, field);
   if (s.is_null()) return std::optional<double>();
-  if (!s.is_number())
+  if (!s.is_number()) {
     return FieldError(component, std::string("sigma.") + field, "must be a number");
+  }
   return std::optional<double>(s.get<double>());
 }
 
@@ -380,6 +381,17 @@ Result<Provenance> ProvenanceFromJson(const json& j) {
   ACCELPOS_ASSIGN_OR_RETURN(p.spread, GetOptionalNumber(j, "spread", "provenance"));
   if (const auto it = j.find("details"); it != j.end()) p.details = *it;
   return p;
+}
+
+CalibrationVersion ProposedVersionOf(const std::string& sensor_set,
+                                     const ComponentValue& component) {
+  CalibrationVersion v;
+  v.sensor_set = sensor_set;
+  v.component = component.component;
+  v.value = component.value;
+  v.sigma = component.sigma;
+  v.provenance = component.provenance;
+  return v;
 }
 
 }  // namespace accelpos::storage

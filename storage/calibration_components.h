@@ -23,6 +23,7 @@
 
 #include "core/common/calibration.h"
 #include "core/common/status.h"
+#include "storage/types.h"
 
 namespace accelpos::storage {
 
@@ -48,6 +49,12 @@ std::vector<ComponentValue> SplitIntoComponents(const Calibration& calibration);
 // name the component and field.
 Result<Calibration> MergeComponents(Calibration base,
                                     const std::vector<ComponentValue>& components);
+
+// A proposed version of `component` for `sensor_set`, with its value, sigma and provenance (what
+// CalibrationService.Compute and a session's in-session refinement store); the store sets the
+// id, version and times, the caller any other field.
+CalibrationVersion ProposedVersionOf(const std::string& sensor_set,
+                                     const ComponentValue& component);
 
 // Checks that one component's value and sigma parse (what MergeComponents would accept).
 Status ValidateComponent(const ComponentValue& component);

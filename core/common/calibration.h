@@ -45,7 +45,8 @@ struct ArmaModel {
   bool operator==(const ArmaModel&) const = default;
 };
 
-// gyro.noise_model component.
+// gyro.noise_model component. (The NOLINT: Provenance's json false positive, above.)
+// NOLINTNEXTLINE(bugprone-exception-escape)
 struct GyroNoiseModel {
   std::optional<ArmaModel> arma;
   std::optional<double> notch_hz;

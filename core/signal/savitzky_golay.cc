@@ -121,13 +121,16 @@ void DualDot(const double* x, const double* c0, const double* c1, int n, double*
              double* out1) {
   DotKernel<true>(x, c0, c1, n, out0, out1);
 }
-void FoldedDualDot(const double* __restrict old, const double* __restrict young,
-                   const double* __restrict c0f, const double* __restrict c1f, int m, double c0_mid,
-                   double x_mid, double* value, double* deriv) {
+// The folded window's dot products: value = c0_mid·x_mid + Σ c0f·(old + young) and, with
+// kDeriv, deriv = Σ c1f·(old − young). Four chains per output, as in DotKernel; the value's
+// lanes do not depend on kDeriv, so FoldedDot's value is FoldedDualDot's bit for bit.
+template <bool kDeriv>
+inline void FoldedKernel(const double* __restrict old, const double* __restrict young,
+                         const double* __restrict c0f, const double* __restrict c1f, int m,
+                         double c0_mid, double x_mid, double* value, double* deriv) {
   int k = 0;
-  double s0, s1;
+  double s0, s1 = 0.0;
 #if defined(__SSE2__)
-  // Four chains per output, as in DotKernel.
   __m128d a0 = _mm_setzero_pd(), a1 = a0, a2 = a0, a3 = a0;
   __m128d b0 = a0, b1 = a0, b2 = a0, b3 = a0;
   for (; k + 8 <= m; k += 8) {
@@ -139,66 +142,49 @@ void FoldedDualDot(const double* __restrict old, const double* __restrict young,
     a1 = _mm_add_pd(a1, _mm_mul_pd(_mm_loadu_pd(c0f + k + 2), _mm_add_pd(o1, y1)));
     a2 = _mm_add_pd(a2, _mm_mul_pd(_mm_loadu_pd(c0f + k + 4), _mm_add_pd(o2, y2)));
     a3 = _mm_add_pd(a3, _mm_mul_pd(_mm_loadu_pd(c0f + k + 6), _mm_add_pd(o3, y3)));
-    b0 = _mm_add_pd(b0, _mm_mul_pd(_mm_loadu_pd(c1f + k), _mm_sub_pd(o0, y0)));
-    b1 = _mm_add_pd(b1, _mm_mul_pd(_mm_loadu_pd(c1f + k + 2), _mm_sub_pd(o1, y1)));
-    b2 = _mm_add_pd(b2, _mm_mul_pd(_mm_loadu_pd(c1f + k + 4), _mm_sub_pd(o2, y2)));
-    b3 = _mm_add_pd(b3, _mm_mul_pd(_mm_loadu_pd(c1f + k + 6), _mm_sub_pd(o3, y3)));
+    if constexpr (kDeriv) {
+      b0 = _mm_add_pd(b0, _mm_mul_pd(_mm_loadu_pd(c1f + k), _mm_sub_pd(o0, y0)));
+      b1 = _mm_add_pd(b1, _mm_mul_pd(_mm_loadu_pd(c1f + k + 2), _mm_sub_pd(o1, y1)));
+      b2 = _mm_add_pd(b2, _mm_mul_pd(_mm_loadu_pd(c1f + k + 4), _mm_sub_pd(o2, y2)));
+      b3 = _mm_add_pd(b3, _mm_mul_pd(_mm_loadu_pd(c1f + k + 6), _mm_sub_pd(o3, y3)));
+    }
   }
   double lanes[2];
   _mm_storeu_pd(lanes, _mm_add_pd(_mm_add_pd(a0, a2), _mm_add_pd(a1, a3)));
   s0 = lanes[0] + lanes[1];
-  _mm_storeu_pd(lanes, _mm_add_pd(_mm_add_pd(b0, b2), _mm_add_pd(b1, b3)));
-  s1 = lanes[0] + lanes[1];
+  if constexpr (kDeriv) {
+    _mm_storeu_pd(lanes, _mm_add_pd(_mm_add_pd(b0, b2), _mm_add_pd(b1, b3)));
+    s1 = lanes[0] + lanes[1];
+  }
 #else
   double a[8] = {0, 0, 0, 0, 0, 0, 0, 0}, b[8] = {0, 0, 0, 0, 0, 0, 0, 0};
   for (; k + 8 <= m; k += 8) {
     for (int j = 0; j < 8; ++j) {
       a[j] += c0f[k + j] * (old[k + j] + young[k + j]);
-      b[j] += c1f[k + j] * (old[k + j] - young[k + j]);
+      if constexpr (kDeriv) b[j] += c1f[k + j] * (old[k + j] - young[k + j]);
     }
   }
   s0 = ((a[0] + a[4]) + (a[2] + a[6])) + ((a[1] + a[5]) + (a[3] + a[7]));
-  s1 = ((b[0] + b[4]) + (b[2] + b[6])) + ((b[1] + b[5]) + (b[3] + b[7]));
+  if constexpr (kDeriv) s1 = ((b[0] + b[4]) + (b[2] + b[6])) + ((b[1] + b[5]) + (b[3] + b[7]));
 #endif
   for (; k < m; ++k) {
     s0 += c0f[k] * (old[k] + young[k]);
-    s1 += c1f[k] * (old[k] - young[k]);
+    if constexpr (kDeriv) s1 += c1f[k] * (old[k] - young[k]);
   }
   *value = s0 + c0_mid * x_mid;
-  *deriv = s1;
+  if constexpr (kDeriv) *deriv = s1;
 }
 
-double FoldedDot(const double* __restrict old, const double* __restrict young,
-                 const double* __restrict c0f, int m, double c0_mid, double x_mid) {
-  int k = 0;
-  double s0;
-#if defined(__SSE2__)
-  __m128d a0 = _mm_setzero_pd(), a1 = a0, a2 = a0, a3 = a0;
-  for (; k + 8 <= m; k += 8) {
-    a0 = _mm_add_pd(a0, _mm_mul_pd(_mm_loadu_pd(c0f + k),
-                                   _mm_add_pd(_mm_loadu_pd(old + k), _mm_loadu_pd(young + k))));
-    a1 = _mm_add_pd(a1,
-                    _mm_mul_pd(_mm_loadu_pd(c0f + k + 2),
-                               _mm_add_pd(_mm_loadu_pd(old + k + 2), _mm_loadu_pd(young + k + 2))));
-    a2 = _mm_add_pd(a2,
-                    _mm_mul_pd(_mm_loadu_pd(c0f + k + 4),
-                               _mm_add_pd(_mm_loadu_pd(old + k + 4), _mm_loadu_pd(young + k + 4))));
-    a3 = _mm_add_pd(a3,
-                    _mm_mul_pd(_mm_loadu_pd(c0f + k + 6),
-                               _mm_add_pd(_mm_loadu_pd(old + k + 6), _mm_loadu_pd(young + k + 6))));
-  }
-  double lanes[2];
-  _mm_storeu_pd(lanes, _mm_add_pd(_mm_add_pd(a0, a2), _mm_add_pd(a1, a3)));
-  s0 = lanes[0] + lanes[1];
-#else
-  double a[8] = {0, 0, 0, 0, 0, 0, 0, 0};
-  for (; k + 8 <= m; k += 8) {
-    for (int j = 0; j < 8; ++j) a[j] += c0f[k + j] * (old[k + j] + young[k + j]);
-  }
-  s0 = ((a[0] + a[4]) + (a[2] + a[6])) + ((a[1] + a[5]) + (a[3] + a[7]));
-#endif
-  for (; k < m; ++k) s0 += c0f[k] * (old[k] + young[k]);
-  return s0 + c0_mid * x_mid;
+void FoldedDualDot(const double* old, const double* young, const double* c0f, const double* c1f,
+                   int m, double c0_mid, double x_mid, double* value, double* deriv) {
+  FoldedKernel<true>(old, young, c0f, c1f, m, c0_mid, x_mid, value, deriv);
+}
+
+double FoldedDot(const double* old, const double* young, const double* c0f, int m, double c0_mid,
+                 double x_mid) {
+  double value = 0.0;
+  FoldedKernel<false>(old, young, c0f, nullptr, m, c0_mid, x_mid, &value, nullptr);
+  return value;
 }
 
 double SingleDot(const double* x, const double* c, int n) {
@@ -434,15 +420,21 @@ Status StreamingSavitzkyGolay::Load(ArchiveReader* r) {
   return Status::Ok();
 }
 
-bool StreamingSavitzkyGolay::Push(double x, SavitzkyGolayEstimate* estimate) {
+bool StreamingSavitzkyGolay::Advance(double x, const double** old, const double** young) {
   ring_[write_] = ring_[write_ + window_] = x;
   reversed_[write_reversed_] = reversed_[write_reversed_ + window_] = x;
-  const double* young = reversed_.data() + write_reversed_;  // newest first
+  *young = reversed_.data() + write_reversed_;  // newest first
   if (++write_ == window_) write_ = 0;
   if (--write_reversed_ < 0) write_reversed_ = window_ - 1;
   if (++count_ < window_) return false;
   // Oldest sample now sits at write_, so ring_[write_, write_ + W) is the window in order.
-  const double* old = ring_.data() + write_;
+  *old = ring_.data() + write_;
+  return true;
+}
+
+bool StreamingSavitzkyGolay::Push(double x, SavitzkyGolayEstimate* estimate) {
+  const double *old = nullptr, *young = nullptr;
+  if (!Advance(x, &old, &young)) return false;
   const Coefficients& c = *coefficients_;
   internal::FoldedDualDot(old, young, c.c0_folded.data(), c.c1_folded.data(), half_width_,
                           c.c0(half_width_), old[half_width_], &estimate->value,
@@ -451,13 +443,8 @@ bool StreamingSavitzkyGolay::Push(double x, SavitzkyGolayEstimate* estimate) {
 }
 
 bool StreamingSavitzkyGolay::PushValue(double x, double* value) {
-  ring_[write_] = ring_[write_ + window_] = x;
-  reversed_[write_reversed_] = reversed_[write_reversed_ + window_] = x;
-  const double* young = reversed_.data() + write_reversed_;
-  if (++write_ == window_) write_ = 0;
-  if (--write_reversed_ < 0) write_reversed_ = window_ - 1;
-  if (++count_ < window_) return false;
-  const double* old = ring_.data() + write_;
+  const double *old = nullptr, *young = nullptr;
+  if (!Advance(x, &old, &young)) return false;
   const Coefficients& c = *coefficients_;
   *value = internal::FoldedDot(old, young, c.c0_folded.data(), half_width_, c.c0(half_width_),
                                old[half_width_]);

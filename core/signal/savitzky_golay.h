@@ -118,6 +118,9 @@ class StreamingSavitzkyGolay {
 
  private:
   StreamingSavitzkyGolay() = default;
+  // Stores x in the window; once it is full, points old (oldest first) and young (newest first)
+  // at it and returns true.
+  bool Advance(double x, const double** old, const double** young);
 
   int window_ = 0;
   int half_width_ = 0;
