@@ -62,7 +62,8 @@ Result<ConvergenceMonitor> ConvergenceMonitor::Create(const ConvergenceOptions& 
   m.history_.resize(
       static_cast<std::size_t>(std::ceil(options.stability_window_s / options.history_bucket_s)) +
       2);
-  m.nis_.resize(options.nis_window);
+  // The NIS ring (nis_window doubles, 16 kB by default) is allocated at the first innovation:
+  // the analytic and rls engines have none.
   const double draws = options.nis_window / options.nis_correlation_samples;
   // Mean of `draws` χ²(5) values, upper quantile, scaled back to a per-sample mean.
   m.nis_threshold_ = options.nis_model_factor *
@@ -156,6 +157,7 @@ bool ConvergenceMonitor::PushSample(const EngineSample& s, double dt_s, double n
     return false;
   }
   const int w = options_.nis_window;
+  if (nis_.empty()) nis_.resize(static_cast<size_t>(w));  // once, at the first innovation
   if (nis_count_ == w) nis_sum_ -= nis_[nis_write_];
   nis_[nis_write_] = nis;
   nis_sum_ += nis;
@@ -269,7 +271,7 @@ void ConvergenceMonitor::Save(ArchiveWriter* w) const {
     w->Doubles(h.hi, 3);
   }
   // The NIS values in use, oldest first (engines without innovations leave the ring empty).
-  const int nis_cap = static_cast<int>(nis_.size());
+  const int nis_cap = options_.nis_window;
   w->I64(nis_count_);
   for (int i = 0; i < nis_count_; ++i) {
     w->F64(nis_[(nis_write_ - nis_count_ + i + nis_cap) % nis_cap]);
@@ -320,8 +322,9 @@ Status ConvergenceMonitor::Load(ArchiveReader* r) {
     ACCELPOS_RETURN_IF_ERROR(r->Doubles(h.hi, 3, "convergence history"));
   }
   ACCELPOS_RETURN_IF_ERROR(r->I64(&nc, "convergence nis count"));
-  const int nis_cap = static_cast<int>(nis_.size());
+  const int nis_cap = options_.nis_window;
   if (nc < 0 || nc > nis_cap) return DataLoss("checkpoint: convergence NIS ring too long");
+  if (nc > 0 && nis_.empty()) nis_.resize(static_cast<size_t>(nis_cap));
   nis_count_ = static_cast<int>(nc);
   nis_write_ = nis_count_ % nis_cap;
   for (int i = 0; i < nis_count_; ++i) {

@@ -69,16 +69,22 @@ Result<std::unique_ptr<EngineRunner>> EngineRunner::Create(const Calibration& ca
                                                            const ChannelSet& channels, double dt_s,
                                                            EngineKind kind,
                                                            const EngineRunOptions& options) {
-  return Create(std::make_shared<const Calibration>(calibration), units, channels, dt_s, kind,
-                options);
+  return Create(calibration, units, channels, dt_s, std::vector<EngineKind>{kind}, options);
 }
 
-Result<std::unique_ptr<EngineRunner>> EngineRunner::Create(
-    std::shared_ptr<const Calibration> shared_calibration, RawUnits units,
-    const ChannelSet& channels, double dt_s, EngineKind kind, const EngineRunOptions& options) {
-  if (!shared_calibration) return InvalidArgument("engine: no calibration");
-  const Calibration& calibration = *shared_calibration;
+Result<std::unique_ptr<EngineRunner>> EngineRunner::Create(const Calibration& calibration,
+                                                           RawUnits units,
+                                                           const ChannelSet& channels, double dt_s,
+                                                           const std::vector<EngineKind>& kinds,
+                                                           const EngineRunOptions& options) {
   ACCELPOS_RETURN_IF_ERROR(options.Validate());
+  if (kinds.empty()) return InvalidArgument("engine: no engine to run");
+  for (size_t i = 0; i < kinds.size(); ++i) {
+    if (std::find(kinds.begin(), kinds.begin() + static_cast<std::ptrdiff_t>(i), kinds[i]) !=
+        kinds.begin() + static_cast<std::ptrdiff_t>(i)) {
+      return InvalidArgument(fmt::format("engine: '{}' listed twice", EngineKindName(kinds[i])));
+    }
+  }
   if (!(dt_s > 0.0)) return InvalidArgument("engine: dt_s must be > 0");
   ChannelSet need;
   need.gyro = true;
@@ -87,13 +93,12 @@ Result<std::unique_ptr<EngineRunner>> EngineRunner::Create(
   ACCELPOS_ASSIGN_OR_RETURN(SensorConverter conv,
                             SensorConverter::Create(calibration, units, need));
   std::unique_ptr<EngineRunner> r(new EngineRunner());
-  r->kind_ = kind;
   r->options_ = options;
   r->dt_s_ = dt_s;
   r->hold_threshold_rad_s_ = options.hold_strict_rad_s;
   r->gravity_mps2_ = conv.gravity_mps2();
   r->conv_ = conv;
-  r->prior_ = std::move(shared_calibration);
+  r->prior_ = calibration;
   r->units_ = units;
   r->channels_ = need;
   r->adc_lsb_ = options.refinement_adc_lsb.value_or(calibration::DefaultAdcLsb(units));
@@ -124,21 +129,53 @@ Result<std::unique_ptr<EngineRunner>> EngineRunner::Create(
   }
   r->static_raw_.reserve(r->static_needed_);
   r->delay_.resize(r->sg_->latency_samples() + 1);
-  ACCELPOS_ASSIGN_OR_RETURN(ConvergenceMonitor monitor,
-                            ConvergenceMonitor::Create(options.convergence));
-  r->monitor_ = std::move(monitor);
   if (calibration.accelerometers[1]) r->delta_rad_ = calibration.accelerometers[1]->delta_rad;
-  if (kind == EngineKind::kRls) {
-    // Copies of the reset smoother: same window, shared coefficients (savitzky_golay.h).
-    for (int i = 0; i < 5; ++i) r->rls_sg_.push_back(*r->sg_);
-  }
-  if (kind == EngineKind::kAnalytic) {
-    AnalyticEngineOptions a = options.analytic;
-    a.gravity_mps2 = r->gravity_mps2_;
-    ACCELPOS_ASSIGN_OR_RETURN(AnalyticEngine engine, AnalyticEngine::Create(a));
-    r->analytic_ = std::move(engine);
+  r->slots_.reserve(kinds.size());
+  for (EngineKind kind : kinds) {
+    Slot slot;
+    slot.kind = kind;
+    ACCELPOS_ASSIGN_OR_RETURN(ConvergenceMonitor monitor,
+                              ConvergenceMonitor::Create(options.convergence));
+    slot.monitor = std::move(monitor);
+    if (kind == EngineKind::kAnalytic) {
+      AnalyticEngineOptions a = options.analytic;
+      a.gravity_mps2 = r->gravity_mps2_;
+      ACCELPOS_ASSIGN_OR_RETURN(AnalyticEngine engine, AnalyticEngine::Create(a));
+      slot.analytic = std::move(engine);
+    }
+    if (kind == EngineKind::kRls && r->rls_sg_.empty()) {
+      // Copies of the reset smoother: same window, shared coefficients (savitzky_golay.h).
+      for (int i = 0; i < 5; ++i) r->rls_sg_.push_back(*r->sg_);
+    }
+    r->slots_.push_back(std::move(slot));
   }
   return r;
+}
+
+EngineEstimate EngineRunner::Slot::Estimate() {
+  if (analytic) return analytic->Estimate();
+  if (ekf) return ekf->Estimate();
+  if (ekf_aug) return ekf_aug->Estimate();
+  if (rls) return rls->Estimate();
+  return {};
+}
+
+void EngineRunner::SetPhase(ConvergenceState phase) {
+  for (Slot& slot : slots_) slot.monitor->SetPhase(phase);
+}
+
+const AnalyticEngine* EngineRunner::analytic_engine() const {
+  for (const Slot& slot : slots_) {
+    if (slot.analytic) return &*slot.analytic;
+  }
+  return nullptr;
+}
+
+const EkfAugmented* EngineRunner::ekf_augmented_engine() const {
+  for (const Slot& slot : slots_) {
+    if (slot.ekf_aug) return &*slot.ekf_aug;
+  }
+  return nullptr;
 }
 
 Status EngineRunner::PushSamples(const Sample* samples, size_t n) {
@@ -160,7 +197,7 @@ Status EngineRunner::PushSamples(const Sample* samples, size_t n) {
       } else if (!awaiting_hold_) {
         awaiting_hold_ = true;
         reanchor_engines_ = false;
-        monitor_->SetPhase(ConvergenceState::kWaitingForStatic);
+        SetPhase(ConvergenceState::kWaitingForStatic);
       }
     }
     if (anchored_) {
@@ -193,7 +230,7 @@ void EngineRunner::Anchor() {
   if (std::sqrt(var_w) > options_.static_omega_rad_s) {
     // Not static: keep waiting for a static period (this block is discarded).
     static_raw_.clear();
-    monitor_->SetPhase(ConvergenceState::kWaitingForStatic);
+    SetPhase(ConvergenceState::kWaitingForStatic);
     return;
   }
   gyro_offset_ = mean_w;
@@ -214,7 +251,7 @@ void EngineRunner::Anchor() {
   psi_ = std::atan2(mean_f1.x(), mean_f1.y());  // §2: psi0 = atan2(f1x, f1y)
   psi_raw_ = psi_;
   anchored_ = true;
-  monitor_->SetPhase(ConvergenceState::kAligning);
+  SetPhase(ConvergenceState::kAligning);
   for (const StaticRaw& b : static_raw_) {
     Sample s;
     s.t_s = b.t_s;
@@ -243,7 +280,7 @@ void EngineRunner::RestartAlignment() {
   have_prev_raw_ = false;
   have_bridge_prev_ = false;
   stretch_start_ = false;
-  monitor_->SetPhase(ConvergenceState::kWaitingForStatic);
+  SetPhase(ConvergenceState::kWaitingForStatic);
 }
 
 void EngineRunner::BeginStretch() {
@@ -390,7 +427,7 @@ void EngineRunner::HoldStep(const EngineSample& s, const Converted& c) {
     if (awaiting_hold_) {  // a long gap lost psi: this hold gave it back
       awaiting_hold_ = false;
       reanchor_engines_ = true;
-      monitor_->SetPhase(ConvergenceState::kInsufficientExcitation);  // Update() re-decides
+      SetPhase(ConvergenceState::kInsufficientExcitation);  // Update() re-decides
     }
     d_correction_ = (end->d - hold_start_.d) / nn;
     m_correction_ = m - gravity_mps2_ * m.normalized();
@@ -414,7 +451,7 @@ void EngineRunner::HoldStep(const EngineSample& s, const Converted& c) {
   ResetHold();
 }
 
-double EngineRunner::PriorGyroOffset() const { return prior_->gyro ? prior_->gyro->offset : 0.0; }
+double EngineRunner::PriorGyroOffset() const { return prior_.gyro ? prior_.gyro->offset : 0.0; }
 
 calibration::Hold EngineRunner::ToHold(const RefHold& r) {
   calibration::Hold h;
@@ -524,7 +561,7 @@ void EngineRunner::RefineAtHold(const HoldSums& begin, const HoldSums& end) {
   in.steps = ref_steps_;
   calibration::SessionRefinementOptions ro = options_.refinement;
   ro.adc_lsb = adc_lsb_;
-  auto refined = calibration::RefineSession(in, *prior_, ro);
+  auto refined = calibration::RefineSession(in, prior_, ro);
   if (!refined.ok() || !refined->summary.accepted) return;
   // Material change: some parameter outside refinement_min_change_sigmas of its posterior sd
   // around the value in force (the first accepted solution always is one).
@@ -595,18 +632,20 @@ void EngineRunner::ApplyCalibration(calibration::SessionRefinementResult refined
     change = std::max(change, (s_new - s_old).norm() / s_old.norm());
   }
   change = std::max(change, std::abs(in_force.accelerometers[1]->delta_rad - old_delta));
-  if (rls_) {
-    rls_->Discount(change > options_.refinement_rls_tolerance
-                       ? options_.refinement_rls_tolerance / change
-                       : 1.0);
-  }
-  // Not the seed's EKF: with its fixed white-jerk Q (ekf_seed.h) any re-opening lets it
-  // re-converge short by the errors-in-variables ratio (thesis seed 2, true calibration: 0.7 %
-  // short without, 1.6 % with a factor of 2, 8 % with 0.5 % of the distance on every change).
-  if (ekf_aug_) {
-    ekf_aug_->ShiftGravityAngle(dpsi);
-    if (change >= options_.refinement_reopen_min_change) {
-      ekf_aug_->InflateDistances(options_.refinement_reopen_factor * change);
+  for (Slot& slot : slots_) {
+    if (slot.rls) {
+      slot.rls->Discount(change > options_.refinement_rls_tolerance
+                             ? options_.refinement_rls_tolerance / change
+                             : 1.0);
+    }
+    // Not the seed's EKF: with its fixed white-jerk Q (ekf_seed.h) any re-opening lets it
+    // re-converge short by the errors-in-variables ratio (thesis seed 2, true calibration: 0.7 %
+    // short without, 1.6 % with a factor of 2, 8 % with 0.5 % of the distance on every change).
+    if (slot.ekf_aug) {
+      slot.ekf_aug->ShiftGravityAngle(dpsi);
+      if (change >= options_.refinement_reopen_min_change) {
+        slot.ekf_aug->InflateDistances(options_.refinement_reopen_factor * change);
+      }
     }
   }
   ++calibration_updates_;
@@ -663,17 +702,20 @@ void EngineRunner::ProcessRls(const RlsSample& s) {
     rls_alpha_sum_sq_ += s.alpha_rad_s2 * s.alpha_rad_s2;
     return;
   }
-  if (!rls_) {
-    RlsEngineOptions o = options_.rls;
-    if (rls_alpha_n_ > 1.0) {
-      const double mean = rls_alpha_sum_ / rls_alpha_n_;
-      o.alpha_noise_variance = std::max(0.0, rls_alpha_sum_sq_ / rls_alpha_n_ - mean * mean);
+  for (Slot& slot : slots_) {
+    if (slot.kind != EngineKind::kRls) continue;
+    if (!slot.rls) {
+      RlsEngineOptions o = options_.rls;
+      if (rls_alpha_n_ > 1.0) {
+        const double mean = rls_alpha_sum_ / rls_alpha_n_;
+        o.alpha_noise_variance = std::max(0.0, rls_alpha_sum_sq_ / rls_alpha_n_ - mean * mean);
+      }
+      auto e = RlsEngine::Create(o);
+      if (!e.ok()) return;
+      slot.rls = std::move(e).value();
     }
-    auto e = RlsEngine::Create(o);
-    if (!e.ok()) return;
-    rls_ = std::move(e).value();
+    slot.rls->Push(s);
   }
-  rls_->Push(s);
 }
 
 void EngineRunner::ProcessAligned(const EngineSample& s) {
@@ -706,108 +748,112 @@ void EngineRunner::ProcessAligned(const EngineSample& s) {
     // (EngineRunOptions::hold_strict_rad_s).
     hold_threshold_rad_s_ = std::max(options_.hold_strict_rad_s,
                                      5.0 * std::sqrt(std::max(0.0, static_omega_scatter_ / n)));
-    if (kind_ == EngineKind::kEkf) {
-      EkfSeedOptions o = options_.ekf;
-      o.r = r_;
-      o.gravity_mps2 = gravity_mps2_;
-      o.warm_start.alpha_noise_variance = alpha_var;
-      auto e = EkfSeed::Create(o);
-      if (e.ok()) ekf_ = std::move(e).value();
-    } else if (kind_ == EngineKind::kEkfAugmented) {
-      EkfAugmentedOptions o = options_.ekf_aug;
-      o.r = r_;
-      o.gravity_mps2 = gravity_mps2_;
-      o.warm_start.alpha_noise_variance = alpha_var;
-      auto e = EkfAugmented::Create(o);
-      if (e.ok()) ekf_aug_ = std::move(e).value();
+    for (Slot& slot : slots_) {
+      if (slot.kind == EngineKind::kEkf) {
+        EkfSeedOptions o = options_.ekf;
+        o.r = r_;
+        o.gravity_mps2 = gravity_mps2_;
+        o.warm_start.alpha_noise_variance = alpha_var;
+        auto e = EkfSeed::Create(o);
+        if (e.ok()) slot.ekf = std::move(e).value();
+      } else if (slot.kind == EngineKind::kEkfAugmented) {
+        EkfAugmentedOptions o = options_.ekf_aug;
+        o.r = r_;
+        o.gravity_mps2 = gravity_mps2_;
+        o.warm_start.alpha_noise_variance = alpha_var;
+        auto e = EkfAugmented::Create(o);
+        if (e.ok()) slot.ekf_aug = std::move(e).value();
+      }
     }
     engine_started_ = true;
-    monitor_->SetPhase(ConvergenceState::kInsufficientExcitation);
+    SetPhase(ConvergenceState::kInsufficientExcitation);
     last_t_s_ = s.t_s;
     return;
   }
   if (awaiting_hold_) return;  // a long gap: psi unknown until the next hold (HoldStep)
   if (reanchor_engines_) {
-    if (ekf_) ekf_->Reanchor(s);
-    if (ekf_aug_) ekf_aug_->Reanchor(s);
-    monitor_->RestartInnovations();
+    for (Slot& slot : slots_) {
+      if (slot.ekf) slot.ekf->Reanchor(s);
+      if (slot.ekf_aug) slot.ekf_aug->Reanchor(s);
+      slot.monitor->RestartInnovations();
+    }
     reanchor_engines_ = false;
   }
   if (observer_) observer_(s);
-  EkfStepInfo step;
-  step.nis = -1.0;
-  bool has_score = false;
-  if (analytic_) {
-    analytic_->Push(s);
-  } else if (ekf_) {
-    step = ekf_->Push(s);
-    has_score = true;
-  } else if (ekf_aug_) {
-    step = ekf_aug_->Push(s);
-    has_score = true;
-  }
   last_sample_ = s;
   double dt = s.t_s - last_t_s_;
   last_t_s_ = s.t_s;
   // Across a gap the monitor (excitation integrals) counts one period, not the missing time.
   if (dt > options_.gap_factor * dt_s_) dt = dt_s_;
-  const bool use = options_.detect_slips && has_score;
-  const bool fired =
-      monitor_->PushSample(s, dt, use ? step.nis : -1.0, use ? &step.score_l : nullptr,
-                           use ? &step.information_l : nullptr);
-  if (fired && options_.detect_slips) {
-    if (ekf_) ekf_->ReopenDistances(options_.reopen_sigma_m);
-    if (ekf_aug_) ekf_aug_->ReopenDistances(options_.reopen_sigma_m);
-  }
   ++engine_samples_;
-  if (engine_samples_ % options_.estimate_every == 0) {
-    if (analytic_) last_estimate_ = analytic_->Estimate();
-    if (ekf_) last_estimate_ = ekf_->Estimate();
-    if (ekf_aug_) last_estimate_ = ekf_aug_->Estimate();
-    if (rls_) last_estimate_ = rls_->Estimate();
-    monitor_->Update(s.t_s, last_estimate_);
-    ++estimates_;
+  const bool estimate_now = engine_samples_ % options_.estimate_every == 0;
+  for (Slot& slot : slots_) {
+    EkfStepInfo step;
+    step.nis = -1.0;
+    bool has_score = false;
+    if (slot.analytic) {
+      slot.analytic->Push(s);
+    } else if (slot.ekf) {
+      step = slot.ekf->Push(s);
+      has_score = true;
+    } else if (slot.ekf_aug) {
+      step = slot.ekf_aug->Push(s);
+      has_score = true;
+    }
+    const bool use = options_.detect_slips && has_score;
+    const bool fired =
+        slot.monitor->PushSample(s, dt, use ? step.nis : -1.0, use ? &step.score_l : nullptr,
+                                 use ? &step.information_l : nullptr);
+    if (fired && options_.detect_slips) {
+      if (slot.ekf) slot.ekf->ReopenDistances(options_.reopen_sigma_m);
+      if (slot.ekf_aug) slot.ekf_aug->ReopenDistances(options_.reopen_sigma_m);
+    }
+    if (estimate_now) {
+      if (slot.has_engine()) slot.last_estimate = slot.Estimate();
+      slot.monitor->Update(s.t_s, slot.last_estimate);
+    }
   }
+  if (estimate_now) ++estimates_;
 }
 
-Result<EngineRunResult> EngineRunner::Finish() {
+Result<EngineRunResult> EngineRunner::Finish(size_t engine) {
+  if (engine >= slots_.size()) return InvalidArgument("engine: no such engine in this runner");
+  Slot& slot = slots_[engine];
+  const EngineKind kind = slot.kind;
+  const ConvergenceMonitor& monitor = *slot.monitor;
   if (!anchored_) {
     return FailedPrecondition(
         fmt::format("{}: no initial static period of {} s found (state waiting_for_static)",
-                    EngineKindName(kind_), options_.initial_static_s));
+                    EngineKindName(kind), options_.initial_static_s));
   }
-  if (!engine_started_ || (!analytic_ && !ekf_ && !ekf_aug_ && !rls_)) {
+  if (!engine_started_ || !slot.has_engine()) {
     return FailedPrecondition(
-        fmt::format("{}: the recording ends during the alignment", EngineKindName(kind_)));
+        fmt::format("{}: the recording ends during the alignment", EngineKindName(kind)));
   }
-  EngineEstimate e;
-  if (analytic_) e = analytic_->Estimate();
-  if (ekf_) e = ekf_->Estimate();
-  if (ekf_aug_) e = ekf_aug_->Estimate();
-  if (rls_) e = rls_->Estimate();
+  const EngineEstimate e = slot.Estimate();
   if (!e.valid) {
     return FailedPrecondition(fmt::format("{}: no estimate (insufficient excitation: E = {:.3g})",
-                                          EngineKindName(kind_), monitor_->excitation()));
+                                          EngineKindName(kind), monitor.excitation()));
   }
   EngineRunResult out;
   PositioningResult& r = out.result;
-  r.method = EngineKindName(kind_);
+  r.method = EngineKindName(kind);
   FillResult(e, &r);
   r.delta_rad = delta_rad_.value_or(0.0);
-  r.converged = monitor_->state() == ConvergenceState::kConverged;
-  if (r.converged) r.converged_after_s = monitor_->converged_since_s();
+  r.converged = monitor.state() == ConvergenceState::kConverged;
+  if (r.converged) r.converged_after_s = monitor.converged_since_s();
   EngineRunSummary& m = out.summary;
   m.samples = raw_count_;
   m.estimates = estimates_;
   m.gyro_offset_rad_s = gyro_offset_;
-  m.excitation = monitor_->excitation();
-  m.motion_time_s = monitor_->motion_time_s();
-  m.slips_detected = monitor_->slips_detected();
+  m.excitation = monitor.excitation();
+  m.motion_time_s = monitor.motion_time_s();
+  m.slips_detected = monitor.slips_detected();
   m.holds_used = holds_used_;
   m.calibration_updates = calibration_updates_;
   if (last_refinement_) m.refinement = *last_refinement_;
-  m.state = monitor_->state();
-  m.last_nis_mean = monitor_->last_nis_mean();
+  m.state = monitor.state();
+  m.last_nis_mean = monitor.last_nis_mean();
   m.r = r_;
   r.extra["state"] = ConvergenceStateName(m.state);
   r.extra["excitation"] = m.excitation;
@@ -822,17 +868,17 @@ Result<EngineRunResult> EngineRunner::Finish() {
   m.message =
       fmt::format("{} samples, {} estimates, state {}, E = {:.1f}, motion {:.1f} s", m.samples,
                   m.estimates, ConvergenceStateName(m.state), m.excitation, m.motion_time_s);
-  if (ekf_ || ekf_aug_) {
+  if (slot.ekf || slot.ekf_aug) {
     m.message += fmt::format(
         ", NIS mean {:.2f} (threshold {:.2f}), jump T {:.1f} (threshold {:.1f}), slips {}",
-        m.last_nis_mean, monitor_->nis_threshold(), monitor_->last_jump_statistic(),
-        monitor_->jump_threshold(), m.slips_detected);
+        m.last_nis_mean, monitor.nis_threshold(), monitor.last_jump_statistic(),
+        monitor.jump_threshold(), m.slips_detected);
   }
   if (options_.refine_calibration) {
     m.message += fmt::format(", calibration refined {} times", calibration_updates_);
   }
-  if (analytic_) {
-    const auto& a = analytic_->summary();
+  if (slot.analytic) {
+    const auto& a = slot.analytic->summary();
     m.message += fmt::format(", pairs {}/{}", a.pairs_accepted, a.pairs_tried);
   }
   return out;
@@ -853,7 +899,8 @@ Result<EngineRunResult> RunEngineOnRecording(const Recording& recording,
 namespace {
 // "RUN" v5: O(1) alignment statistics; the rls path's hold corrections; long gaps; in-session
 // refinement (the raw delay line, the raw hold sums and pool, the refinement's holds).
-constexpr std::uint32_t kRunnerTag = 0x52554e05;
+// v6: several engines behind one front end (the engines' count and kinds, then each one's).
+constexpr std::uint32_t kRunnerTag = 0x52554e06;
 
 void SaveEngineSample(ArchiveWriter* w, const EngineSample& s) {
   for (double v : {s.t_s, s.omega_rad_s, s.alpha_rad_s2, s.omega_gyro_rad_s, s.psi_rad}) w->F64(v);
@@ -874,7 +921,8 @@ Status LoadEngineSample(ArchiveReader* r, EngineSample* s) {
 
 void EngineRunner::Save(ArchiveWriter* w) const {
   w->Tag(kRunnerTag);
-  w->I64(static_cast<std::int64_t>(kind_));
+  w->I64(static_cast<std::int64_t>(slots_.size()));
+  for (const Slot& slot : slots_) w->I64(static_cast<std::int64_t>(slot.kind));
   w->Bool(anchored_);
   w->I64(static_cast<std::int64_t>(static_raw_.size()));
   for (const StaticRaw& s : static_raw_) {
@@ -904,22 +952,25 @@ void EngineRunner::Save(ArchiveWriter* w) const {
   w->Bool(have_prev_);
   w->Bool(engine_started_);
   for (long long v : {aligned_count_, engine_samples_, estimates_}) w->I64(v);
-  w->Bool(last_estimate_.valid);
-  w->Matrix(last_estimate_.l_in_a1);
-  w->Matrix(last_estimate_.r_in_a1);
-  w->Matrix(last_estimate_.cov_rl);
-  w->I64(last_estimate_.samples);
   SaveEngineSample(w, last_sample_);
   w->Matrix(r_);
-  monitor_->Save(w);
-  w->Bool(analytic_.has_value());
-  if (analytic_) analytic_->Save(w);
-  w->Bool(ekf_.has_value());
-  if (ekf_) ekf_->Save(w);
-  w->Bool(ekf_aug_.has_value());
-  if (ekf_aug_) ekf_aug_->Save(w);
-  w->Bool(rls_.has_value());
-  if (rls_) rls_->Save(w);
+  for (const Slot& slot : slots_) {
+    const EngineEstimate& e = slot.last_estimate;
+    w->Bool(e.valid);
+    w->Matrix(e.l_in_a1);
+    w->Matrix(e.r_in_a1);
+    w->Matrix(e.cov_rl);
+    w->I64(e.samples);
+    slot.monitor->Save(w);
+    w->Bool(slot.analytic.has_value());
+    if (slot.analytic) slot.analytic->Save(w);
+    w->Bool(slot.ekf.has_value());
+    if (slot.ekf) slot.ekf->Save(w);
+    w->Bool(slot.ekf_aug.has_value());
+    if (slot.ekf_aug) slot.ekf_aug->Save(w);
+    w->Bool(slot.rls.has_value());
+    if (slot.rls) slot.rls->Save(w);
+  }
   for (const auto& f : rls_sg_) f.Save(w);
   for (double v :
        {omega_raw_var_, psi_raw_, prev_raw_omega_, prev_raw_t_, rls_prev_omega_, rls_prev_t_,
@@ -955,10 +1006,17 @@ void EngineRunner::Save(ArchiveWriter* w) const {
 
 Status EngineRunner::Load(ArchiveReader* r) {
   ACCELPOS_RETURN_IF_ERROR(r->Tag(kRunnerTag, "engine runner"));
-  std::int64_t kind = 0, n = 0;
-  ACCELPOS_RETURN_IF_ERROR(r->I64(&kind, "engine kind"));
-  if (kind != static_cast<std::int64_t>(kind_)) {
-    return DataLoss("checkpoint: the engine differs from the session's configuration");
+  std::int64_t n = 0;
+  ACCELPOS_RETURN_IF_ERROR(r->I64(&n, "engine count"));
+  if (n != static_cast<std::int64_t>(slots_.size())) {
+    return DataLoss("checkpoint: the engine list differs from the session's configuration");
+  }
+  for (const Slot& slot : slots_) {
+    std::int64_t kind = 0;
+    ACCELPOS_RETURN_IF_ERROR(r->I64(&kind, "engine kind"));
+    if (kind != static_cast<std::int64_t>(slot.kind)) {
+      return DataLoss("checkpoint: the engine differs from the session's configuration");
+    }
   }
   ACCELPOS_RETURN_IF_ERROR(r->Bool(&anchored_, "anchored"));
   ACCELPOS_RETURN_IF_ERROR(r->I64(&n, "static buffer size"));
@@ -1011,44 +1069,9 @@ Status EngineRunner::Load(ArchiveReader* r) {
     ACCELPOS_RETURN_IF_ERROR(r->I64(&x, "runner counters"));
     *v = x;
   }
-  ACCELPOS_RETURN_IF_ERROR(r->Bool(&last_estimate_.valid, "last estimate"));
-  ACCELPOS_RETURN_IF_ERROR(r->Matrix(&last_estimate_.l_in_a1, "last estimate"));
-  ACCELPOS_RETURN_IF_ERROR(r->Matrix(&last_estimate_.r_in_a1, "last estimate"));
-  ACCELPOS_RETURN_IF_ERROR(r->Matrix(&last_estimate_.cov_rl, "last estimate"));
-  std::int64_t est_samples = 0;
-  ACCELPOS_RETURN_IF_ERROR(r->I64(&est_samples, "last estimate"));
-  last_estimate_.samples = est_samples;
   ACCELPOS_RETURN_IF_ERROR(LoadEngineSample(r, &last_sample_));
   ACCELPOS_RETURN_IF_ERROR(r->Matrix(&r_, "runner R"));
-  ACCELPOS_RETURN_IF_ERROR(monitor_->Load(r));
-  bool has = false;
-  ACCELPOS_RETURN_IF_ERROR(r->Bool(&has, "analytic present"));
-  if (has != analytic_.has_value()) return DataLoss("checkpoint: analytic engine mismatch");
-  if (analytic_) ACCELPOS_RETURN_IF_ERROR(analytic_->Load(r));
-  ACCELPOS_RETURN_IF_ERROR(r->Bool(&has, "ekf present"));
-  if (has) {
-    EkfSeedOptions o = options_.ekf;
-    o.r = r_;
-    o.gravity_mps2 = gravity_mps2_;
-    ACCELPOS_ASSIGN_OR_RETURN(EkfSeed e, EkfSeed::Create(o));
-    ACCELPOS_RETURN_IF_ERROR(e.Load(r));
-    ekf_ = std::move(e);
-  }
-  ACCELPOS_RETURN_IF_ERROR(r->Bool(&has, "ekf-aug present"));
-  if (has) {
-    EkfAugmentedOptions o = options_.ekf_aug;
-    o.r = r_;
-    o.gravity_mps2 = gravity_mps2_;
-    ACCELPOS_ASSIGN_OR_RETURN(EkfAugmented e, EkfAugmented::Create(o));
-    ACCELPOS_RETURN_IF_ERROR(e.Load(r));
-    ekf_aug_ = std::move(e);
-  }
-  ACCELPOS_RETURN_IF_ERROR(r->Bool(&has, "rls present"));
-  if (has) {
-    ACCELPOS_ASSIGN_OR_RETURN(RlsEngine e, RlsEngine::Create(options_.rls));
-    ACCELPOS_RETURN_IF_ERROR(e.Load(r));
-    rls_ = std::move(e);
-  }
+  for (Slot& slot : slots_) ACCELPOS_RETURN_IF_ERROR(LoadSlot(r, &slot));
   for (auto& f : rls_sg_) ACCELPOS_RETURN_IF_ERROR(f.Load(r));
   for (double* v :
        {&omega_raw_var_, &psi_raw_, &prev_raw_omega_, &prev_raw_t_, &rls_prev_omega_, &rls_prev_t_,
@@ -1088,6 +1111,57 @@ Status EngineRunner::Load(ArchiveReader* r) {
   ACCELPOS_RETURN_IF_ERROR(r->Bool(&awaiting_hold_, "long gap"));
   ACCELPOS_RETURN_IF_ERROR(r->Bool(&reanchor_engines_, "long gap"));
   return LoadRefinement(r);
+}
+
+Status EngineRunner::LoadSlot(ArchiveReader* r, Slot* slot) const {
+  EngineEstimate& e = slot->last_estimate;
+  ACCELPOS_RETURN_IF_ERROR(r->Bool(&e.valid, "last estimate"));
+  ACCELPOS_RETURN_IF_ERROR(r->Matrix(&e.l_in_a1, "last estimate"));
+  ACCELPOS_RETURN_IF_ERROR(r->Matrix(&e.r_in_a1, "last estimate"));
+  ACCELPOS_RETURN_IF_ERROR(r->Matrix(&e.cov_rl, "last estimate"));
+  std::int64_t est_samples = 0;
+  ACCELPOS_RETURN_IF_ERROR(r->I64(&est_samples, "last estimate"));
+  e.samples = est_samples;
+  ACCELPOS_RETURN_IF_ERROR(slot->monitor->Load(r));
+  bool has = false;
+  ACCELPOS_RETURN_IF_ERROR(r->Bool(&has, "analytic present"));
+  if (has != slot->analytic.has_value()) return DataLoss("checkpoint: analytic engine mismatch");
+  if (slot->analytic) ACCELPOS_RETURN_IF_ERROR(slot->analytic->Load(r));
+  // The filters a checkpoint holds are the ones this slot's kind creates: anything else is not
+  // this session's.
+  ACCELPOS_RETURN_IF_ERROR(r->Bool(&has, "ekf present"));
+  slot->ekf.reset();
+  if (has) {
+    if (slot->kind != EngineKind::kEkf) return DataLoss("checkpoint: ekf engine mismatch");
+    EkfSeedOptions o = options_.ekf;
+    o.r = r_;
+    o.gravity_mps2 = gravity_mps2_;
+    ACCELPOS_ASSIGN_OR_RETURN(EkfSeed f, EkfSeed::Create(o));
+    ACCELPOS_RETURN_IF_ERROR(f.Load(r));
+    slot->ekf = std::move(f);
+  }
+  ACCELPOS_RETURN_IF_ERROR(r->Bool(&has, "ekf-aug present"));
+  slot->ekf_aug.reset();
+  if (has) {
+    if (slot->kind != EngineKind::kEkfAugmented) {
+      return DataLoss("checkpoint: ekf-aug engine mismatch");
+    }
+    EkfAugmentedOptions o = options_.ekf_aug;
+    o.r = r_;
+    o.gravity_mps2 = gravity_mps2_;
+    ACCELPOS_ASSIGN_OR_RETURN(EkfAugmented f, EkfAugmented::Create(o));
+    ACCELPOS_RETURN_IF_ERROR(f.Load(r));
+    slot->ekf_aug = std::move(f);
+  }
+  ACCELPOS_RETURN_IF_ERROR(r->Bool(&has, "rls present"));
+  slot->rls.reset();
+  if (has) {
+    if (slot->kind != EngineKind::kRls) return DataLoss("checkpoint: rls engine mismatch");
+    ACCELPOS_ASSIGN_OR_RETURN(RlsEngine f, RlsEngine::Create(options_.rls));
+    ACCELPOS_RETURN_IF_ERROR(f.Load(r));
+    slot->rls = std::move(f);
+  }
+  return Status::Ok();
 }
 
 void EngineRunner::SaveHoldSums(ArchiveWriter* w, const HoldSums& h) {
@@ -1265,9 +1339,9 @@ Status EngineRunner::LoadRefinement(ArchiveReader* r) {
   bool has = false;
   ACCELPOS_RETURN_IF_ERROR(r->Bool(&has, "refinement in force"));
   last_refinement_.reset();
-  conv_ = SensorConverter::Create(*prior_, units_, channels_).value();
+  conv_ = SensorConverter::Create(prior_, units_, channels_).value();
   delta_rad_.reset();
-  if (prior_->accelerometers[1]) delta_rad_ = prior_->accelerometers[1]->delta_rad;
+  if (prior_.accelerometers[1]) delta_rad_ = prior_.accelerometers[1]->delta_rad;
   if (has) {
     std::string blob;
     ACCELPOS_RETURN_IF_ERROR(r->Bytes(&blob, 1 << 20, "refinement in force"));

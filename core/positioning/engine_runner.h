@@ -1,5 +1,6 @@
 #pragma once
-// Runs a streaming positioning engine over raw samples (positioning-math.md §3, §5, §12):
+// Runs streaming positioning engines over raw samples (positioning-math.md §3, §5, §12), one
+// front end for all of them (SessionPipeline: a session's engines):
 // raw → SI (SensorConverter), the gyro through a StreamingSavitzkyGolay (value and first
 // derivative), the accelerometers and the raw gyro delayed by the smoother's latency m so
 // that every EngineSample refers to one instant, psi = psi0 + ∫ omega_smoothed dt (trapezoid)
@@ -157,26 +158,34 @@ class EngineRunner {
                                                       RawUnits units, const ChannelSet& channels,
                                                       double dt_s, EngineKind kind,
                                                       const EngineRunOptions& options = {});
-  // The same, sharing the stored calibration (the refinement's prior) between the runners of a
-  // session (SessionPipeline): a Calibration is ≈ 6.6 kB.
-  static Result<std::unique_ptr<EngineRunner>> Create(
-      std::shared_ptr<const Calibration> calibration, RawUnits units, const ChannelSet& channels,
-      double dt_s, EngineKind kind, const EngineRunOptions& options = {});
+  // Several engines behind one front end (SessionPipeline: one runner per session). The front
+  // end (conversion, smoothing, delay alignment, the static period, the holds and the in-session
+  // refinement) does not depend on the engine, so every engine sees exactly the samples and the
+  // calibration updates it sees alone; the rls smoothers run when `kinds` has rls. Each engine
+  // keeps its own filter, convergence monitor and estimate. `kinds`: not empty, no repeats.
+  static Result<std::unique_ptr<EngineRunner>> Create(const Calibration& calibration,
+                                                      RawUnits units, const ChannelSet& channels,
+                                                      double dt_s,
+                                                      const std::vector<EngineKind>& kinds,
+                                                      const EngineRunOptions& options = {});
   // Feeds raw samples in time order; any batching gives the same result.
   Status PushSamples(const Sample* samples, size_t n);
+  // `engine` indexes the kinds given to Create() (0 for a runner of one engine).
   // The current result (formats.md) with convergence and sigmas.
-  Result<EngineRunResult> Finish();
-  ConvergenceState state() const { return monitor_->state(); }
+  Result<EngineRunResult> Finish(size_t engine = 0);
+  size_t engine_count() const { return slots_.size(); }
+  EngineKind kind(size_t engine = 0) const { return slots_[engine].kind; }
+  ConvergenceState state(size_t engine = 0) const { return slots_[engine].monitor->state(); }
   // After a gap longer than reanchor_gap_s, until the next static hold (EngineRunOptions).
   bool awaiting_hold() const { return awaiting_hold_; }
   // The convergence monitor (its innovation statistics, for tests and reports).
-  const ConvergenceMonitor& monitor() const { return *monitor_; }
-  EngineEstimate CurrentEstimate() const { return last_estimate_; }
-  // Estimates taken so far (one every options.estimate_every engine samples).
+  const ConvergenceMonitor& monitor(size_t engine = 0) const { return *slots_[engine].monitor; }
+  EngineEstimate CurrentEstimate(size_t engine = 0) const { return slots_[engine].last_estimate; }
+  // Estimates taken so far, by every engine at the same samples (one every
+  // options.estimate_every engine samples).
   long long estimates() const { return estimates_; }
-  // The last time-aligned sample the engine consumed (omega, alpha, t of the estimate).
+  // The last time-aligned sample the engines consumed (omega, alpha, t of the estimate).
   const EngineSample& last_sample() const { return last_sample_; }
-  EngineKind kind() const { return kind_; }
   // Refined calibrations put in force so far, and the last one (EngineRunOptions::
   // refine_calibration); null before the first.
   int calibration_updates() const { return calibration_updates_; }
@@ -185,16 +194,16 @@ class EngineRunner {
   }
   // The calibration in force (the stored one until a refinement replaces it).
   const Calibration& calibration_in_force() const {
-    return last_refinement_ ? last_refinement_->calibration : *prior_;
+    return last_refinement_ ? last_refinement_->calibration : prior_;
   }
   // The refinement's holds (raw-unit summaries, time order) and the gyro steps between them.
   std::vector<calibration::Hold> refinement_holds() const;
   const std::vector<calibration::GyroStep>& refinement_steps() const { return ref_steps_; }
-  // The analytic engine itself (its density, for reports); null for the other kinds.
-  const AnalyticEngine* analytic_engine() const { return analytic_ ? &*analytic_ : nullptr; }
-  // The augmented EKF (its options with R and the warm start's alpha noise filled in); null for
-  // the other kinds and before the initial static period has ended.
-  const EkfAugmented* ekf_augmented_engine() const { return ekf_aug_ ? &*ekf_aug_ : nullptr; }
+  // The analytic engine itself (its density, for reports); null without one.
+  const AnalyticEngine* analytic_engine() const;
+  // The augmented EKF (its options with R and the warm start's alpha noise filled in); null
+  // without one and before the initial static period has ended.
+  const EkfAugmented* ekf_augmented_engine() const;
   // Called with every time-aligned sample the engine consumes (after the initial static
   // period), just before the engine's update: batch engines that need the whole stream (rts,
   // rts_smoother.h) collect it here. Observing changes nothing in the runner's results; the
@@ -247,18 +256,31 @@ class EngineRunner {
   void RlsStep(double omega_smoothed, double t_s);
   void ProcessRls(const RlsSample& s);
 
-  EngineKind kind_ = EngineKind::kEkf;
+  // One engine behind the front end: its filter (the one its kind uses; the EKFs and rls are
+  // created when the initial static period ends), its convergence monitor and its estimate.
+  struct Slot {
+    EngineKind kind = EngineKind::kEkf;
+    std::optional<ConvergenceMonitor> monitor;
+    std::optional<AnalyticEngine> analytic;
+    std::optional<EkfSeed> ekf;
+    std::optional<EkfAugmented> ekf_aug;
+    std::optional<RlsEngine> rls;
+    EngineEstimate last_estimate;
+    EngineEstimate Estimate();  // the analytic engine updates its search hints
+    bool has_engine() const { return analytic || ekf || ekf_aug || rls; }
+  };
+  Status LoadSlot(ArchiveReader* r, Slot* slot) const;
+  // Every engine's monitor to the phase the front end is in.
+  void SetPhase(ConvergenceState phase);
+  bool has_rls() const { return !rls_sg_.empty(); }
+
+  std::vector<Slot> slots_;
   SampleObserver observer_;
   EngineRunOptions options_;
   double dt_s_ = 0.0;
   double gravity_mps2_ = 9.80665;
   std::optional<SensorConverter> conv_;
   std::optional<signal::StreamingSavitzkyGolay> sg_;
-  std::optional<AnalyticEngine> analytic_;
-  std::optional<EkfSeed> ekf_;
-  std::optional<EkfAugmented> ekf_aug_;
-  std::optional<RlsEngine> rls_;
-  std::optional<ConvergenceMonitor> monitor_;
   std::optional<double> delta_rad_;
 
   // Initial static buffer (the raw channels the engines read), then the anchored state. The
@@ -294,7 +316,6 @@ class EngineRunner {
   long long engine_samples_ = 0;
   long long estimates_ = 0;
   double last_t_s_ = 0.0;
-  EngineEstimate last_estimate_;
   EngineSample last_sample_;
   Mat5 r_ = Mat5::Zero();
   // Static-hold re-anchoring (EngineRunOptions::reanchor_at_holds): the running hold's sums,
@@ -356,7 +377,7 @@ class EngineRunner {
   // In-session refinement (EngineRunOptions::refine_calibration). The stored calibration (the
   // prior) and the one in force; the units and channels to rebuild the converter; t0_s_, the
   // first raw sample's time (the gyro integrals' origin: t_s may be Unix time).
-  std::shared_ptr<const Calibration> prior_;
+  Calibration prior_;
   RawUnits units_ = RawUnits::kVolts;
   ChannelSet channels_;
   double adc_lsb_ = 0.0;

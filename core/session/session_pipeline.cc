@@ -11,7 +11,6 @@
 namespace accelpos::session {
 
 using positioning::ConvergenceState;
-using positioning::EngineKind;
 
 Status SessionOptions::Validate() const {
   if (engines.empty()) return InvalidArgument("session: engines must not be empty");
@@ -53,15 +52,13 @@ Result<std::unique_ptr<SessionPipeline>> SessionPipeline::Create(const Calibrati
   ro.estimate_every = options.estimate_every_samples;
   ro.gap_factor = options.max_period_factor;  // what Validate lets through as a gap
   ro.reanchor_gap_s = options.max_bridged_gap_s;
-  // One copy of the stored calibration for every runner (each refines from it).
-  const auto shared_calibration = std::make_shared<const Calibration>(calibration);
-  for (EngineKind kind : options.engines) {
-    ACCELPOS_ASSIGN_OR_RETURN(auto runner,
-                              positioning::EngineRunner::Create(shared_calibration, units, channels,
-                                                                p->nominal_period_s_, kind, ro));
-    p->runners_.push_back(std::move(runner));
-    p->states_.push_back(p->runners_.back()->state());
-    p->estimates_seen_.push_back(0);
+  // One runner for every engine: one front end (conversion, smoothing, holds, refinement) feeds
+  // them all (engine_runner.h).
+  ACCELPOS_ASSIGN_OR_RETURN(
+      p->runner_, positioning::EngineRunner::Create(calibration, units, channels,
+                                                    p->nominal_period_s_, options.engines, ro));
+  for (size_t e = 0; e < p->runner_->engine_count(); ++e) {
+    p->states_.push_back(p->runner_->state(e));
   }
   return p;
 }
@@ -115,29 +112,33 @@ Status SessionPipeline::Validate(const Sample* samples, size_t n) const {
 
 Status SessionPipeline::Push(const Sample* samples, size_t n, SessionSink* sink) {
   ACCELPOS_RETURN_IF_ERROR(Validate(samples, n));
+  positioning::EngineRunner& r = *runner_;
   for (size_t i = 0; i < n; ++i) {
     ++samples_;
     last_t_s_ = samples[i].t_s;
-    for (size_t e = 0; e < runners_.size(); ++e) {
-      positioning::EngineRunner& r = *runners_[e];
-      // Validated above, so the runner cannot refuse the sample.
-      (void)r.PushSamples(&samples[i], 1);
-      if (e == 0 && r.calibration_updates() != calibration_updates_seen_) {
-        calibration_updates_seen_ = r.calibration_updates();
-        if (sink && r.last_refinement()) {
-          CalibrationUpdateEvent ev;
-          ev.sample_count = samples_;
-          ev.t_s = samples[i].t_s;
-          ev.update = calibration_updates_seen_;
-          ev.refinement = r.last_refinement();
-          sink->OnCalibrationUpdate(ev);
-        }
+    // Validated above, so the runner cannot refuse the sample.
+    (void)r.PushSamples(&samples[i], 1);
+    // Per sample: the calibration update first (in force from this sample on), then each
+    // engine's state change and estimate, in the configuration's order.
+    if (r.calibration_updates() != calibration_updates_seen_) {
+      calibration_updates_seen_ = r.calibration_updates();
+      if (sink && r.last_refinement()) {
+        CalibrationUpdateEvent ev;
+        ev.sample_count = samples_;
+        ev.t_s = samples[i].t_s;
+        ev.update = calibration_updates_seen_;
+        ev.refinement = r.last_refinement();
+        sink->OnCalibrationUpdate(ev);
       }
-      const ConvergenceState now = r.state();
+    }
+    const bool new_estimates = r.estimates() != estimates_seen_;
+    estimates_seen_ = r.estimates();
+    for (size_t e = 0; e < states_.size(); ++e) {
+      const ConvergenceState now = r.state(e);
       if (now != states_[e]) {
         if (sink) {
           ConvergenceEvent ev;
-          ev.engine = r.kind();
+          ev.engine = r.kind(e);
           ev.sample_count = samples_;
           ev.t_s = samples[i].t_s;
           ev.from = states_[e];
@@ -146,12 +147,11 @@ Status SessionPipeline::Push(const Sample* samples, size_t n, SessionSink* sink)
         }
         states_[e] = now;
       }
-      if (r.estimates() != estimates_seen_[e]) {
-        estimates_seen_[e] = r.estimates();
-        const positioning::EngineEstimate est = r.CurrentEstimate();
+      if (new_estimates) {
+        const positioning::EngineEstimate est = r.CurrentEstimate(e);
         if (sink && est.valid) {
           EstimateEvent ev;
-          ev.engine = r.kind();
+          ev.engine = r.kind(e);
           ev.sample_count = samples_;
           ev.t_s = r.last_sample().t_s;
           ev.omega_rad_s = r.last_sample().omega_rad_s;
@@ -210,8 +210,8 @@ Result<std::string> Inflate(const std::string& blob) {
 // 4: the analytic engine's window of paired samples and float reservoir; bounded runner and
 // convergence buffers. 5: in-session calibration refinement (the runners' holds and the
 // calibration in force).
-// 6: deflated (kCompressedMagic).
-constexpr std::uint32_t kCheckpointVersion = 6;
+// 6: deflated (kCompressedMagic). 7: one runner, one front end for every engine.
+constexpr std::uint32_t kCheckpointVersion = 7;
 }  // namespace
 
 std::string SessionPipeline::Checkpoint() const {
@@ -223,12 +223,10 @@ std::string SessionPipeline::Checkpoint() const {
   w.I64(samples_);
   w.F64(last_t_s_);
   w.I64(calibration_updates_seen_);
-  w.I64(static_cast<std::int64_t>(runners_.size()));
-  for (size_t e = 0; e < runners_.size(); ++e) {
-    w.I64(static_cast<std::int64_t>(states_[e]));
-    w.I64(estimates_seen_[e]);
-    runners_[e]->Save(&w);
-  }
+  w.I64(static_cast<std::int64_t>(states_.size()));
+  for (ConvergenceState state : states_) w.I64(static_cast<std::int64_t>(state));
+  w.I64(estimates_seen_);
+  runner_->Save(&w);
   return Deflate(w.Release());
 }
 
@@ -251,31 +249,32 @@ Status SessionPipeline::Restore(const std::string& blob) {
   ACCELPOS_RETURN_IF_ERROR(r.I64(&updates, "calibration updates"));
   calibration_updates_seen_ = static_cast<int>(updates);
   ACCELPOS_RETURN_IF_ERROR(r.I64(&engines, "engines"));
-  if (engines != static_cast<std::int64_t>(runners_.size())) {
+  if (engines != static_cast<std::int64_t>(states_.size())) {
     return DataLoss("checkpoint: the engine list differs from the session's configuration");
   }
   samples_ = samples;
-  for (size_t e = 0; e < runners_.size(); ++e) {
-    std::int64_t state = 0, seen = 0;
+  for (ConvergenceState& s : states_) {
+    std::int64_t state = 0;
     ACCELPOS_RETURN_IF_ERROR(r.I64(&state, "engine state"));
-    ACCELPOS_RETURN_IF_ERROR(r.I64(&seen, "estimates seen"));
     if (state < 0 || state > static_cast<std::int64_t>(ConvergenceState::kDiverged)) {
       return DataLoss("checkpoint: bad engine state");
     }
-    states_[e] = static_cast<ConvergenceState>(state);
-    estimates_seen_[e] = seen;
-    ACCELPOS_RETURN_IF_ERROR(runners_[e]->Load(&r));
+    s = static_cast<ConvergenceState>(state);
   }
+  std::int64_t seen = 0;
+  ACCELPOS_RETURN_IF_ERROR(r.I64(&seen, "estimates seen"));
+  estimates_seen_ = seen;
+  ACCELPOS_RETURN_IF_ERROR(runner_->Load(&r));
   if (!r.AtEnd()) return DataLoss("checkpoint: trailing bytes");
   return Status::Ok();
 }
 
 std::vector<EngineOutcome> SessionPipeline::Results() {
   std::vector<EngineOutcome> out;
-  for (auto& r : runners_) {
+  for (size_t e = 0; e < runner_->engine_count(); ++e) {
     EngineOutcome o;
-    o.engine = r->kind();
-    auto run = r->Finish();
+    o.engine = runner_->kind(e);
+    auto run = runner_->Finish(e);
     if (run.ok()) {
       o.run = std::move(run).value();
     } else {

@@ -10,8 +10,10 @@
 // - Estimates are emitted by sample count (every `estimate_every_samples` samples each
 //   engine has consumed), never by wall clock, so the events do not depend on how samples
 //   are cut into batches or on pacing.
-// - Memory is bounded per session: each engine's runner holds fixed-size rings sized at
-//   Create() (smoother windows, the initial static buffer, the convergence history).
+// - Memory is bounded per session: the runner holds fixed-size rings sized at Create()
+//   (smoother windows, the initial static buffer, the convergence history). The engines share
+//   it: one front end (conversion, smoothing, holds, refinement) feeds them all, and each one
+//   sees exactly what it sees alone.
 
 #include <memory>
 #include <string>
@@ -26,7 +28,7 @@
 namespace accelpos::session {
 
 struct SessionOptions {
-  // Streaming engines to run, each on its own runner. Default: the streaming least squares
+  // Streaming engines to run, behind one front end. Default: the streaming least squares
   // (the most accurate streaming engine) and the augmented EKF.
   std::vector<positioning::EngineKind> engines = {positioning::EngineKind::kRls,
                                                   positioning::EngineKind::kEkfAugmented};
@@ -65,8 +67,8 @@ struct ConvergenceEvent {
 };
 
 // The in-session refinement put a new calibration in force (EngineRunOptions::
-// refine_calibration): what moved and by how much. One per update per session: every runner
-// refines the same holds to the same calibration, so the event follows the first engine's.
+// refine_calibration): what moved and by how much. One per update per session: the engines
+// share the front end that refines the calibration.
 struct CalibrationUpdateEvent {
   long long sample_count = 0;
   double t_s = 0.0;  // time of the raw sample after which it is in force
@@ -120,9 +122,9 @@ class SessionPipeline {
   SessionOptions options_;
   ChannelSet channels_;
   double nominal_period_s_ = 0.0;
-  std::vector<std::unique_ptr<positioning::EngineRunner>> runners_;
-  std::vector<positioning::ConvergenceState> states_;
-  std::vector<long long> estimates_seen_;
+  std::unique_ptr<positioning::EngineRunner> runner_;  // every engine, one front end
+  std::vector<positioning::ConvergenceState> states_;  // per engine, as last reported
+  long long estimates_seen_ = 0;  // the engines take their estimates at the same samples
   int calibration_updates_seen_ = 0;
   long long samples_ = 0;
   double last_t_s_ = 0.0;

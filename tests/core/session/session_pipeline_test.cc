@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <iterator>
 #include <random>
 #include <utility>
 #include <vector>
@@ -324,6 +325,67 @@ TEST(SessionPipeline, OfflineRunGivesEveryEngine) {
   constexpr double kRlsTolerance = 0.005;
   EXPECT_NEAR((*out)[0].run.result.distance_a1_a2_m, truth, kRlsTolerance * truth);
   EXPECT_EQ((*out)[0].run.result.method, "rls");
+}
+
+// The engines of a session share one front end (conversion, smoothing, holds, refinement);
+// each must still see exactly what it sees alone: every estimate, state change and calibration
+// update bit-identical to a session of that engine only, and the same final result. With the
+// perturbed calibration (the refinement re-bases the front end) and a long gap (the engines
+// wait for a hold together).
+TEST(SessionPipeline, EachEngineOfASessionGivesWhatItGivesAlone) {
+  sim::ScenarioOptions so;
+  so.name = "thesis";
+  so.seed = 3;
+  auto simulated = sim::Simulate(so);
+  ASSERT_TRUE(simulated.ok());
+  Recording recording = simulated->recording;
+  DropSamples(&recording, 50.0, 500);
+  const std::vector<EngineKind> all = {EngineKind::kAnalytic, EngineKind::kEkf,
+                                       EngineKind::kEkfAugmented, EngineKind::kRls};
+  SessionOptions options;
+  options.engines = all;
+  Recorder together;
+  auto out = RunSessionOnRecording(recording, simulated->perturbed_calibration, options, &together);
+  ASSERT_TRUE(out.ok()) << out.status().ToString();
+  ASSERT_EQ(out->size(), all.size());
+  ASSERT_GE(together.updates.size(), 1u);
+  for (size_t e = 0; e < all.size(); ++e) {
+    SCOPED_TRACE(positioning::EngineKindName(all[e]));
+    options.engines = {all[e]};
+    Recorder alone;
+    auto single =
+        RunSessionOnRecording(recording, simulated->perturbed_calibration, options, &alone);
+    ASSERT_TRUE(single.ok()) << single.status().ToString();
+    std::vector<EstimateEvent> mine;
+    std::copy_if(together.estimates.begin(), together.estimates.end(), std::back_inserter(mine),
+                 [&](const EstimateEvent& x) { return x.engine == all[e]; });
+    ASSERT_FALSE(alone.estimates.empty());
+    ASSERT_EQ(mine.size(), alone.estimates.size());
+    for (size_t i = 0; i < mine.size(); ++i) {
+      ASSERT_EQ(mine[i].sample_count, alone.estimates[i].sample_count);
+      ASSERT_EQ(mine[i].t_s, alone.estimates[i].t_s);
+      ASSERT_EQ(mine[i].estimate.l_in_a1, alone.estimates[i].estimate.l_in_a1);
+      ASSERT_EQ(mine[i].estimate.r_in_a1, alone.estimates[i].estimate.r_in_a1);
+      ASSERT_EQ(mine[i].estimate.cov_rl, alone.estimates[i].estimate.cov_rl);
+      ASSERT_EQ(mine[i].state, alone.estimates[i].state);
+    }
+    std::vector<ConvergenceEvent> changes;
+    std::copy_if(together.changes.begin(), together.changes.end(), std::back_inserter(changes),
+                 [&](const ConvergenceEvent& x) { return x.engine == all[e]; });
+    ASSERT_EQ(changes.size(), alone.changes.size());
+    for (size_t i = 0; i < changes.size(); ++i) {
+      EXPECT_EQ(changes[i].sample_count, alone.changes[i].sample_count);
+      EXPECT_EQ(changes[i].to, alone.changes[i].to);
+    }
+    ASSERT_EQ(together.updates.size(), alone.updates.size());
+    for (size_t i = 0; i < alone.updates.size(); ++i) {
+      EXPECT_EQ(together.updates[i].sample_count, alone.updates[i].sample_count);
+    }
+    ASSERT_TRUE((*single)[0].status.ok()) << (*single)[0].status.ToString();
+    ASSERT_TRUE((*out)[e].status.ok()) << (*out)[e].status.ToString();
+    EXPECT_EQ((*out)[e].run.result, (*single)[0].run.result);
+    EXPECT_EQ((*out)[e].run.summary.message, (*single)[0].run.summary.message);
+  }
 }
 
 }  // namespace
