@@ -34,7 +34,7 @@ find_package(nlohmann_json 3.10 REQUIRED)
 find_package(fmt REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(Threads REQUIRED)
-find_package(ZLIB REQUIRED)  # the session checkpoints are deflated (core/session)
+find_package(zstd REQUIRED)  # the session checkpoints are compressed (core/session)
 
 add_subdirectory(core)
 if(ACCELPOS_BUILD_SERVICE)

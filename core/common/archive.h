@@ -6,7 +6,7 @@
 //
 // Layout: "APCK" magic, u32 format version, then the fields in the order the Save() methods
 // write them; every section starts with a u32 tag so that a mismatch is caught at once. The
-// session pipeline stores it deflated (session_pipeline.cc, "APCZ").
+// session pipeline stores it compressed (zstd; session_pipeline.cc, "APCS").
 
 #include <cstdint>
 #include <cstring>

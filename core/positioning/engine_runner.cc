@@ -11,6 +11,11 @@
 
 namespace accelpos::positioning {
 
+namespace {
+// The refinement in force in the checkpoint's form (defined with the checkpoint code below).
+std::string RefinementToCbor(const calibration::SessionRefinementResult& x);
+}  // namespace
+
 const char* EngineKindName(EngineKind k) {
   switch (k) {
     case EngineKind::kAnalytic:
@@ -616,6 +621,7 @@ void EngineRunner::ApplyCalibration(calibration::SessionRefinementResult refined
   conv_ = *conv;
   last_refinement_ =
       std::make_unique<const calibration::SessionRefinementResult>(std::move(refined));
+  last_refinement_cbor_ = RefinementToCbor(*last_refinement_);
   const Calibration& in_force = last_refinement_->calibration;
   if (in_force.accelerometers[1]) delta_rad_ = in_force.accelerometers[1]->delta_rad;
   d_correction_ = d_new;
@@ -1293,7 +1299,7 @@ void EngineRunner::SaveRefinement(ArchiveWriter* w) const {
   w->Bool(gap_since_hold_);
   w->I64(calibration_updates_);
   w->Bool(last_refinement_ != nullptr);
-  if (last_refinement_) w->Bytes(RefinementToCbor(*last_refinement_));
+  if (last_refinement_) w->Bytes(last_refinement_cbor_);
 }
 
 Status EngineRunner::LoadRefinement(ArchiveReader* r) {
@@ -1339,6 +1345,7 @@ Status EngineRunner::LoadRefinement(ArchiveReader* r) {
   bool has = false;
   ACCELPOS_RETURN_IF_ERROR(r->Bool(&has, "refinement in force"));
   last_refinement_.reset();
+  last_refinement_cbor_.clear();
   conv_ = SensorConverter::Create(prior_, units_, channels_).value();
   delta_rad_.reset();
   if (prior_.accelerometers[1]) delta_rad_ = prior_.accelerometers[1]->delta_rad;
@@ -1351,6 +1358,7 @@ Status EngineRunner::LoadRefinement(ArchiveReader* r) {
     conv_ = *conv;
     if (x.calibration.accelerometers[1]) delta_rad_ = x.calibration.accelerometers[1]->delta_rad;
     last_refinement_ = std::make_unique<const calibration::SessionRefinementResult>(std::move(x));
+    last_refinement_cbor_ = std::move(blob);  // what RefinementToCbor gave when it was saved
   }
   return Status::Ok();
 }

@@ -406,6 +406,9 @@ class EngineRunner {
   bool have_last_hold_ = false, gap_since_hold_ = false;
   int calibration_updates_ = 0;
   std::unique_ptr<const calibration::SessionRefinementResult> last_refinement_;  // null: none
+  // last_refinement_ as the checkpoint stores it (CBOR), made once per update: building the JSON
+  // at every checkpoint was a third of a checkpoint's cost.
+  std::string last_refinement_cbor_;
 };
 
 // Offline: the whole recording through one engine.

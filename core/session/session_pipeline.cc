@@ -4,7 +4,7 @@
 #include <cstring>
 
 #include <fmt/format.h>
-#include <zlib.h>
+#include <zstd.h>
 
 #include "core/io/recording_csv.h"
 
@@ -169,27 +169,29 @@ Status SessionPipeline::Push(const Sample* samples, size_t n, SessionSink* sink)
 
 namespace {
 constexpr char kCheckpointMagic[4] = {'A', 'P', 'C', 'K'};
-// The stored form: "APCZ", the payload's size (u64), then the payload deflated (zlib, level 1:
-// ≈ 1 ms for the default engines' 75 kB, which it brings to ≈ 48 kB; doubles of smooth state
-// and zero-filled rings compress well). Restore() inflates at most kMaxCheckpointBytes.
-constexpr char kCompressedMagic[4] = {'A', 'P', 'C', 'Z'};
+// The stored form: "APCS", the payload's size (u64), then the payload as one zstd frame
+// (level 1: the default engines' 56 kB payload in ≈ 0.25 ms, to ≈ 39 kB; zlib's level 1, used
+// before, took 3–4 times longer for 38 kB, and a checkpoint every 5 s of data was a third of
+// the service layer's cost per sample, README "Pipeline and service speed"). Restore()
+// decompresses at most kMaxCheckpointBytes.
+constexpr char kCompressedMagic[4] = {'A', 'P', 'C', 'S'};
 constexpr std::uint64_t kMaxCheckpointBytes = 64ULL << 20;
+constexpr int kZstdLevel = 1;
 
-std::string Deflate(const std::string& payload) {
-  uLongf bound = compressBound(static_cast<uLong>(payload.size()));
+std::string Compress(const std::string& payload) {
+  const size_t bound = ZSTD_compressBound(payload.size());
   std::string out(4 + 8 + bound, '\0');
   std::memcpy(out.data(), kCompressedMagic, 4);
   const std::uint64_t size = payload.size();
   std::memcpy(out.data() + 4, &size, 8);
-  const int rc = compress2(reinterpret_cast<Bytef*>(out.data() + 12), &bound,
-                           reinterpret_cast<const Bytef*>(payload.data()),
-                           static_cast<uLong>(payload.size()), 1);
-  if (rc != Z_OK) return {};  // only on memory exhaustion; Restore() refuses an empty blob
-  out.resize(12 + bound);
+  const size_t n =
+      ZSTD_compress(out.data() + 12, bound, payload.data(), payload.size(), kZstdLevel);
+  if (ZSTD_isError(n)) return {};  // only on memory exhaustion; Restore() refuses an empty blob
+  out.resize(12 + n);
   return out;
 }
 
-Result<std::string> Inflate(const std::string& blob) {
+Result<std::string> Decompress(const std::string& blob) {
   if (blob.size() < 12 || std::memcmp(blob.data(), kCompressedMagic, 4) != 0) {
     return DataLoss("checkpoint: not an accelpos session checkpoint");
   }
@@ -197,12 +199,11 @@ Result<std::string> Inflate(const std::string& blob) {
   std::memcpy(&size, blob.data() + 4, 8);
   if (size > kMaxCheckpointBytes) return DataLoss("checkpoint: implausible size");
   std::string payload(static_cast<size_t>(size), '\0');
-  uLongf got = static_cast<uLongf>(size);
-  const int rc = uncompress(reinterpret_cast<Bytef*>(payload.data()), &got,
-                            reinterpret_cast<const Bytef*>(blob.data() + 12),
-                            static_cast<uLong>(blob.size() - 12));
-  if (rc != Z_OK || got != size) {
-    return DataLoss("checkpoint: truncated or corrupt (its compressed data does not inflate)");
+  // Writes at most `size` bytes: a frame that claims or holds more is an error, not an overrun.
+  const size_t got =
+      ZSTD_decompress(payload.data(), payload.size(), blob.data() + 12, blob.size() - 12);
+  if (ZSTD_isError(got) || got != size) {
+    return DataLoss("checkpoint: truncated or corrupt (its compressed data does not decompress)");
   }
   return payload;
 }
@@ -210,8 +211,8 @@ Result<std::string> Inflate(const std::string& blob) {
 // 4: the analytic engine's window of paired samples and float reservoir; bounded runner and
 // convergence buffers. 5: in-session calibration refinement (the runners' holds and the
 // calibration in force).
-// 6: deflated (kCompressedMagic). 7: one runner, one front end for every engine.
-constexpr std::uint32_t kCheckpointVersion = 7;
+// 6: deflated (zlib). 7: one runner, one front end for every engine. 8: zstd (kCompressedMagic).
+constexpr std::uint32_t kCheckpointVersion = 8;
 }  // namespace
 
 std::string SessionPipeline::Checkpoint() const {
@@ -227,11 +228,11 @@ std::string SessionPipeline::Checkpoint() const {
   for (ConvergenceState state : states_) w.I64(static_cast<std::int64_t>(state));
   w.I64(estimates_seen_);
   runner_->Save(&w);
-  return Deflate(w.Release());
+  return Compress(w.Release());
 }
 
 Status SessionPipeline::Restore(const std::string& blob) {
-  ACCELPOS_ASSIGN_OR_RETURN(const std::string payload, Inflate(blob));
+  ACCELPOS_ASSIGN_OR_RETURN(const std::string payload, Decompress(blob));
   ArchiveReader r(payload);
   std::uint32_t magic = 0, version = 0, expected = 0;
   std::memcpy(&expected, kCheckpointMagic, 4);

@@ -103,7 +103,7 @@ class SessionPipeline {
   // Every engine's current result (the session goes on; call at close for the final one).
   std::vector<EngineOutcome> Results();
 
-  // The full state in a versioned binary form (core/common/archive.h), deflated (zlib), for
+  // The full state in a versioned binary form (core/common/archive.h), compressed (zstd), for
   // checkpoints.
   // Restore() needs a pipeline created with the same calibration, units, channels, rate and
   // options; continuing after it gives bit-identical events to never having stopped. A blob

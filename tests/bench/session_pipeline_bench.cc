@@ -85,7 +85,7 @@ void BM_SessionSeedConfiguration(benchmark::State& s) {
   RunPipeline(s, {EngineKind::kAnalytic, EngineKind::kEkf, EngineKind::kEkfAugmented});
 }
 // What a server's checkpoint costs the session's worker (every 5 s of data, service.md):
-// Checkpoint() at the end of the recording, serialisation and deflate (the store's write is
+// Checkpoint() at the end of the recording, serialisation and compression (the store's write is
 // on its own thread and not timed here).
 void CheckpointCost(benchmark::State& state, std::vector<EngineKind> engines) {
   const auto& sim = Thesis();
