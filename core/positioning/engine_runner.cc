@@ -14,6 +14,18 @@ namespace accelpos::positioning {
 namespace {
 // The refinement in force in the checkpoint's form (defined with the checkpoint code below).
 std::string RefinementToCbor(const calibration::SessionRefinementResult& x);
+
+// A seed or augmented EKF on the front end's measurement noise `r` (from the initial static
+// period) and gravity; `alpha_noise_variance` (rad/s²)² is the smoothed alpha's, for the warm
+// start's errors-in-variables correction. The two filters' options share these fields.
+template <typename Filter, typename FilterOptions>
+Result<Filter> CreateFilter(FilterOptions o, const Mat5& r, double gravity_mps2,
+                            double alpha_noise_variance) {
+  o.r = r;
+  o.gravity_mps2 = gravity_mps2;
+  o.warm_start.alpha_noise_variance = alpha_noise_variance;
+  return Filter::Create(o);
+}
 }  // namespace
 
 const char* EngineKindName(EngineKind k) {
@@ -756,18 +768,10 @@ void EngineRunner::ProcessAligned(const EngineSample& s) {
                                      5.0 * std::sqrt(std::max(0.0, static_omega_scatter_ / n)));
     for (Slot& slot : slots_) {
       if (slot.kind == EngineKind::kEkf) {
-        EkfSeedOptions o = options_.ekf;
-        o.r = r_;
-        o.gravity_mps2 = gravity_mps2_;
-        o.warm_start.alpha_noise_variance = alpha_var;
-        auto e = EkfSeed::Create(o);
+        auto e = CreateFilter<EkfSeed>(options_.ekf, r_, gravity_mps2_, alpha_var);
         if (e.ok()) slot.ekf = std::move(e).value();
       } else if (slot.kind == EngineKind::kEkfAugmented) {
-        EkfAugmentedOptions o = options_.ekf_aug;
-        o.r = r_;
-        o.gravity_mps2 = gravity_mps2_;
-        o.warm_start.alpha_noise_variance = alpha_var;
-        auto e = EkfAugmented::Create(o);
+        auto e = CreateFilter<EkfAugmented>(options_.ekf_aug, r_, gravity_mps2_, alpha_var);
         if (e.ok()) slot.ekf_aug = std::move(e).value();
       }
     }
@@ -1139,10 +1143,10 @@ Status EngineRunner::LoadSlot(ArchiveReader* r, Slot* slot) const {
   slot->ekf.reset();
   if (has) {
     if (slot->kind != EngineKind::kEkf) return DataLoss("checkpoint: ekf engine mismatch");
-    EkfSeedOptions o = options_.ekf;
-    o.r = r_;
-    o.gravity_mps2 = gravity_mps2_;
-    ACCELPOS_ASSIGN_OR_RETURN(EkfSeed f, EkfSeed::Create(o));
+    // The warm start's alpha variance is part of the saved filter state.
+    ACCELPOS_ASSIGN_OR_RETURN(EkfSeed f,
+                              CreateFilter<EkfSeed>(options_.ekf, r_, gravity_mps2_,
+                                                    options_.ekf.warm_start.alpha_noise_variance));
     ACCELPOS_RETURN_IF_ERROR(f.Load(r));
     slot->ekf = std::move(f);
   }
@@ -1152,10 +1156,10 @@ Status EngineRunner::LoadSlot(ArchiveReader* r, Slot* slot) const {
     if (slot->kind != EngineKind::kEkfAugmented) {
       return DataLoss("checkpoint: ekf-aug engine mismatch");
     }
-    EkfAugmentedOptions o = options_.ekf_aug;
-    o.r = r_;
-    o.gravity_mps2 = gravity_mps2_;
-    ACCELPOS_ASSIGN_OR_RETURN(EkfAugmented f, EkfAugmented::Create(o));
+    ACCELPOS_ASSIGN_OR_RETURN(
+        EkfAugmented f,
+        CreateFilter<EkfAugmented>(options_.ekf_aug, r_, gravity_mps2_,
+                                   options_.ekf_aug.warm_start.alpha_noise_variance));
     ACCELPOS_RETURN_IF_ERROR(f.Load(r));
     slot->ekf_aug = std::move(f);
   }

@@ -272,7 +272,6 @@ class EngineRunner {
   Status LoadSlot(ArchiveReader* r, Slot* slot) const;
   // Every engine's monitor to the phase the front end is in.
   void SetPhase(ConvergenceState phase);
-  bool has_rls() const { return !rls_sg_.empty(); }
 
   std::vector<Slot> slots_;
   SampleObserver observer_;

@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <cstring>
+#include <memory>
 
 #include <fmt/format.h>
 #include <zstd.h>
@@ -178,14 +179,23 @@ constexpr char kCompressedMagic[4] = {'A', 'P', 'C', 'S'};
 constexpr std::uint64_t kMaxCheckpointBytes = 64ULL << 20;
 constexpr int kZstdLevel = 1;
 
+struct ZstdCCtxFree {
+  void operator()(ZSTD_CCtx* c) const { ZSTD_freeCCtx(c); }
+};
+
 std::string Compress(const std::string& payload) {
+  // One compression context per thread, reused: ZSTD_compress would allocate and initialise a
+  // fresh one (its tables) for every checkpoint. Per thread rather than per session, so a
+  // session's memory does not grow by the context's size (issue #5's 256 KB per session).
+  thread_local std::unique_ptr<ZSTD_CCtx, ZstdCCtxFree> cctx(ZSTD_createCCtx());
+  if (!cctx) return {};
   const size_t bound = ZSTD_compressBound(payload.size());
   std::string out(4 + 8 + bound, '\0');
   std::memcpy(out.data(), kCompressedMagic, 4);
   const std::uint64_t size = payload.size();
   std::memcpy(out.data() + 4, &size, 8);
-  const size_t n =
-      ZSTD_compress(out.data() + 12, bound, payload.data(), payload.size(), kZstdLevel);
+  const size_t n = ZSTD_compressCCtx(cctx.get(), out.data() + 12, bound, payload.data(),
+                                     payload.size(), kZstdLevel);
   if (ZSTD_isError(n)) return {};  // only on memory exhaustion; Restore() refuses an empty blob
   out.resize(12 + n);
   return out;
