@@ -8,6 +8,7 @@
 #include <Eigen/Cholesky>
 
 #include "core/io/recording_csv.h"
+#include "core/positioning/batch_channels.h"
 #include "core/positioning/measurement_noise.h"
 
 namespace accelpos::positioning {
@@ -43,7 +44,7 @@ Mat8 UnpackSym(const double* in) {
 // (pass 1 has no information on them before its warm start). Returns the mean NIS.
 double GaussNewtonForwardPass(const std::vector<EngineSample>& samples,
                               const EkfAugmentedOptions& o, const Mat5& r_noise, size_t anchor,
-                              std::vector<RtsStep>* steps) {
+                              std::vector<RtsStep>* steps, std::vector<float>* innovations) {
   const double g = o.gravity_mps2;
   const Vec4 rl_anchor = UnpackState((*steps)[anchor].x_post).segment<4>(2);
   Vec8 x = Vec8::Zero();
@@ -80,6 +81,12 @@ double GaussNewtonForwardPass(const std::vector<EngineSample>& samples,
     const Eigen::LDLT<Mat5> ldlt(sm);
     const Mat85 gain = ldlt.solve(pht.transpose()).transpose();
     nis_sum += innovation.dot(ldlt.solve(innovation));
+    if (innovations != nullptr) {
+      for (int c = 0; c < 4; ++c) {
+        (*innovations)[4 * k + static_cast<size_t>(c)] =
+            static_cast<float>(innovation[c] / std::sqrt(sm(c, c)));
+      }
+    }
     x.noalias() += gain * innovation;
     const Mat8 ikh = Mat8::Identity() - gain * h;
     p = ikh * p * ikh.transpose() + gain * r_noise * gain.transpose();
@@ -88,6 +95,27 @@ double GaussNewtonForwardPass(const std::vector<EngineSample>& samples,
     PackSym(p, st.p_post);
   }
   return nis_sum / static_cast<double>(samples.size());
+}
+
+// RtsSmootherSummary::inflation_r/_l from the last forward pass's normalised innovations
+// (4 per sample, sample-major).
+void InnovationInflation(const std::vector<float>& innovations, int max_lag, double* inflation_r,
+                         double* inflation_l) {
+  const size_t n = innovations.size() / 4;
+  if (n < 2) return;
+  double factor[4];
+  std::vector<double> e(n);
+  for (int c = 0; c < 4; ++c) {
+    double sum2 = 0.0;
+    for (size_t k = 0; k < n; ++k) {
+      e[k] = innovations[4 * k + static_cast<size_t>(c)];
+      sum2 += e[k] * e[k];
+    }
+    factor[c] =
+        std::max(1.0, sum2 / static_cast<double>(n)) * IntegratedAutocorrelationTime(e, max_lag);
+  }
+  *inflation_l = std::max(factor[0], factor[1]);
+  *inflation_r = std::max(factor[2], factor[3]);
 }
 
 std::vector<Vec8> PosteriorStates(const std::vector<RtsStep>& steps) {
@@ -104,6 +132,7 @@ Status RtsSmootherOptions::Validate() const {
     return InvalidArgument("rts: gauss_newton_iterations must be >= 0");
   }
   if (min_samples < 2) return InvalidArgument("rts: min_samples must be >= 2");
+  if (residual_max_lag < 0) return InvalidArgument("rts: residual_max_lag must be >= 0");
   return Status::Ok();
 }
 
@@ -194,8 +223,15 @@ Result<RtsSmootherResult> SmoothEngineSamples(const std::vector<EngineSample>& s
 
   const Mat5 r_noise = RegularisedMeasurementNoise(ekf.r, ekf.r_floor);
   Vec4 rl_before = UnpackState(steps.back().x_post).segment<4>(2);
+  // The last pass's normalised innovations of the four accelerometer channels, for the
+  // covariance correction (RtsSmootherSummary::inflation_r).
+  std::vector<float> innovations;
+  const bool correct = options.residual_max_lag > 0 && options.gauss_newton_iterations > 0;
+  if (correct) innovations.resize(4 * samples.size());
   for (int it = 0; it < options.gauss_newton_iterations; ++it) {
-    out.summary.nis_mean_last = GaussNewtonForwardPass(samples, ekf, r_noise, anchor, &steps);
+    const bool last = it + 1 == options.gauss_newton_iterations;
+    out.summary.nis_mean_last = GaussNewtonForwardPass(samples, ekf, r_noise, anchor, &steps,
+                                                       correct && last ? &innovations : nullptr);
     anchor = 0;
     if (options.keep_trajectory) out.trajectory.filtered = PosteriorStates(steps);
     ACCELPOS_RETURN_IF_ERROR(RtsBackwardPass(&steps));
@@ -220,13 +256,21 @@ Result<RtsSmootherResult> SmoothEngineSamples(const std::vector<EngineSample>& s
   e.l_in_a1 = out.x_final.segment<2>(4);
   e.cov_rl = out.p_final.block<4, 4>(2, 2);
   RtsSmootherSummary& m = out.summary;
+  if (correct) {
+    InnovationInflation(innovations, options.residual_max_lag, &m.inflation_r, &m.inflation_l);
+    Vec4 scale;
+    scale << std::sqrt(m.inflation_r), std::sqrt(m.inflation_r), std::sqrt(m.inflation_l),
+        std::sqrt(m.inflation_l);
+    e.cov_rl = scale.asDiagonal() * e.cov_rl * scale.asDiagonal();
+  }
   m.samples = n;
-  m.bytes_per_sample = sizeof(RtsStep) + sizeof(EngineSample);
+  m.bytes_per_sample = sizeof(RtsStep) + sizeof(EngineSample) + (correct ? 4 * sizeof(float) : 0);
   m.message = fmt::format(
       "{} samples, {} passes (1 EKF + RTS, {} Gauss-Newton), NIS mean {:.2f} -> {:.2f}, last "
-      "r/l change {:.2g} m, {} bytes/sample",
+      "r/l change {:.2g} m, covariance x{:.1f} (r), x{:.1f} (l) for the innovations, {} "
+      "bytes/sample",
       n, m.passes, m.passes - 1, m.nis_mean_first, m.nis_mean_last, m.last_rl_change_m,
-      m.bytes_per_sample);
+      m.inflation_r, m.inflation_l, m.bytes_per_sample);
   return out;
 }
 
@@ -238,6 +282,11 @@ Result<RtsSolveResult> SolveRts(const Recording& recording, const Calibration& c
   // mid-run (the caller refines from the whole recording first, solve_methods.cc).
   EngineRunOptions engine = options.engine;
   engine.refine_calibration = false;
+  RtsSmootherOptions smoother = options.smoother;
+  if (options.correct_covariance && smoother.residual_max_lag == 0) {
+    smoother.residual_max_lag =
+        2 * static_cast<int>(std::lround(engine.sg_window_s / time_base.median_dt_s));
+  }
   ACCELPOS_ASSIGN_OR_RETURN(
       auto runner,
       EngineRunner::Create(calibration, recording.header.units, recording.header.channels,
@@ -253,7 +302,7 @@ Result<RtsSolveResult> SolveRts(const Recording& recording, const Calibration& c
   const EkfAugmented* ekf = runner->ekf_augmented_engine();
   if (!ekf) return FailedPrecondition("rts: the recording ends during the alignment");
   ACCELPOS_ASSIGN_OR_RETURN(RtsSmootherResult smoothed,
-                            SmoothEngineSamples(samples, ekf->options(), options.smoother));
+                            SmoothEngineSamples(samples, ekf->options(), smoother));
   RtsSolveResult out;
   PositioningResult& r = out.result;
   r.method = "rts";

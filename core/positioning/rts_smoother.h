@@ -36,11 +36,19 @@
 // 2–3 iterations (r, l change 4e-4 m, then 1.5e-5 m) and the distances carry the forward
 // model's ≈ +0.7 % scale bias (true calibration), which the smoother does not remove.
 //
+// Covariance: the final P is the EKF's, which assumes every sample's measurement error
+// independent with covariance R; model errors (a calibration residue, the bilinear model's
+// linearisation) break that, and P was 5–30 times too small in sd on the accuracy bench. With
+// residual_max_lag the r, l block is scaled by what the last forward pass's innovations say
+// (white with unit variance, normalised, when the model holds: RtsSmootherSummary::
+// inflation_r); docs/accuracy.md has the measured effect.
+//
 // Memory: per engine sample one RtsStep (prior and posterior state, both covariances as
-// their 36-double upper triangles, dt and flags: 720 bytes) plus the EngineSample (80 bytes),
-// i.e. 800 bytes per sample (RtsSmootherSummary::bytes_per_sample; ≈ 68 MB for an 85 s
-// thesis recording at 1 kHz). Runtime: one EKF pass plus one backward pass (an 8×8 LDLT per
-// sample) per iteration.
+// their 36-double upper triangles, dt and flags: 720 bytes), the EngineSample (80 bytes) and
+// the four normalised innovations of the covariance correction (16 bytes), i.e. 816 bytes per
+// sample (RtsSmootherSummary::bytes_per_sample; ≈ 69 MB for an 85 s thesis recording at
+// 1 kHz). Runtime: one EKF pass plus one backward pass (an 8×8 LDLT per sample) per
+// iteration.
 
 #include <cstdint>
 #include <string>
@@ -62,6 +70,11 @@ struct RtsSmootherOptions {
   // Fewer engine samples than this is an error (the filter cannot converge on less).
   long long min_samples = 1000;
   bool keep_trajectory = false;  // fill RtsSmootherResult::trajectory (tests, diagnostics)
+  // > 0: the reported covariance of r, l is corrected for what the filter's white-noise model
+  // misses (see RtsSmootherSummary::inflation_r), with autocorrelations summed up to this lag
+  // (samples; SolveRts: two smoother windows, as batch-ls and norm do). 0: P as the filter
+  // has it.
+  int residual_max_lag = 0;
   Status Validate() const;
 };
 
@@ -87,6 +100,23 @@ struct RtsSmootherSummary {
   // Largest change of r, l (m) between the last two passes' final states (Gauss–Newton
   // convergence; 0 with no iteration).
   double last_rl_change_m = 0.0;
+  // The covariance correction (RtsSmootherOptions::residual_max_lag): the filter treats every
+  // sample's measurement error as independent with covariance R, so its P shrinks like 1/n.
+  // Its innovations say how far that holds: when the model is right they are white, and each
+  // component over its predicted sd has unit variance (Mehra's test of a Kalman filter). Per
+  // accelerometer component c of the last forward pass, with e_c that normalised innovation,
+  // the factor max(1, mean e_c²) · tau_c (tau_c the integrated autocorrelation time of e_c,
+  // batch_channels.h) is what the variance of an estimate fed by e_c is off by (more scatter
+  // than predicted, and fewer independent samples: a calibration residue or a model error
+  // leaves slowly varying innovations). r is fed by the sum channels (c = 2, 3), l by the
+  // differences (0, 1): each block of P(r, l) is scaled by its larger factor, the cross block
+  // by the geometric mean (still positive semi-definite). 1 without the correction, or with no
+  // Gauss–Newton pass (the plain pass's innovations are the streaming filter's, not kept).
+  // Not the smoothed residuals: the states absorb part of the noise (psi follows the sum
+  // channels), which leaves those correlated even when the model is exact (a factor of 7 on
+  // white noise, where the innovations give 1.00).
+  double inflation_r = 1.0;
+  double inflation_l = 1.0;
   std::string message;
 };
 
@@ -121,6 +151,9 @@ Status RtsBackwardPass(std::vector<RtsStep>* steps);
 struct RtsSolveOptions {
   EngineRunOptions engine;  // the front end; its ekf_aug is the forward model
   RtsSmootherOptions smoother;
+  // The residuals' covariance correction with smoother.residual_max_lag two smoother windows
+  // when that is 0 (RtsSmootherSummary::inflation_r).
+  bool correct_covariance = true;
   Status Validate() const;
 };
 

@@ -109,6 +109,139 @@ TEST(RtsSmoother, SmoothedKinematicsBeatTheForwardFilterOnNoisyInputs) {
   EXPECT_LT(smoothed[1].psi, smoothed[0].psi);
 }
 
+// --- The covariance correction for what the white-noise model misses ---
+
+// Adds AR(1) noise of marginal sd `sigma` and lag-1 correlation `rho` to both accelerometers'
+// axes: integrated autocorrelation time (1 + rho) / (1 − rho).
+void AddAr1AccelNoise(double sigma, double rho, std::uint64_t seed,
+                      std::vector<EngineSample>* samples) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> unit(0.0, 1.0);
+  const double innovation_sd = sigma * std::sqrt(1.0 - rho * rho);
+  Vec4 e(sigma * unit(rng), sigma * unit(rng), sigma * unit(rng), sigma * unit(rng));
+  for (EngineSample& s : *samples) {
+    for (int i = 0; i < 4; ++i) e[i] = rho * e[i] + innovation_sd * unit(rng);
+    s.f1_in_a1 += e.head<2>();
+    s.f2_in_a1 += e.tail<2>();
+  }
+}
+
+Result<RtsSmootherResult> SmoothWithCorrection(const std::vector<EngineSample>& samples,
+                                               const EkfAugmentedOptions& eo, int max_lag) {
+  RtsSmootherOptions so;
+  so.residual_max_lag = max_lag;
+  return SmoothEngineSamples(samples, eo, so);
+}
+
+// Two smoother windows at 1 kHz, as SolveRts takes.
+constexpr int kResidualMaxLag = 602;
+
+// White measurement noise exactly as R says: the correction must leave P alone. The smoothed
+// residuals' mean square is ≈ 1 − (fitted dof)/n < 1 (so max(1, ·) = 1), and their sample
+// autocorrelations are ≈ N(0, 1/n), n = 40 000: the sum up to the first non-positive one is a
+// few hundredths; 1.2 allows that several times over and is far below any real correlation.
+TEST(RtsSmoother, ResidualCorrectionLeavesWhiteNoiseAlone) {
+  ExactInputOptions o;
+  o.duration_s = 40.0;
+  o.sigma_accel_mps2 = 0.02;
+  o.sigma_gyro_rad_s = 0.005;
+  o.noise_seed = 11;
+  const auto in = MakeExactInputs(o);
+  EkfAugmentedOptions eo;
+  eo.r = testing::WhiteNoiseR(o.sigma_accel_mps2, o.sigma_gyro_rad_s);
+  auto plain = SmoothWithCorrection(in.samples, eo, 0);
+  auto corrected = SmoothWithCorrection(in.samples, eo, kResidualMaxLag);
+  ASSERT_TRUE(plain.ok() && corrected.ok());
+  const RtsSmootherSummary& m = corrected->summary;
+  std::printf("white noise: inflation r %.4f, l %.4f\n", m.inflation_r, m.inflation_l);
+  EXPECT_GE(m.inflation_r, 1.0);
+  EXPECT_GE(m.inflation_l, 1.0);
+  EXPECT_LT(m.inflation_r, 1.2);
+  EXPECT_LT(m.inflation_l, 1.2);
+  EXPECT_EQ(plain->summary.inflation_r, 1.0);
+  // The estimate is the same; only its covariance is corrected.
+  EXPECT_EQ(plain->x_final, corrected->x_final);
+}
+
+// AR(1) accelerometer noise with rho = 0.9 (tau = 19) but the R of white noise of the same
+// variance: the filter's P is too small by at least tau, and the correction must say so.
+// l is fed by the difference channels, whose innovations carry the noise nearly unfiltered
+// (omega, alpha are pinned by the gyro and l is constant): their factor is tau, estimated
+// from n = 40 000 innovations whose truncated autocorrelation sum (lag ≈ 40) has a relative
+// sd of about sqrt(2 · 40 / (n / tau)) ≈ 20 %; ±30 % holds that. r is fed by the sum
+// channels, where the psi state also follows the slow noise and the innovations are
+// correlated beyond the noise itself: at least 0.7 tau (measured 63).
+TEST(RtsSmoother, ResidualCorrectionMeasuresColouredNoise) {
+  ExactInputOptions o;
+  o.duration_s = 40.0;
+  o.sigma_gyro_rad_s = 0.005;
+  o.noise_seed = 12;
+  auto in = MakeExactInputs(o);
+  constexpr double kSigma = 0.02, kRho = 0.9;
+  AddAr1AccelNoise(kSigma, kRho, 13, &in.samples);
+  EkfAugmentedOptions eo;
+  eo.r = testing::WhiteNoiseR(kSigma, o.sigma_gyro_rad_s);
+  auto plain = SmoothWithCorrection(in.samples, eo, 0);
+  auto corrected = SmoothWithCorrection(in.samples, eo, kResidualMaxLag);
+  ASSERT_TRUE(plain.ok() && corrected.ok());
+  const RtsSmootherSummary& m = corrected->summary;
+  const double tau = (1.0 + kRho) / (1.0 - kRho);
+  std::printf("AR(1) rho %.2f (tau %.1f): inflation r %.2f, l %.2f\n", kRho, tau, m.inflation_r,
+              m.inflation_l);
+  EXPECT_NEAR(m.inflation_l, tau, 0.3 * tau);
+  EXPECT_GT(m.inflation_r, 0.7 * tau);
+  // cov_rl = D P D, D = diag(sqrt f_r, sqrt f_r, sqrt f_l, sqrt f_l).
+  const Mat4& p = plain->estimate.cov_rl;
+  const Mat4& c = corrected->estimate.cov_rl;
+  EXPECT_NEAR(c(0, 0), m.inflation_r * p(0, 0), 1e-12 * c(0, 0));
+  EXPECT_NEAR(c(3, 3), m.inflation_l * p(3, 3), 1e-12 * c(3, 3));
+  EXPECT_NEAR(c(0, 2), std::sqrt(m.inflation_r * m.inflation_l) * p(0, 2),
+              1e-12 * std::abs(c(0, 0) + c(2, 2)));
+  EXPECT_EQ(plain->x_final, corrected->x_final);
+}
+
+// Monte Carlo (positioning-math.md §12's NEES) over kNeesRuns recordings of 20 s with the
+// AR(1) noise above: the average NEES of r and of l (2 dof each; 2 when consistent) with the
+// filter's own P and with the corrected one. Measured (seeds 100–109): r 7.1e3 -> 37, l 1.0e3
+// -> 7.9; with white noise instead (20 runs, seeds 100–119) the plain P is as far off (r
+// 5.4e3, l 680: at 20 s the errors are the bilinear model's linearisation bias,
+// ekf_augmented.h) and the correction takes it to 256, 24. So the corrected covariance is still too
+// small, but by 2–4x in sd instead of 20–80x: the test holds the gain (at least 5x in NEES) and the
+// direction (never below 2, which would mean the correction overshoots into a covariance larger
+// than the scatter).
+constexpr int kNeesRuns = 10;
+TEST(RtsSmoother, ResidualCorrectionBringsTheNeesTowardsConsistency) {
+  double nees_plain[2] = {0.0, 0.0}, nees_corrected[2] = {0.0, 0.0};
+  for (int run = 0; run < kNeesRuns; ++run) {
+    ExactInputOptions o;
+    o.duration_s = 20.0;
+    o.sigma_gyro_rad_s = 0.005;
+    o.noise_seed = 100 + static_cast<std::uint64_t>(run);
+    auto in = MakeExactInputs(o);
+    AddAr1AccelNoise(0.02, 0.9, 200 + static_cast<std::uint64_t>(run), &in.samples);
+    EkfAugmentedOptions eo;
+    eo.r = testing::WhiteNoiseR(0.02, o.sigma_gyro_rad_s);
+    auto plain = SmoothWithCorrection(in.samples, eo, 0);
+    auto corrected = SmoothWithCorrection(in.samples, eo, kResidualMaxLag);
+    ASSERT_TRUE(plain.ok() && corrected.ok());
+    const Vec4 truth(in.r_true.x(), in.r_true.y(), in.l_true.x(), in.l_true.y());
+    const Vec4 e = corrected->x_final.segment<4>(2) - truth;
+    for (int b = 0; b < 2; ++b) {
+      const Vec2 eb = e.segment<2>(2 * b);
+      const Mat2 pp = plain->estimate.cov_rl.block<2, 2>(2 * b, 2 * b);
+      const Mat2 pc = corrected->estimate.cov_rl.block<2, 2>(2 * b, 2 * b);
+      nees_plain[b] += eb.dot(pp.ldlt().solve(eb)) / kNeesRuns;
+      nees_corrected[b] += eb.dot(pc.ldlt().solve(eb)) / kNeesRuns;
+    }
+  }
+  std::printf("average NEES (2 dof): r %.3g -> %.3g, l %.3g -> %.3g\n", nees_plain[0],
+              nees_corrected[0], nees_plain[1], nees_corrected[1]);
+  for (int b = 0; b < 2; ++b) {
+    EXPECT_LT(nees_corrected[b], nees_plain[b] / 5.0);
+    EXPECT_GT(nees_corrected[b], 2.0);
+  }
+}
+
 // --- The backward recursion against a dense linear-Gaussian smoother ---
 
 void PackUpper(const Mat8& p, double* out) {  // RtsStep's layout: upper triangle, row-major
@@ -328,23 +461,33 @@ TEST(RtsSmoother, SolvesTheSimulatedThesisThroughTheSessionDispatch) {
     EXPECT_LT(worst, kThesisRegressionBound);
     ASSERT_TRUE(r.sigma.distance_a1_a2_m.has_value());
     EXPECT_GT(*r.sigma.distance_a1_a2_m, 0.0);
+    // The step, the sample and the four normalised innovations of the covariance correction.
     EXPECT_EQ(r.extra["bytes_per_sample"].get<std::size_t>(),
-              sizeof(RtsStep) + sizeof(EngineSample));
+              sizeof(RtsStep) + sizeof(EngineSample) + 4 * sizeof(float));
     EXPECT_TRUE(r.converged);  // the forward filter converged on both (engine_runner_test)
   }
 }
 
 // The same recording cut at 16 s: ≈ 10 s of motion, not enough for the forward filter's 10 s
-// stability window after its warm start. The smoothed covariance alone is small (it is the
-// EKF's, ekf_augmented.h), so rts must not call that converged.
+// stability window after its warm start. The filter's own smoothed covariance is small (it is
+// the EKF's, ekf_augmented.h), so rts must not call that converged; with the innovations'
+// correction the covariance is larger (measured: |A1A2|'s sigma 1.3x the 1 % bound), and the
+// verdict is the same.
 TEST(RtsSmoother, IsNotConvergedWhereTheForwardFilterIsNot) {
   const auto sim = testing::SimulateScenario("thesis", 1, /*ideal=*/false, 16.0);
-  auto solved = session::SolveWithMethod(sim.recording, sim.true_calibration, "rts");
-  ASSERT_TRUE(solved.ok()) << solved.status().ToString();
-  const PositioningResult& r = solved->result;
-  ASSERT_TRUE(r.sigma.distance_a1_a2_m.has_value());
-  EXPECT_LT(*r.sigma.distance_a1_a2_m, 0.01 * r.distance_a1_a2_m);
-  EXPECT_FALSE(r.converged) << solved->message;
+  for (bool correct : {false, true}) {
+    SCOPED_TRACE(correct);
+    RtsSolveOptions options;
+    options.correct_covariance = correct;
+    auto solved = SolveRts(sim.recording, sim.true_calibration, options);
+    ASSERT_TRUE(solved.ok()) << solved.status().ToString();
+    const PositioningResult& r = solved->result;
+    ASSERT_TRUE(r.sigma.distance_a1_a2_m.has_value());
+    if (!correct) {
+      EXPECT_LT(*r.sigma.distance_a1_a2_m, 0.01 * r.distance_a1_a2_m);
+    }
+    EXPECT_FALSE(r.converged) << solved->message;
+  }
 }
 
 }  // namespace
