@@ -724,6 +724,9 @@ void EngineRunner::ProcessRls(const RlsSample& s) {
     if (slot.kind != EngineKind::kRls) continue;
     if (!slot.rls) {
       RlsEngineOptions o = options_.rls;
+      // Batch-means blocks of two smoother windows (rls_engine.h).
+      o.tau_block_samples =
+          std::max(2, 2 * static_cast<int>(std::lround(options_.sg_window_s / dt_s_)));
       if (rls_alpha_n_ > 1.0) {
         const double mean = rls_alpha_sum_ / rls_alpha_n_;
         o.alpha_noise_variance = std::max(0.0, rls_alpha_sum_sq_ / rls_alpha_n_ - mean * mean);

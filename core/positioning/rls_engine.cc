@@ -22,6 +22,7 @@ Status RlsEngineOptions::Validate() const {
     return InvalidArgument("rls: alpha_noise_variance must be >= 0");
   }
   if (min_samples < 10) return InvalidArgument("rls: min_samples must be >= 10");
+  if (tau_block_samples < 2) return InvalidArgument("rls: tau_block_samples must be >= 2");
   return Status::Ok();
 }
 
@@ -33,29 +34,27 @@ Result<RlsEngine> RlsEngine::Create(const RlsEngineOptions& options) {
 }
 
 double RlsEngine::Equation::Tau() const {
-  if (!(acov[0] > 0.0)) return 1.0;
-  double tau = 1.0;
-  for (int k = 1; k <= kLags; ++k) {
-    const double rho = acov[k] / acov[0];
-    if (rho <= 0.0) break;  // the usual truncation at the first non-positive lag
-    tau += 2.0 * rho;
-  }
-  return tau;
+  if (blocks < kMinTauBlocks || !(mean_square > 0.0)) return 1.0;
+  return std::max(1.0, long_run / mean_square);
 }
 
 void RlsEngine::Accumulate(Equation* eq, const Mat2& k, const Vec2& b) {
   eq->ktb.noalias() += k.transpose() * b;
   eq->btb += b.squaredNorm();
-  if (n_ <= options_.min_samples) return;             // no reference estimate yet
-  const long long i = n_ - options_.min_samples - 1;  // residual index, 0-based
+  if (n_ <= options_.min_samples) return;  // no reference estimate yet
   const Vec2 e = b - k * eq->x;
-  eq->acov[0] += e.squaredNorm();
-  for (int lag = 1; lag <= kLags && lag <= i; ++lag) {
-    const long long slot = 2 * ((i - lag) % kLags);
-    eq->acov[lag] += e.x() * eq->ring[slot] + e.y() * eq->ring[slot + 1];
+  eq->block_sum += e;
+  eq->block_e2 += e.squaredNorm();
+  if (++eq->block_n == options_.tau_block_samples) {
+    ++eq->blocks;
+    const double w = 1.0 / static_cast<double>(std::min<long long>(eq->blocks, kTauMemoryBlocks));
+    const double n = static_cast<double>(eq->block_n);
+    eq->long_run += w * (eq->block_sum.squaredNorm() / n - eq->long_run);
+    eq->mean_square += w * (eq->block_e2 / n - eq->mean_square);
+    eq->block_sum.setZero();
+    eq->block_e2 = 0.0;
+    eq->block_n = 0;
   }
-  eq->ring[2 * (i % kLags)] = e.x();
-  eq->ring[2 * (i % kLags) + 1] = e.y();
 }
 
 void RlsEngine::Refresh() {
@@ -91,8 +90,9 @@ void RlsEngine::Discount(double fraction) {
 }
 
 void RlsEngine::Save(ArchiveWriter* w) const {
-  w->Tag(0x524c5302);  // "RLS" v2: the sample weight
+  w->Tag(0x524c5303);  // "RLS" v3: batch means instead of the 32-lag ring
   w->F64(options_.alpha_noise_variance);
+  w->I64(options_.tau_block_samples);
   w->F64(d_);
   w->F64(weight_);
   w->I64(n_);
@@ -100,15 +100,23 @@ void RlsEngine::Save(ArchiveWriter* w) const {
   for (const Equation* eq : {&l_eq_, &r_eq_}) {
     w->Matrix(eq->ktb);
     w->F64(eq->btb);
-    w->Doubles(eq->ring.data(), eq->ring.size());
-    w->Doubles(eq->acov.data(), eq->acov.size());
+    w->Matrix(eq->block_sum);
+    w->F64(eq->block_e2);
+    w->I64(eq->block_n);
+    w->F64(eq->long_run);
+    w->F64(eq->mean_square);
+    w->I64(eq->blocks);
     w->Matrix(eq->x);
   }
 }
 
 Status RlsEngine::Load(ArchiveReader* r) {
-  ACCELPOS_RETURN_IF_ERROR(r->Tag(0x524c5302, "rls"));
+  ACCELPOS_RETURN_IF_ERROR(r->Tag(0x524c5303, "rls"));
   ACCELPOS_RETURN_IF_ERROR(r->F64(&options_.alpha_noise_variance, "rls alpha variance"));
+  std::int64_t block = 0;
+  ACCELPOS_RETURN_IF_ERROR(r->I64(&block, "rls tau block"));
+  if (block < 2 || block > (1LL << 30)) return DataLoss("checkpoint: rls tau block out of range");
+  options_.tau_block_samples = static_cast<int>(block);
   ACCELPOS_RETURN_IF_ERROR(r->F64(&d_, "rls normal scalar"));
   ACCELPOS_RETURN_IF_ERROR(r->F64(&weight_, "rls weight"));
   std::int64_t n = 0, pushed = 0;
@@ -119,8 +127,18 @@ Status RlsEngine::Load(ArchiveReader* r) {
   for (Equation* eq : {&l_eq_, &r_eq_}) {
     ACCELPOS_RETURN_IF_ERROR(r->Matrix(&eq->ktb, "rls ktb"));
     ACCELPOS_RETURN_IF_ERROR(r->F64(&eq->btb, "rls btb"));
-    ACCELPOS_RETURN_IF_ERROR(r->Doubles(eq->ring.data(), eq->ring.size(), "rls ring"));
-    ACCELPOS_RETURN_IF_ERROR(r->Doubles(eq->acov.data(), eq->acov.size(), "rls acov"));
+    std::int64_t block_n = 0, blocks = 0;
+    ACCELPOS_RETURN_IF_ERROR(r->Matrix(&eq->block_sum, "rls block sum"));
+    ACCELPOS_RETURN_IF_ERROR(r->F64(&eq->block_e2, "rls block square sum"));
+    ACCELPOS_RETURN_IF_ERROR(r->I64(&block_n, "rls block count"));
+    ACCELPOS_RETURN_IF_ERROR(r->F64(&eq->long_run, "rls long-run variance"));
+    ACCELPOS_RETURN_IF_ERROR(r->F64(&eq->mean_square, "rls mean square"));
+    ACCELPOS_RETURN_IF_ERROR(r->I64(&blocks, "rls blocks count"));
+    if (block_n < 0 || block_n >= block || blocks < 0) {
+      return DataLoss("checkpoint: rls residual counts out of range");
+    }
+    eq->block_n = block_n;
+    eq->blocks = blocks;
     ACCELPOS_RETURN_IF_ERROR(r->Matrix(&eq->x, "rls x"));
   }
   return Status::Ok();

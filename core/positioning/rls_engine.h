@@ -16,14 +16,21 @@
 // that ratio; it is removed from the normal scalar.
 //
 // Uncertainty: neighbouring residuals are correlated (the accelerometers' low-pass, the
-// smoother), so the LS covariance σ²/D is inflated by the residuals' integrated
-// autocorrelation time, estimated online from a ring of the last kLags residuals against the
-// estimate refreshed every 1000 used samples.
+// smoother), so the LS covariance σ²/D is inflated by the residuals' long-run variance ratio
+// (their integrated autocorrelation time), by batch means: the residuals against the estimate
+// refreshed every 1000 used samples are summed over blocks of tau_block_samples, and the
+// ratio is mean(|block sum|² / block length) / mean(|residual|²), at least 1, once
+// kMinTauBlocks blocks are in (1 before). Both means are over the blocks, plain for the first
+// kTauMemoryBlocks and then exponentially weighted with weight 1 / kTauMemoryBlocks: the first
+// references are poor, and a residual against a reference off by δ carries −K δ, which
+// follows the motion and would count as correlation for the rest of the session. The driver
+// sets the blocks to two smoother windows, the span batch-ls and norm sum their residuals'
+// autocorrelations over (batch_channels.h).
+// Until 24 Dec 2026 the sum ran over the first 32 lags only, a tenth of the smoother's window:
+// rls's errors were 1.5–6 times its reported sd on the accuracy bench (docs/accuracy.md).
 //
 // The streaming sibling of batch-ls: same equations, no Huber weights (they need the
 // residuals of the final estimate).
-
-#include <array>
 
 #include "core/common/archive.h"
 #include "core/common/eigen_types.h"
@@ -36,6 +43,7 @@ struct RlsEngineOptions {
   double min_excitation_rad2_s2 = 0.05;  // a sample is used when sqrt(omega⁴ + alpha²) ≥ this
   double alpha_noise_variance = 0.0;     // (rad/s²)², from the static period (set by the driver)
   int min_samples = 200;                 // before the first estimate
+  int tau_block_samples = 602;           // used samples per batch-means block (header)
   Status Validate() const;
 };
 
@@ -50,7 +58,8 @@ struct RlsSample {
 
 class RlsEngine {
  public:
-  static constexpr int kLags = 32;
+  static constexpr int kMinTauBlocks = 4;
+  static constexpr int kTauMemoryBlocks = 32;
   static Result<RlsEngine> Create(const RlsEngineOptions& options);
 
   void Push(const RlsSample& s);
@@ -68,10 +77,14 @@ class RlsEngine {
   struct Equation {
     Vec2 ktb = Vec2::Zero();  // Σ Kᵀ b
     double btb = 0.0;         // Σ |b|²
-    // Residual autocovariance against the estimate current when each sample arrived.
-    std::array<double, 2 * kLags> ring{};  // x, y interleaved (plain doubles: no Eigen init)
-    std::array<double, kLags + 1> acov{};
-    Vec2 x = Vec2::Zero();  // estimate used for the residuals (refreshed by Refresh())
+    // Residuals against the estimate current when each sample arrived (batch means, header).
+    Vec2 block_sum = Vec2::Zero();  // Σ e over the open block
+    double block_e2 = 0.0;          // Σ |e|² over the open block
+    long long block_n = 0;          // residuals in the open block
+    double long_run = 0.0;          // mean over closed blocks of |block sum|² / block length
+    double mean_square = 0.0;       // mean over closed blocks of Σ |e|² / block length
+    long long blocks = 0;           // closed blocks
+    Vec2 x = Vec2::Zero();          // estimate used for the residuals (refreshed by Refresh())
     double Tau() const;
   };
   void Accumulate(Equation* eq, const Mat2& k, const Vec2& b);

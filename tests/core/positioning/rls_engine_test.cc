@@ -4,7 +4,9 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
+#include <random>
 
 #include "core/positioning/engine_runner.h"
 #include "core/sim/simulator.h"
@@ -99,6 +101,47 @@ TEST(RlsEngine, DiscountKeepsTheEstimateWidensItsVarianceAndFavoursNewSamples) {
   EXPECT_NEAR(moved, 0.8, 0.02);  // the stretches' excitations differ by a part in 1e3
 }
 
+// The reported sd against the scatter of the estimates over kRuns runs of 20 s of the swing
+// with AR(1) residuals (marginal sd 0.05 m/s² per axis): white (rho 0), and correlated as
+// the smoother makes them (rho 0.99, tau = 199, a correlation time of 0.1 s at 1 kHz, within
+// the default 602-sample blocks). The ratio of the RMS reported sd to the sd of the estimates
+// over the runs is 1 when the uncertainty is right; with kRuns = 40 the scatter's sd is known
+// to ±11 % (1/sqrt(2·40)), the batch means' long-run variance from 33 blocks to ±25 % in
+// variance (±12 % in sd), so 0.65–1.5 holds both at over 2 sd (measured 1.03 and 0.97). The
+// 32-lag sum used before expects 1 + 2 Σ_{k≤32} 0.99^k ≈ 56 for tau 199: a ratio of ≈ 0.53.
+TEST(RlsEngine, ReportedSdMatchesTheScatterWithCorrelatedResiduals) {
+  constexpr int kRuns = 40;
+  constexpr int kSamples = 20'000;
+  const Vec2 l(0.43, -0.06), r(0.21, 0.62);
+  for (double rho : {0.0, 0.99}) {
+    SCOPED_TRACE(rho);
+    std::mt19937_64 rng(static_cast<std::uint64_t>(1000 * rho) + 5);
+    std::normal_distribution<double> unit(0.0, 1.0);
+    double sum_lx = 0.0, sum_lx2 = 0.0, sum_var = 0.0;
+    for (int run = 0; run < kRuns; ++run) {
+      auto e = RlsEngine::Create({});
+      ASSERT_TRUE(e.ok());
+      Vec2 z(unit(rng), unit(rng));
+      for (int i = 0; i < kSamples; ++i) {
+        z = rho * z + std::sqrt(1.0 - rho * rho) * Vec2(unit(rng), unit(rng));
+        e->Push(SwingSample(i, l, r, 0.05 * z));
+      }
+      const EngineEstimate est = e->Estimate();
+      ASSERT_TRUE(est.valid);
+      sum_lx += est.l_in_a1.x();
+      sum_lx2 += est.l_in_a1.x() * est.l_in_a1.x();
+      sum_var += est.cov_rl(2, 2);
+    }
+    const double mean = sum_lx / kRuns;
+    const double scatter_sd = std::sqrt((sum_lx2 - kRuns * mean * mean) / (kRuns - 1));
+    const double reported_sd = std::sqrt(sum_var / kRuns);
+    std::printf("rho %.2f: reported sd %.3g m, scatter %.3g m, ratio %.3f\n", rho, reported_sd,
+                scatter_sd, reported_sd / scatter_sd);
+    EXPECT_GT(reported_sd / scatter_sd, 0.65);
+    EXPECT_LT(reported_sd / scatter_sd, 1.5);
+  }
+}
+
 // Ideal recording through the whole driver (conversion, five streaming smoothers, delay line,
 // psi): every term is smoothed alike, so the residue is the central difference's gain error
 // and the sample-level psi integration (measured 5e-6); 1e-4 leaves a margin of 20. Before
@@ -114,8 +157,9 @@ TEST(RlsEngine, IdealThesisRecoveredThroughDriver) {
 // Noisy thesis (datasheet noise, 14-bit ADC, sensor filters) with the true calibration and the
 // in-session refinement off (this is the least squares itself; the refinement, which moves even
 // a true calibration by its own resolution, is streaming_refinement_test.cc's): measured worst
-// errors 0.004 % (seed 1) and 0.07 % (seed 5) with sigma(|A1A2|) ≈ 0.3 mm (0.07 %); 0.5 % is
-// the best-engine target on thesis and ≈ 7 sigma. The perturbed calibration's error
+// errors 0.004 % (seed 1) and 0.07 % (seed 5) with sigma(|A1A2|) ≈ 0.4–0.5 mm (≈ 0.1 %; 0.3 mm
+// before the batch means, rls_engine.h); 0.5 % is the best-engine target on thesis and
+// ≈ 5 sigma. The perturbed calibration's error
 // with the refinement on (0.28 %, 0.27 %) is printed, not asserted.
 TEST(RlsEngine, NoisyThesisTrueCalibrationWithinHalfPercent) {
   constexpr double kTrueCalibrationTolerance = 0.005;
