@@ -214,8 +214,9 @@ ACCELPOS_REGISTER_COMMAND(solve, [](CLI::App& app) -> std::function<int()> {
                   "simulator truth.json: also print the relative errors against it")
       ->check(CLI::ExistingFile);
   cmd->add_flag("--json", options->json,
-                "print JSON lines only: the refinement report (batch-ls; the streaming engines' "
-                "in-session refinement in force), the streaming engines' convergence history "
+                "print JSON lines only: the refinement report (batch-ls, norm, rts: from the "
+                "recording's holds; the streaming engines': the in-session refinement in "
+                "force), the streaming engines' convergence history "
                 "(estimate and convergence event lines, as `accelpos stream --json` prints "
                 "them) and, last, the result");
   cmd->add_option("--history-every", options->history_every_s,

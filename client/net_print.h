@@ -72,20 +72,26 @@ inline void PrintMessage(const accelpos::v1::ServerMessage& m, bool json, Stream
   std::fflush(stdout);
 }
 
+// The versions a session's (or an upload's) refined calibration was filed as, on stderr:
+// stdout's last line stays the chosen result. Nothing when there are none.
+inline void PrintProposedVersions(
+    const google::protobuf::RepeatedPtrField<accelpos::v1::CalibrationVersionRef>& proposed,
+    const char* command) {
+  if (proposed.empty()) return;
+  std::string list;
+  for (const auto& v : proposed) {
+    list += (list.empty() ? "" : ", ") + v.component() + " v" + std::to_string(v.version());
+  }
+  std::fprintf(stderr,
+               "accelpos %s: the session's refined calibration was proposed as %s (accelpos "
+               "calib accept to put it in force)\n",
+               command, list.c_str());
+}
+
 // Each engine's final result (formats.md JSON, one per line), the product's preferred engine
 // (the first one listed) last; engine errors on stderr. False when no engine has a result.
 inline bool PrintFinalResults(const accelpos::v1::SessionClosed& closed, const char* command) {
-  if (closed.proposed_calibration_versions_size() > 0) {
-    // On stderr and first: stdout's last line stays the chosen result.
-    std::string list;
-    for (const auto& v : closed.proposed_calibration_versions()) {
-      list += (list.empty() ? "" : ", ") + v.component() + " v" + std::to_string(v.version());
-    }
-    std::fprintf(stderr,
-                 "accelpos %s: the session's refined calibration was proposed as %s (accelpos "
-                 "calib accept to put it in force)\n",
-                 command, list.c_str());
-  }
+  PrintProposedVersions(closed.proposed_calibration_versions(), command);
   std::string chosen;
   for (const auto& r : closed.results()) {
     if (!r.error().empty()) {

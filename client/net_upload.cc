@@ -11,6 +11,7 @@
 #include <cstdint>
 #include <cstdio>
 #include <fstream>
+#include <limits>
 #include <memory>
 #include <sstream>
 #include <string>
@@ -99,50 +100,68 @@ class Progress {
   std::chrono::steady_clock::time_point shown_ = start_;
 };
 
-// The streaming engines' convergence history, engine by engine and by time within one (the
-// same lines as `accelpos stream` prints live). Text: state changes and one estimate per
-// kTextHistoryEveryS per engine; JSON: everything.
+// The streaming engines' convergence history, engine by engine, each in the order the live
+// stream sends it (the lines `accelpos stream` prints; `accelpos solve` prints the same): each
+// state change and calibration update before the first estimate taken at or after its raw
+// sample, by sample count. Text: state changes, updates and one estimate per kTextHistoryEveryS
+// per engine; JSON: everything. The calibration updates, shared by the streaming engines, go
+// with the first engine.
 void PrintHistory(const v1::UploadResult& result, bool json) {
   if (result.history_size() == 0 && result.convergence_size() == 0) return;
   if (!json) std::printf("convergence history:\n");
   StreamState unused;
+  auto print = [&](auto set_kind) {
+    v1::ServerMessage m;
+    set_kind(&m);
+    PrintMessage(m, json, &unused, "upload");
+  };
   std::vector<std::string> engines;
   for (const auto& e : result.history()) {
     if (std::find(engines.begin(), engines.end(), e.engine()) == engines.end()) {
       engines.push_back(e.engine());
     }
   }
-  for (const std::string& engine : engines) {
-    int change = 0;  // next state change of this engine to print
+  for (std::size_t k = 0; k < engines.size(); ++k) {
+    const std::string& engine = engines[k];
     std::vector<const v1::ConvergenceChange*> changes;
     for (const auto& c : result.convergence()) {
       if (c.engine() == engine) changes.push_back(&c);
     }
+    std::vector<const v1::CalibrationUpdate*> updates;
+    if (k == 0) {
+      for (const auto& u : result.calibration_updates()) updates.push_back(&u);
+    }
+    std::size_t change = 0, update = 0;
+    auto print_events_until = [&](std::uint64_t sample_count) {
+      for (;;) {
+        const bool c_due =
+            change < changes.size() && changes[change]->sample_count() <= sample_count;
+        const bool u_due =
+            update < updates.size() && updates[update]->sample_count() <= sample_count;
+        if (!c_due && !u_due) return;
+        if (u_due &&
+            (!c_due || updates[update]->sample_count() <= changes[change]->sample_count())) {
+          print([&](v1::ServerMessage* m) { *m->mutable_calibration_update() = *updates[update]; });
+          ++update;
+        } else {
+          print([&](v1::ServerMessage* m) { *m->mutable_convergence() = *changes[change]; });
+          ++change;
+        }
+      }
+    };
     double last_shown_t_s = -1e300;
     const v1::Estimate* last = nullptr;
     for (const auto& e : result.history()) {
       if (e.engine() != engine) continue;
-      while (change < static_cast<int>(changes.size()) && changes[change]->t_s() <= e.t_s()) {
-        v1::ServerMessage m;
-        *m.mutable_convergence() = *changes[change++];
-        PrintMessage(m, json, &unused, "upload");
-      }
+      print_events_until(e.sample_count());
       last = &e;
       if (!json && e.t_s() < last_shown_t_s + kTextHistoryEveryS) continue;
       last_shown_t_s = e.t_s();
-      v1::ServerMessage m;
-      *m.mutable_estimate() = e;
-      PrintMessage(m, json, &unused, "upload");
+      print([&](v1::ServerMessage* m) { *m->mutable_estimate() = e; });
     }
-    for (; change < static_cast<int>(changes.size()); ++change) {
-      v1::ServerMessage m;
-      *m.mutable_convergence() = *changes[change];
-      PrintMessage(m, json, &unused, "upload");
-    }
+    print_events_until(std::numeric_limits<std::uint64_t>::max());
     if (!json && last != nullptr && last->t_s() != last_shown_t_s) {
-      v1::ServerMessage m;
-      *m.mutable_estimate() = *last;
-      PrintMessage(m, json, &unused, "upload");
+      print([&](v1::ServerMessage* m) { *m->mutable_estimate() = *last; });
     }
   }
 }
@@ -286,6 +305,7 @@ int RunUpload(const UploadOptions& options) {
     }
   }
   PrintHistory(result, options.json);
+  PrintProposedVersions(result.proposed_calibration_versions(), "upload");
   // Every other engine first, the first engine (the product's choice) last.
   int failed_first = 0;
   for (int i = 1; i < result.results_size(); ++i) {

@@ -129,14 +129,13 @@ void CheckpointLocked(storage::Store* store, const std::shared_ptr<LiveSession>&
 
 namespace {
 
-// The positioning issue: the in-session refinement "becomes a proposed new calibration version
-// in the service". The components the last refinement in force changed (provenance
-// "session-refinement"; every engine of the session refines to the same calibration, so the
-// first engine's) are proposed in one transaction. Synchronous on the session's worker: once
-// per session, a few ms.
-void ProposeRefinedCalibration(storage::Store* store, const LiveSession& s,
-                               const std::vector<session::EngineOutcome>& outcomes,
-                               v1::SessionClosed* closed) {
+// The session's refined calibration filed as proposed versions (session_messages.h); every
+// engine of the session refines to the same calibration, so the first engine's. Synchronous on
+// the session's worker: once per session, a few ms. A failure is logged and counted; the close
+// itself does not fail for it.
+void ProposeSessionRefinement(storage::Store* store, const LiveSession& s,
+                              const std::vector<session::EngineOutcome>& outcomes,
+                              v1::SessionClosed* closed) {
   const calibration::SessionRefinementResult* refined = nullptr;
   for (const auto& o : outcomes) {
     if (o.status.ok() && o.run.summary.refinement) {
@@ -145,20 +144,7 @@ void ProposeRefinedCalibration(storage::Store* store, const LiveSession& s,
     }
   }
   if (!refined) return;
-  const std::string now = calibration::NowIso8601Utc();
-  std::vector<storage::ComponentValue> components =
-      storage::SplitIntoComponents(refined->calibration);
-  std::vector<storage::CalibrationVersion> proposals;
-  for (const storage::ComponentValue& c : components) {
-    if (!c.provenance || c.provenance->method != "session-refinement") continue;
-    storage::CalibrationVersion v = storage::ProposedVersionOf(s.sensor_set, c);
-    v.provenance->by = "session " + s.id;
-    v.provenance->created_at = now;
-    v.session_id = s.id;
-    proposals.push_back(std::move(v));
-  }
-  if (proposals.empty()) return;
-  auto stored = store->ProposeCalibrations(proposals);
+  auto stored = ProposeRefinedCalibration(store, s.sensor_set, s.id, refined->calibration);
   if (!stored.ok()) {
     if (s.metrics) s.metrics->DatabaseError();
     LogError("proposing the refined calibration failed",
@@ -192,7 +178,7 @@ void FinalizeSessionLocked(storage::Store* store, const std::shared_ptr<LiveSess
     r->set_result_json(PositioningResultToJsonLine(outcome.run.result));
     finals.push_back(FinalResultOf(s->id, s->pipeline->last_t_s(), outcome.run.result));
   }
-  ProposeRefinedCalibration(store, *s, outcomes, closed);
+  ProposeSessionRefinement(store, *s, outcomes, closed);
   s->closed = true;
   store->CloseSessionAsync(s->id, std::move(finals),
                            [s, message, stored = std::move(stored)](const Status& st) {

@@ -200,8 +200,8 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::UploadChunk> {
     std::thread([this, job = job_, metrics = &service_->metrics()] {
       Status status;
       try {
-        auto out = ProcessUpload(job->store, job->start, job->csv,
-                                 [this] { return context_->IsCancelled(); });
+        auto out = ProcessUpload(
+            job->store, job->start, job->csv, [this] { return context_->IsCancelled(); }, metrics);
         if (out.ok()) {
           metrics->UploadStored(job->csv.size(), out->samples());
           *response_ = std::move(out).value();
@@ -256,7 +256,7 @@ Status ValidateUploadStart(storage::Store* store, const v1::UploadStart& start) 
 
 Result<v1::UploadResult> ProcessUpload(storage::Store* store, const v1::UploadStart& start,
                                        const std::string& csv,
-                                       const std::function<bool()>& cancelled) {
+                                       const std::function<bool()>& cancelled, Metrics* metrics) {
   ACCELPOS_RETURN_IF_ERROR(ValidateUploadStart(store, start));
   if (csv.empty()) return InvalidArgument("recording: no CSV bytes were sent");
   auto parsed = ParseRecordingCsv(csv);
@@ -316,6 +316,8 @@ Result<v1::UploadResult> ProcessUpload(storage::Store* store, const v1::UploadSt
                                                             : start.history_every_s();
   std::vector<session::MethodOutcome> outcomes(methods.size());
   std::vector<Status> statuses(methods.size());
+  bool refinement_reported = false;
+  const Calibration* refined = nullptr;  // into `outcomes`, sized once above
   for (std::size_t i = 0; i < methods.size(); ++i) {
     if (cancelled && cancelled()) return Status(StatusCode::kCancelled, "Upload: cancelled");
     auto solved = session::SolveWithMethod(recording, calibration, methods[i], options);
@@ -324,14 +326,28 @@ Result<v1::UploadResult> ProcessUpload(storage::Store* store, const v1::UploadSt
       continue;
     }
     outcomes[i] = std::move(solved).value();
-    if (outcomes[i].refinement_attempted && out.refinement_json().empty()) {
-      if (outcomes[i].refinement) {
-        out.set_refinement_json(outcomes[i].refinement->refinement.ReportJson().dump());
+    const session::MethodOutcome& o = outcomes[i];
+    // UploadResult.refinement_json: the first engine's that attempted one, as `accelpos solve`
+    // prints it; the calibration it put in force is the one proposed below.
+    if (!refinement_reported && (o.refinement_attempted || o.streaming_refinement)) {
+      refinement_reported = true;
+      if (o.refinement) {
+        out.set_refinement_json(o.refinement->refinement.ReportJson().dump());
+        if (o.refinement->refinement.summary.accepted) {
+          refined = &o.refinement->refinement.calibration;
+        }
+      } else if (o.streaming_refinement) {
+        out.set_refinement_json(o.streaming_refinement->ReportJson().dump());
+        refined = &o.streaming_refinement->calibration;
       } else {
         const nlohmann::json j = {
-            {"refinement",
-             {{"accepted", false}, {"message", outcomes[i].refinement_status.message()}}}};
+            {"refinement", {{"accepted", false}, {"message", o.refinement_status.message()}}}};
         out.set_refinement_json(j.dump());
+      }
+    }
+    if (out.calibration_updates_size() == 0) {
+      for (const session::CalibrationUpdateRecord& u : o.calibration_update_history) {
+        CalibrationUpdateToProto(u, out.add_calibration_updates());
       }
     }
   }
@@ -354,7 +370,6 @@ Result<v1::UploadResult> ProcessUpload(storage::Store* store, const v1::UploadSt
   record.sensor_set = set->id;
   record.config = config;
   record.calibration_versions = versions;
-  ACCELPOS_RETURN_IF_ERROR(store->CreateSession(record));
   out.set_session_id(record.id);
   const double data_t_s = recording.samples.back().t_s;
   // Every engine's history (periodic) and final result, stored in one transaction.
@@ -377,8 +392,23 @@ Result<v1::UploadResult> ProcessUpload(storage::Store* store, const v1::UploadSt
     r->set_result_json(PositioningResultToJsonLine(result));
     rows.push_back(FinalResultOf(record.id, data_t_s, result));
   }
-  ACCELPOS_RETURN_IF_ERROR(store->AddResults(rows));
-  ACCELPOS_RETURN_IF_ERROR(store->SetSessionState(record.id, storage::SessionState::kClosed));
+  // The session, its history and its finals in one transaction: a failed upload stores nothing.
+  ACCELPOS_RETURN_IF_ERROR(store->StoreClosedSession(record, rows));
+  // As a live session's close: the results stand even when filing the proposal fails.
+  if (refined != nullptr) {
+    auto proposed = ProposeRefinedCalibration(store, set->id, record.id, *refined);
+    if (proposed.ok()) {
+      for (const storage::CalibrationVersion& v : *proposed) {
+        v1::CalibrationVersionRef* ref = out.add_proposed_calibration_versions();
+        ref->set_component(v.component);
+        ref->set_version(v.version);
+      }
+    } else {
+      if (metrics) metrics->DatabaseError();
+      LogError("proposing the upload's refined calibration failed",
+               {{"session", record.id}, {"error", proposed.status().message()}});
+    }
+  }
   LogInfo("upload stored", {{"session", record.id},
                             {"sensor_set", set->id},
                             {"file", start.file_name()},

@@ -7,6 +7,7 @@
 
 #include "accelpos/v1/positioning.pb.h"
 #include "core/common/status.h"
+#include "server/metrics.h"
 #include "storage/store.h"
 
 namespace accelpos::server {
@@ -23,10 +24,13 @@ Status ValidateUploadStart(storage::Store* store, const accelpos::v1::UploadStar
 
 // Parses the CSV, resolves the calibration, runs the engines (core SolveWithMethod, as
 // `accelpos solve` does) and stores a closed session with one final result per engine that
-// succeeded. `cancelled`, when given, is polled between engines.
+// succeeded; the calibration refined from the recording is filed as proposed versions (a
+// failure there counts in `metrics` when given, and leaves the results standing). `cancelled`,
+// when given, is polled between engines.
 Result<accelpos::v1::UploadResult> ProcessUpload(storage::Store* store,
                                                  const accelpos::v1::UploadStart& start,
                                                  const std::string& csv,
-                                                 const std::function<bool()>& cancelled = {});
+                                                 const std::function<bool()>& cancelled = {},
+                                                 Metrics* metrics = nullptr);
 
 }  // namespace accelpos::server

@@ -1,7 +1,9 @@
 #include "server/session_messages.h"
 
+#include "core/calibration/compute.h"
 #include "core/io/calibration_json.h"
 #include "core/session/estimate_history.h"
+#include "storage/calibration_components.h"
 
 namespace accelpos::server {
 
@@ -28,9 +30,24 @@ void EstimateToProto(const session::EstimateEvent& e, v1::Estimate* out) {
   out->set_state(positioning::ConvergenceStateName(e.state));
 }
 
+namespace {
+
+void RefinedParameterToProto(const calibration::RefinedParameter& p, v1::RefinedParameter* out) {
+  out->set_name(p.name);
+  out->set_unit(p.unit);
+  out->set_prior(p.prior);
+  out->set_refined(p.refined);
+  out->set_prior_sigma(p.prior_sigma);
+  out->set_posterior_sigma(p.posterior_sigma);
+  out->set_prior_dominated(p.prior_dominated);
+}
+
+}  // namespace
+
 void ConvergenceToProto(const session::ConvergenceEvent& e, v1::ConvergenceChange* out) {
   out->set_engine(positioning::EngineKindName(e.engine));
   out->set_t_s(e.t_s);
+  out->set_sample_count(static_cast<std::uint64_t>(e.sample_count));
   out->set_from_state(positioning::ConvergenceStateName(e.from));
   out->set_to_state(positioning::ConvergenceStateName(e.to));
 }
@@ -38,23 +55,30 @@ void ConvergenceToProto(const session::ConvergenceEvent& e, v1::ConvergenceChang
 void CalibrationUpdateToProto(const session::CalibrationUpdateEvent& e,
                               v1::CalibrationUpdate* out) {
   out->set_t_s(e.t_s);
+  out->set_sample_count(static_cast<std::uint64_t>(e.sample_count));
   out->set_update(e.update);
   if (!e.refinement) return;
   const calibration::SessionRefinementResult& r = *e.refinement;
   out->set_holds(r.summary.holds);
   out->set_hold_angle_spread_rad(r.summary.hold_angle_spread_rad);
   for (const calibration::RefinedParameter& p : r.parameters) {
-    v1::RefinedParameter* q = out->add_parameters();
-    q->set_name(p.name);
-    q->set_unit(p.unit);
-    q->set_prior(p.prior);
-    q->set_refined(p.refined);
-    q->set_prior_sigma(p.prior_sigma);
-    q->set_posterior_sigma(p.posterior_sigma);
-    q->set_prior_dominated(p.prior_dominated);
+    RefinedParameterToProto(p, out->add_parameters());
   }
   out->set_calibration_json(CalibrationToJson(r.calibration, -1));
   out->set_message(r.summary.message);
+}
+
+void CalibrationUpdateToProto(const session::CalibrationUpdateRecord& r,
+                              v1::CalibrationUpdate* out) {
+  out->set_t_s(r.t_s);
+  out->set_sample_count(static_cast<std::uint64_t>(r.sample_count));
+  out->set_update(r.update);
+  out->set_holds(r.holds);
+  out->set_hold_angle_spread_rad(r.hold_angle_spread_rad);
+  for (const calibration::RefinedParameter& p : r.parameters) {
+    RefinedParameterToProto(p, out->add_parameters());
+  }
+  out->set_message(r.message);
 }
 
 storage::StoredResult PeriodicResultOf(const std::string& session_id,
@@ -80,6 +104,23 @@ storage::StoredResult FinalResultOf(const std::string& session_id, double data_t
                                      : storage::ConvergenceState::kNotConverged;
   row.result = result;
   return row;
+}
+
+Result<std::vector<storage::CalibrationVersion>> ProposeRefinedCalibration(
+    storage::Store* store, const std::string& sensor_set, const std::string& session_id,
+    const Calibration& refined) {
+  const std::string now = calibration::NowIso8601Utc();
+  std::vector<storage::CalibrationVersion> proposals;
+  for (const storage::ComponentValue& c : storage::SplitIntoComponents(refined)) {
+    if (!c.provenance || c.provenance->method != "session-refinement") continue;
+    storage::CalibrationVersion v = storage::ProposedVersionOf(sensor_set, c);
+    v.provenance->by = "session " + session_id;
+    v.provenance->created_at = now;
+    v.session_id = session_id;
+    proposals.push_back(std::move(v));
+  }
+  if (proposals.empty()) return std::vector<storage::CalibrationVersion>{};
+  return store->ProposeCalibrations(proposals);
 }
 
 }  // namespace accelpos::server

@@ -82,6 +82,57 @@ Result<std::vector<StoredResult>> CollectResults(Statement& stmt) {
 
 }  // namespace
 
+namespace {
+
+// A new session's row (state open) and its calibration links, inside the writer's transaction.
+Status InsertSession(Connection& c, const SessionRecord& session, const std::string& config_text,
+                     TimeUs now) {
+  {
+    ACCELPOS_ASSIGN_OR_RETURN(Statement exists,
+                              c.Prepare("SELECT 1 FROM sensor_sets WHERE id = ?1"));
+    exists.Bind(1, session.sensor_set);
+    ACCELPOS_ASSIGN_OR_RETURN(const bool found, exists.Step());
+    if (!found) return NotFound("sensor set '" + session.sensor_set + "' does not exist");
+  }
+  ACCELPOS_ASSIGN_OR_RETURN(
+      Statement ins,
+      c.Prepare("INSERT INTO sessions (id, sensor_set, config_json, state, applied_seq, "
+                "durable_seq, created_us, updated_us) VALUES (?1, ?2, ?3, 'open', 0, 0, ?4, ?4)"));
+  ins.Bind(1, session.id).Bind(2, session.sensor_set).Bind(3, config_text).Bind(4, now);
+  if (Status s = ins.Run(); !s.ok()) {
+    if (s.code() == StatusCode::kAlreadyExists) {
+      return AlreadyExists("session '" + session.id + "' already exists");
+    }
+    return s;
+  }
+  for (const ComponentVersion& cv : session.calibration_versions) {
+    ACCELPOS_ASSIGN_OR_RETURN(Statement known,
+                              c.Prepare("SELECT 1 FROM calibrations WHERE sensor_set = ?1 AND "
+                                        "component = ?2 AND version = ?3"));
+    known.Bind(1, session.sensor_set).Bind(2, cv.component).Bind(3, cv.version);
+    ACCELPOS_ASSIGN_OR_RETURN(const bool found, known.Step());
+    if (!found) {
+      return InvalidArgument("session '" + session.id + "': calibration '" + cv.component +
+                             "' version " + std::to_string(cv.version) +
+                             " does not exist for sensor set '" + session.sensor_set + "'");
+    }
+    ACCELPOS_ASSIGN_OR_RETURN(Statement link,
+                              c.Prepare("INSERT INTO session_calibrations (session_id, "
+                                        "component, version) VALUES (?1, ?2, ?3)"));
+    link.Bind(1, session.id).Bind(2, cv.component).Bind(3, cv.version);
+    if (Status s = link.Run(); !s.ok()) {
+      if (s.code() == StatusCode::kAlreadyExists) {
+        return InvalidArgument("session '" + session.id + "': calibration '" + cv.component +
+                               "' is listed twice");
+      }
+      return s;
+    }
+  }
+  return Status::Ok();
+}
+
+}  // namespace
+
 Status SqliteStore::CreateSession(const SessionRecord& session) {
   ACCELPOS_RETURN_IF_ERROR(CheckWritable("create a session"));
   if (session.id.empty()) return InvalidArgument("session: field 'id' must not be empty");
@@ -90,51 +141,8 @@ Status SqliteStore::CreateSession(const SessionRecord& session) {
   }
   const TimeUs now = Now();
   const std::string config_text = session.config.dump();
-  return writer_->Run([&](Connection& c) -> Status {
-    {
-      ACCELPOS_ASSIGN_OR_RETURN(Statement exists,
-                                c.Prepare("SELECT 1 FROM sensor_sets WHERE id = ?1"));
-      exists.Bind(1, session.sensor_set);
-      ACCELPOS_ASSIGN_OR_RETURN(const bool found, exists.Step());
-      if (!found) return NotFound("sensor set '" + session.sensor_set + "' does not exist");
-    }
-    ACCELPOS_ASSIGN_OR_RETURN(
-        Statement ins,
-        c.Prepare(
-            "INSERT INTO sessions (id, sensor_set, config_json, state, applied_seq, "
-            "durable_seq, created_us, updated_us) VALUES (?1, ?2, ?3, 'open', 0, 0, ?4, ?4)"));
-    ins.Bind(1, session.id).Bind(2, session.sensor_set).Bind(3, config_text).Bind(4, now);
-    if (Status s = ins.Run(); !s.ok()) {
-      if (s.code() == StatusCode::kAlreadyExists) {
-        return AlreadyExists("session '" + session.id + "' already exists");
-      }
-      return s;
-    }
-    for (const ComponentVersion& cv : session.calibration_versions) {
-      ACCELPOS_ASSIGN_OR_RETURN(Statement known,
-                                c.Prepare("SELECT 1 FROM calibrations WHERE sensor_set = ?1 AND "
-                                          "component = ?2 AND version = ?3"));
-      known.Bind(1, session.sensor_set).Bind(2, cv.component).Bind(3, cv.version);
-      ACCELPOS_ASSIGN_OR_RETURN(const bool found, known.Step());
-      if (!found) {
-        return InvalidArgument("session '" + session.id + "': calibration '" + cv.component +
-                               "' version " + std::to_string(cv.version) +
-                               " does not exist for sensor set '" + session.sensor_set + "'");
-      }
-      ACCELPOS_ASSIGN_OR_RETURN(Statement link,
-                                c.Prepare("INSERT INTO session_calibrations (session_id, "
-                                          "component, version) VALUES (?1, ?2, ?3)"));
-      link.Bind(1, session.id).Bind(2, cv.component).Bind(3, cv.version);
-      if (Status s = link.Run(); !s.ok()) {
-        if (s.code() == StatusCode::kAlreadyExists) {
-          return InvalidArgument("session '" + session.id + "': calibration '" + cv.component +
-                                 "' is listed twice");
-        }
-        return s;
-      }
-    }
-    return Status::Ok();
-  });
+  return writer_->Run(
+      [&](Connection& c) -> Status { return InsertSession(c, session, config_text, now); });
 }
 
 Result<SessionRecord> SqliteStore::GetSession(const std::string& id) {
@@ -344,6 +352,26 @@ void SqliteStore::SubmitResults(const char* operation, std::vector<StoredResult>
         return rows->empty() ? Status::Ok() : InsertResults(c, *rows, *texts, now_us);
       },
       std::move(done));
+}
+
+Status SqliteStore::StoreClosedSession(const SessionRecord& session,
+                                       const std::vector<StoredResult>& results) {
+  ACCELPOS_RETURN_IF_ERROR(CheckWritable("store a closed session"));
+  if (session.id.empty()) return InvalidArgument("session: field 'id' must not be empty");
+  for (std::size_t i = 0; i < results.size(); ++i) {
+    if (results[i].session_id != session.id) {
+      return InvalidArgument(fmt::format("results[{}]: session_id '{}' is not the session's '{}'",
+                                         i, results[i].session_id, session.id));
+    }
+  }
+  const TimeUs now_us = Now();
+  const std::string config_text = session.config.dump();
+  const std::vector<std::string> texts = ResultJsonTexts(results);
+  return writer_->Run([&](Connection& c) -> Status {
+    ACCELPOS_RETURN_IF_ERROR(InsertSession(c, session, config_text, now_us));
+    ACCELPOS_RETURN_IF_ERROR(UpdateSessionState(c, session.id, SessionState::kClosed, now_us));
+    return InsertResults(c, results, texts, now_us);
+  });
 }
 
 Result<std::vector<StoredResult>> SqliteStore::ResultsForSensorSet(const std::string& sensor_set,

@@ -97,6 +97,8 @@ class SqliteStore final : public Store {
                        std::function<void(const Status&)> done) override;
   void CloseSessionAsync(const std::string& session_id, std::vector<StoredResult> finals,
                          std::function<void(const Status&)> done) override;
+  Status StoreClosedSession(const SessionRecord& session,
+                            const std::vector<StoredResult>& results) override;
   Result<std::vector<StoredResult>> ResultsForSensorSet(const std::string& sensor_set,
                                                         TimeUs from_us, TimeUs to_us,
                                                         bool final_only) override;

@@ -125,6 +125,11 @@ class Store {
   // kNotFound and nothing stored.
   virtual void CloseSessionAsync(const std::string& session_id, std::vector<StoredResult> finals,
                                  std::function<void(const Status&)> done) = 0;
+  // An upload: a new session (as CreateSession checks it) stored closed with its results, in one
+  // transaction: all or nothing (an upload that fails half-way leaves no session behind). Every
+  // result's session_id must be session.id (kInvalidArgument naming the result's index).
+  virtual Status StoreClosedSession(const SessionRecord& session,
+                                    const std::vector<StoredResult>& results) = 0;
   // Results of a sensor set with from_us <= t_us <= to_us, by time.
   virtual Result<std::vector<StoredResult>> ResultsForSensorSet(const std::string& sensor_set,
                                                                 TimeUs from_us, TimeUs to_us,

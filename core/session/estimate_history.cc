@@ -43,6 +43,7 @@ void EstimateHistory::OnCalibrationUpdate(const CalibrationUpdateEvent& e) {
     r.holds = e.refinement->summary.holds;
     r.hold_angle_spread_rad = e.refinement->summary.hold_angle_spread_rad;
     r.parameters = e.refinement->parameters;
+    r.message = e.refinement->summary.message;
   }
   updates_.push_back(std::move(r));
 }

@@ -6,6 +6,7 @@
 // the engine's last one; and every in-session calibration update (what moved, the session's
 // holds). A SessionSink, so it runs inside the pipeline's event stream.
 #include <array>
+#include <string>
 #include <vector>
 
 #include "core/calibration/session_refinement.h"
@@ -23,6 +24,7 @@ struct CalibrationUpdateRecord {
   int holds = 0;     // holds the refinement used
   double hold_angle_spread_rad = 0.0;
   std::vector<calibration::RefinedParameter> parameters;  // prior = the stored calibration's
+  std::string message;  // the refinement's one-line summary (holds, steps, residuals)
 };
 
 struct EstimateHistoryOptions {

@@ -23,17 +23,21 @@ using positioning::SolveNormConstraint;
 namespace {
 
 // The in-session refined calibration when `refine` and the recording's holds allow one (the
-// note says so), else the given one: the batch engines that do not refine by themselves.
+// note says so), else the given one: the batch engines that do not refine by themselves. The
+// attempt goes into `out` as batch-ls's does, so that what was refined is reported.
 Calibration RefinedOrGiven(const Recording& recording, const Calibration& calibration, bool refine,
-                           std::string* note) {
-  if (refine) {
-    auto refined = calibration::RefineCalibrationFromRecording(recording, calibration);
-    if (refined.ok() && refined->refinement.summary.accepted) {
-      *note = " (calibration refined in-session)";
-      return refined->refinement.calibration;
-    }
+                           std::string* note, MethodOutcome* out) {
+  if (!refine) return calibration;
+  out->refinement_attempted = true;
+  auto refined = calibration::RefineCalibrationFromRecording(recording, calibration);
+  if (!refined.ok()) {
+    out->refinement_status = refined.status();
+    return calibration;
   }
-  return calibration;
+  out->refinement = std::move(refined).value();
+  if (!out->refinement->refinement.summary.accepted) return calibration;
+  *note = " (calibration refined in-session)";
+  return out->refinement->refinement.calibration;
 }
 
 }  // namespace
@@ -67,7 +71,7 @@ Result<MethodOutcome> SolveWithMethod(const Recording& recording, const Calibrat
     // The norm constraint estimates biases but not the gyro scale (its largest error), so it
     // also starts from the in-session refined calibration when the holds allow one.
     std::string note;
-    const Calibration used = RefinedOrGiven(recording, calibration, options.refine, &note);
+    const Calibration used = RefinedOrGiven(recording, calibration, options.refine, &note, &out);
     ACCELPOS_ASSIGN_OR_RETURN(auto solved, SolveNormConstraint(recording, used));
     out.result = std::move(solved.result);
     out.message = solved.summary.BriefReport() + note;
@@ -77,7 +81,7 @@ Result<MethodOutcome> SolveWithMethod(const Recording& recording, const Calibrat
     // A batch engine has the whole recording, and the stored calibration is never good enough
     // (positioning-math.md §10, §11): start from the in-session refined one, as norm does.
     std::string note;
-    const Calibration used = RefinedOrGiven(recording, calibration, options.refine, &note);
+    const Calibration used = RefinedOrGiven(recording, calibration, options.refine, &note, &out);
     ACCELPOS_ASSIGN_OR_RETURN(auto solved, positioning::SolveRts(recording, used));
     out.result = std::move(solved.result);
     out.message = solved.message + note;

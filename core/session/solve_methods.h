@@ -36,8 +36,9 @@ struct SolveMethodOptions {
 struct MethodOutcome {
   PositioningResult result;
   std::string message;  // one-line summary of the engine's run
-  // batch-ls with refine: a refinement was attempted. `refinement` holds its result (accepted
-  // or not); when none could be made, `refinement_status` says why.
+  // The batch engines (batch-ls, norm, rts) with refine: a refinement from the recording's
+  // holds was attempted. `refinement` holds its result (accepted or not: the engine used its
+  // calibration only when accepted); when none could be made, `refinement_status` says why.
   bool refinement_attempted = false;
   std::optional<calibration::RecordingRefinementResult> refinement;
   Status refinement_status;

@@ -76,6 +76,8 @@ TEST_F(CliUpload, JsonPrintsTheConvergenceHistoryBeforeTheResult) {
   int changes = 0, results_seen = 0;
   std::istringstream lines(upload.out);
   for (std::string line; std::getline(lines, line);) {
+    // stderr is interleaved: the proposed calibration versions' line.
+    if (line.rfind("accelpos upload: ", 0) == 0) continue;
     const auto j = nlohmann::json::parse(line, nullptr, false);
     ASSERT_FALSE(j.is_discarded()) << line;
     if (j.contains("method")) ++results_seen;
@@ -113,6 +115,41 @@ TEST_F(CliUpload, JsonPrintsTheConvergenceHistoryBeforeTheResult) {
              "/calibration.json --method rls --sensor-set cli-h --server " + address_);
   ASSERT_EQ(text.exit_code, 0) << text.out;
   EXPECT_NE(text.out.find("convergence history:"), std::string::npos) << text.out;
+}
+
+// The JSON lines of `upload --json` (refinement report, convergence history with its state
+// changes and calibration updates in the pipeline's order, results) are those of `solve --json`
+// on the same file: the two share the core pipeline and the event printers. The refined
+// calibration is proposed on the sensor set (on stderr, so the last line stays the result).
+TEST_F(CliUpload, JsonLinesEqualSolveWithCalibrationUpdatesInOrder) {
+  // 60 s: the 30 s recording has too few holds for a streaming refinement update.
+  const std::string sim = (dir_ / "sim60").string();
+  ASSERT_EQ(RunCli("sim --scenario thesis --seed 7 --duration 60 --out " + sim).exit_code, 0);
+  const std::string files = sim + "/recording.csv --calibration " + sim +
+                            "/calibration_perturbed.json --method rls --json";
+  const CliRun solve = RunCli("solve " + files);
+  ASSERT_EQ(solve.exit_code, 0) << solve.out;
+  const CliRun upload =
+      RunCli("upload " + files + " --sensor-set cli-u --create-sensor-set --server " + address_);
+  ASSERT_EQ(upload.exit_code, 0) << upload.out;
+  auto json_lines = [](const std::string& out) {
+    std::vector<std::string> lines;
+    std::istringstream in(out);
+    for (std::string line; std::getline(in, line);) {
+      if (!line.empty() && line[0] == '{') lines.push_back(line);
+    }
+    return lines;
+  };
+  const std::vector<std::string> expected = json_lines(solve.out);
+  int updates = 0;
+  for (const std::string& line : expected) {
+    updates += nlohmann::json::parse(line).value("event", "") == "calibration_update";
+  }
+  // The perturbed calibration makes the refinement put updates in force: the ordering is tested.
+  EXPECT_GT(updates, 0) << solve.out;
+  EXPECT_EQ(json_lines(upload.out), expected);
+  EXPECT_NE(upload.out.find("refined calibration was proposed as"), std::string::npos)
+      << upload.out;
 }
 
 TEST_F(CliUpload, UnknownSensorSetIsRefusedWithExitCodeFour) {

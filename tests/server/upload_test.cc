@@ -26,6 +26,7 @@
 #include "core/session/solve_methods.h"
 #include "core/sim/simulator.h"
 #include "server/server.h"
+#include "storage/calibration_components.h"
 #include "tests/server/server_testing.h"
 
 namespace accelpos::server {
@@ -145,6 +146,44 @@ TEST_F(UploadTest, BatchLsResultIsBitIdenticalToInProcessAndStored) {
   ASSERT_EQ(stored->size(), 1u);
   EXPECT_EQ((*stored)[0].kind, storage::ResultKind::kFinal);
   EXPECT_EQ(PositioningResultToJsonLine((*stored)[0].result), out.result.results(0).result_json());
+
+  // service.md: a version computed inside a session is proposed. The refined components are
+  // filed as proposed versions of the sensor set, by this upload's session, with the refined
+  // values; nothing is put in force by it.
+  ASSERT_TRUE(expected->refined());
+  const std::vector<storage::ComponentValue> refined_components =
+      storage::SplitIntoComponents(expected->refinement->refinement.calibration);
+  std::set<std::string> changed;
+  for (const auto& c : refined_components) {
+    if (c.provenance && c.provenance->method == "session-refinement") changed.insert(c.component);
+  }
+  ASSERT_FALSE(changed.empty());
+  ASSERT_EQ(out.result.proposed_calibration_versions_size(), static_cast<int>(changed.size()));
+  for (const v1::CalibrationVersionRef& ref : out.result.proposed_calibration_versions()) {
+    EXPECT_EQ(changed.count(ref.component()), 1u) << ref.component();
+    auto v = store.GetCalibrationVersion("up-1", ref.component(), ref.version());
+    ASSERT_TRUE(v.ok()) << v.status().ToString();
+    EXPECT_EQ(v->status, storage::CalibrationStatus::kProposed);
+    EXPECT_EQ(v->session_id, out.result.session_id());
+    ASSERT_TRUE(v->provenance.has_value());
+    EXPECT_EQ(v->provenance->method, "session-refinement");
+    for (const auto& c : refined_components) {
+      if (c.component == ref.component()) {
+        EXPECT_EQ(v->value, c.value) << ref.component();
+      }
+    }
+  }
+  auto in_force = store.VersionsInForce("up-1", storage::kEndOfTime);
+  ASSERT_TRUE(in_force.ok());
+  EXPECT_TRUE(in_force->empty());  // the inline calibration was never stored; nothing accepted
+
+  // no_refine: nothing refined, nothing reported, nothing proposed.
+  v1::UploadChunk plain = StartChunk("up-1");
+  plain.mutable_start()->set_no_refine(true);
+  const Outcome bare = UploadCsv(plain, ThesisCsv());
+  ASSERT_TRUE(bare.status.ok()) << bare.status.error_message();
+  EXPECT_EQ(bare.result.refinement_json(), "");
+  EXPECT_EQ(bare.result.proposed_calibration_versions_size(), 0);
 }
 
 TEST_F(UploadTest, EveryRequestedMethodAnswersInOrder) {
@@ -154,25 +193,43 @@ TEST_F(UploadTest, EveryRequestedMethodAnswersInOrder) {
   EXPECT_EQ(out.result.results(0).engine(), "norm");
   EXPECT_EQ(out.result.results(1).engine(), "rls");
   for (const auto& r : out.result.results()) EXPECT_EQ(r.error(), "") << r.engine();
-  // norm alone does not attempt the batch-ls refinement report.
-  EXPECT_EQ(out.result.refinement_json(), "");
-  // rls, a streaming engine, also returns and stores its convergence history (default one
-  // estimate per second of data): the same as in process, and its last estimate the final.
+  // The first engine, norm, refined the calibration from the recording's holds before its
+  // solve: its report is the upload's, as in process.
   auto recording = ParseRecordingCsv(ThesisCsv());
   ASSERT_TRUE(recording.ok());
   session::SolveMethodOptions so;
   so.history_every_s = 1.0;
+  auto norm = session::SolveWithMethod(*recording, Thesis().perturbed_calibration, "norm", so);
+  ASSERT_TRUE(norm.ok()) << norm.status().ToString();
+  ASSERT_TRUE(norm->refinement_attempted);
+  ASSERT_TRUE(norm->refinement.has_value());
+  EXPECT_EQ(out.result.refinement_json(), norm->refinement->refinement.ReportJson().dump());
+  EXPECT_GT(out.result.proposed_calibration_versions_size(), 0);
+  // rls, a streaming engine, also returns and stores its convergence history (default one
+  // estimate per second of data): the same as in process, and its last estimate the final.
   auto rls = session::SolveWithMethod(*recording, Thesis().perturbed_calibration, "rls", so);
   ASSERT_TRUE(rls.ok()) << rls.status().ToString();
   ASSERT_EQ(out.result.history_size(), static_cast<int>(rls->history.size()));
   ASSERT_GT(out.result.history_size(), 0);
   ASSERT_EQ(out.result.convergence_size(), static_cast<int>(rls->convergence.size()));
   for (int i = 0; i < out.result.history_size(); ++i) {
+    const auto& expected = rls->history[static_cast<std::size_t>(i)];
     EXPECT_EQ(out.result.history(i).engine(), "rls");
-    EXPECT_EQ(out.result.history(i).t_s(), rls->history[static_cast<std::size_t>(i)].t_s);
-    EXPECT_EQ(out.result.history(i).distance_a1_a2_m(),
-              rls->history[static_cast<std::size_t>(i)].distances.a1_a2);
+    EXPECT_EQ(out.result.history(i).t_s(), expected.t_s);
+    EXPECT_EQ(out.result.history(i).sample_count(),
+              static_cast<std::uint64_t>(expected.sample_count));
+    EXPECT_EQ(out.result.history(i).distance_a1_a2_m(), expected.distances.a1_a2);
   }
+  // State changes and calibration updates carry the sample count that orders them among the
+  // estimates (a change's t_s is its raw sample's, an estimate's its delay-aligned one's).
+  for (int i = 0; i < out.result.convergence_size(); ++i) {
+    const auto& expected = rls->convergence[static_cast<std::size_t>(i)];
+    EXPECT_EQ(out.result.convergence(i).sample_count(),
+              static_cast<std::uint64_t>(expected.sample_count));
+    EXPECT_EQ(out.result.convergence(i).t_s(), expected.t_s);
+  }
+  ASSERT_EQ(out.result.calibration_updates_size(),
+            static_cast<int>(rls->calibration_update_history.size()));
   auto stored = server_->store().ResultsForSession(out.result.session_id());
   ASSERT_TRUE(stored.ok());
   int finals = 0, periodic = 0;
@@ -194,6 +251,48 @@ TEST_F(UploadTest, EveryRequestedMethodAnswersInOrder) {
   ASSERT_TRUE(bare.status.ok()) << bare.status.error_message();
   EXPECT_EQ(bare.result.history_size(), 0);
   EXPECT_EQ(server_->store().ResultsForSession(bare.result.session_id())->size(), 1u);
+}
+
+// A streaming engine alone: the calibration updates its in-session refinement put in force (a
+// 60 s recording: 30 s has too few holds for one) come back as the live stream sends them, with
+// the sample counts that order them, and the refinement in force at the end is reported and
+// proposed.
+TEST_F(UploadTest, StreamingRefinementUpdatesAreReturnedAndTheLastIsProposed) {
+  const sim::SimulationOutput& sim = server_testing::CachedThesis(7, 60.0);
+  const std::string csv = RecordingToCsv(sim.recording);
+  v1::UploadChunk start = StartChunk("up-3", {"rls"});
+  start.mutable_start()->set_calibration_json(CalibrationToJson(sim.perturbed_calibration));
+  const Outcome out = UploadCsv(start, csv);
+  ASSERT_TRUE(out.status.ok()) << out.status.error_message();
+  auto recording = ParseRecordingCsv(csv);
+  ASSERT_TRUE(recording.ok());
+  session::SolveMethodOptions so;
+  so.history_every_s = 1.0;
+  auto rls = session::SolveWithMethod(*recording, sim.perturbed_calibration, "rls", so);
+  ASSERT_TRUE(rls.ok()) << rls.status().ToString();
+  ASSERT_GT(rls->calibration_update_history.size(), 0u);
+  ASSERT_EQ(out.result.calibration_updates_size(),
+            static_cast<int>(rls->calibration_update_history.size()));
+  for (int i = 0; i < out.result.calibration_updates_size(); ++i) {
+    const auto& expected = rls->calibration_update_history[static_cast<std::size_t>(i)];
+    const v1::CalibrationUpdate& u = out.result.calibration_updates(i);
+    EXPECT_EQ(u.update(), expected.update);
+    EXPECT_EQ(u.t_s(), expected.t_s);
+    EXPECT_EQ(u.sample_count(), static_cast<std::uint64_t>(expected.sample_count));
+    EXPECT_EQ(u.holds(), expected.holds);
+    EXPECT_EQ(u.parameters_size(), static_cast<int>(expected.parameters.size()));
+    EXPECT_EQ(u.message(), expected.message);
+    EXPECT_TRUE(u.calibration_json().empty());
+  }
+  ASSERT_TRUE(rls->streaming_refinement.has_value());
+  EXPECT_EQ(out.result.refinement_json(), rls->streaming_refinement->ReportJson().dump());
+  EXPECT_GT(out.result.proposed_calibration_versions_size(), 0);
+  for (const v1::CalibrationVersionRef& ref : out.result.proposed_calibration_versions()) {
+    auto v = server_->store().GetCalibrationVersion("up-3", ref.component(), ref.version());
+    ASSERT_TRUE(v.ok()) << v.status().ToString();
+    EXPECT_EQ(v->status, storage::CalibrationStatus::kProposed);
+    EXPECT_EQ(v->session_id, out.result.session_id());
+  }
 }
 
 TEST_F(UploadTest, ConcurrentUploadsWithinTheLimitGiveTheSameResult) {

@@ -133,6 +133,16 @@ TEST(StoreLimits, DiskFullFailsTheWriteCleanlyAndReadsGoOn) {
     ASSERT_TRUE(cp.ok()) << i;
     EXPECT_EQ(cp->state, std::string(16384, 'c'));
   }
+  // An upload's session with its results does not fit: refused whole, no session left open.
+  SessionRecord upload = OpenSession("up", "rig");
+  StoredResult row;
+  row.session_id = "up";
+  row.kind = ResultKind::kPeriodic;
+  row.result.method = "rls";
+  constexpr int kRows = 2000;  // about 0.4 MB of result JSON: more than the free pages
+  const Status full = store->StoreClosedSession(upload, std::vector<StoredResult>(kRows, row));
+  EXPECT_EQ(full.code(), StatusCode::kResourceExhausted) << full.ToString();
+  EXPECT_EQ(store->GetSession("up").status().code(), StatusCode::kNotFound);
   // The writer is still alive: a write that fits goes through.
   EXPECT_TRUE(store->SetSessionState("s0", SessionState::kClosed).ok());
 }

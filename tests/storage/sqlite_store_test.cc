@@ -427,6 +427,58 @@ TEST_F(SqliteStoreTest, CloseSessionAsyncStoresTheFinalsAndTheStateTogether) {
   EXPECT_EQ((*stored)[1].result.method, "ekf-aug");
 }
 
+// An upload: the session, its results and its closed state in one transaction, all or nothing.
+TEST_F(SqliteStoreTest, StoreClosedSessionStoresEverythingOrNothing) {
+  const auto versions = store_->StoreCalibration(ExampleCalibration("rig"), {true, "", "", ""});
+  ASSERT_TRUE(versions.ok());
+  SessionRecord s;
+  s.id = "up-1";
+  s.sensor_set = "rig";
+  s.config = {{"upload", true}};
+  s.calibration_versions = {{(*versions)[0].component, (*versions)[0].version}};
+  StoredResult periodic;
+  periodic.session_id = "up-1";
+  periodic.kind = ResultKind::kPeriodic;
+  periodic.data_t_s = 1.0;
+  periodic.result.method = "rls";
+  periodic.result.l_in_a1 = Vec2(0.4360, -0.0591);
+  periodic.result.r_in_a1 = Vec2(0.2180, 0.6225);
+  periodic.result.DeriveFromLR();
+  StoredResult final_rls = periodic;
+  final_rls.kind = ResultKind::kFinal;
+  final_rls.data_t_s = 30.0;
+
+  // A result of another session: INVALID_ARGUMENT naming it, and no session left behind.
+  StoredResult stray = final_rls;
+  stray.session_id = "up-9";
+  const Status refused = store_->StoreClosedSession(s, {periodic, stray});
+  EXPECT_EQ(refused.code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(refused.message().find("results[1]"), std::string::npos) << refused.message();
+  EXPECT_EQ(store_->GetSession("up-1").status().code(), StatusCode::kNotFound);
+  // A calibration version that does not exist fails inside the transaction: nothing stored.
+  SessionRecord bad = s;
+  bad.calibration_versions.push_back({"gyro.offset", 99});
+  EXPECT_EQ(store_->StoreClosedSession(bad, {periodic, final_rls}).code(),
+            StatusCode::kInvalidArgument);
+  EXPECT_EQ(store_->GetSession("up-1").status().code(), StatusCode::kNotFound);
+  EXPECT_TRUE(store_->ResultsForSession("up-1")->empty());
+
+  ASSERT_TRUE(store_->StoreClosedSession(s, {periodic, final_rls}).ok());
+  const auto stored_session = store_->GetSession("up-1");
+  ASSERT_TRUE(stored_session.ok());
+  EXPECT_EQ(stored_session->state, SessionState::kClosed);
+  EXPECT_EQ(stored_session->config, s.config);
+  EXPECT_EQ(stored_session->calibration_versions, s.calibration_versions);
+  const auto stored = store_->ResultsForSession("up-1");
+  ASSERT_TRUE(stored.ok());
+  ASSERT_EQ(stored->size(), 2u);
+  EXPECT_EQ((*stored)[0].kind, ResultKind::kPeriodic);
+  EXPECT_EQ((*stored)[1].kind, ResultKind::kFinal);
+  // The same id again: ALREADY_EXISTS, the first one untouched.
+  EXPECT_EQ(store_->StoreClosedSession(s, {final_rls}).code(), StatusCode::kAlreadyExists);
+  EXPECT_EQ(store_->ResultsForSession("up-1")->size(), 2u);
+}
+
 TEST_F(SqliteStoreTest, QueuedCheckpointsOfOneSessionCoalesceAndAllComplete) {
   ASSERT_TRUE(store_->CreateSession({"s", "rig", {}, SessionState::kOpen, {}, 0, 0, 0, 0}).ok());
   ASSERT_TRUE(store_->CreateSession({"t", "rig", {}, SessionState::kOpen, {}, 0, 0, 0, 0}).ok());
