@@ -16,6 +16,9 @@ Status AnalyticEngineOptions::Validate() const {
   }
   if (reservoir_size < 20) return InvalidArgument("analytic: reservoir_size must be >= 20");
   if (kde_grid < 8) return InvalidArgument("analytic: kde_grid must be >= 8");
+  if (prefilter_samples < 1 || prefilter_samples > window_samples) {
+    return InvalidArgument("analytic: prefilter_samples must be in [1, window_samples]");
+  }
   if (!(min_omega_rad_s >= 0.0)) return InvalidArgument("analytic: min_omega_rad_s must be >= 0");
   if (!(min_omega2_difference >= 0.0)) {
     return InvalidArgument("analytic: min_omega2_difference must be >= 0");
@@ -43,6 +46,9 @@ Result<AnalyticEngine> AnalyticEngine::Create(const AnalyticEngineOptions& optio
   e.two_moment_.min_omega2_difference = 0.0;
   e.two_moment_.min_u_norm = 1e-12;
   e.two_moment_.min_excitation = 1e-12;
+  e.prefilter_.resize(static_cast<std::size_t>(options.prefilter_samples));
+  e.sigma_d_moment_ =
+      options.sigma_d_mps2 / std::sqrt(static_cast<double>(options.prefilter_samples));
   e.window_.resize(WindowCapacity(options));
   e.reservoir_.resize(4 * static_cast<size_t>(options.reservoir_size));
   e.scratch_.resize(options.reservoir_size);
@@ -50,6 +56,9 @@ Result<AnalyticEngine> AnalyticEngine::Create(const AnalyticEngineOptions& optio
 }
 
 void AnalyticEngine::Reset() {
+  prefilter_write_ = prefilter_count_ = 0;
+  prefilter_sum_ = {};
+  since_static_ = 0;
   window_write_ = window_count_ = 0;
   dynamic_count_ = 0;
   reservoir_write_ = reservoir_count_ = 0;
@@ -57,16 +66,69 @@ void AnalyticEngine::Reset() {
   summary_ = {};
 }
 
+namespace {
+void Accumulate(AnalyticEngine::PrefilterEntry* sum, const AnalyticEngine::PrefilterEntry& e,
+                double sign) {
+  sum->d_mps2 += sign * e.d_mps2;
+  sum->s_mps2 += sign * e.s_mps2;
+  sum->sin_psi += sign * e.sin_psi;
+  sum->cos_psi += sign * e.cos_psi;
+  sum->omega2 += sign * e.omega2;
+}
+}  // namespace
+
+TwoMomentSample AnalyticEngine::PrefilteredMoment(double psi_rad) const {
+  const double inv_n = 1.0 / static_cast<double>(prefilter_.size());
+  const double g = options_.gravity_mps2;
+  const PrefilterEntry& sum = prefilter_sum_;
+  TwoMomentSample m;
+  m.omega_rad_s = std::sqrt(std::max(0.0, sum.omega2 * inv_n));
+  m.d_mps2 = sum.d_mps2 * inv_n;
+  // SolveTwoMoment subtracts g (sin ψ, cos ψ) from s: with ψ the newest sample's, this s makes
+  // the difference the ring's mean of s − g (sin ψ, cos ψ).
+  m.s_mps2 = sum.s_mps2 * inv_n - g * Vec2(sum.sin_psi * inv_n, sum.cos_psi * inv_n) +
+             g * Vec2(std::sin(psi_rad), std::cos(psi_rad));
+  m.psi_rad = psi_rad;
+  return m;
+}
+
 void AnalyticEngine::Push(const EngineSample& s) {
   ++samples_;
+  const int pn = options_.prefilter_samples;
+  if (pn > 1) {
+    // Running sums (the oldest entry out, the new one in), summed afresh from the ring each
+    // time it wraps so that rounding never accumulates beyond one ring's worth.
+    PrefilterEntry& e = prefilter_[static_cast<std::size_t>(prefilter_write_)];
+    if (prefilter_count_ == pn) Accumulate(&prefilter_sum_, e, -1.0);
+    e.d_mps2 = s.f2_in_a1 - s.f1_in_a1;
+    e.s_mps2 = 0.5 * (s.f1_in_a1 + s.f2_in_a1);
+    e.sin_psi = std::sin(s.psi_rad);
+    e.cos_psi = std::cos(s.psi_rad);
+    e.omega2 = s.omega_rad_s * s.omega_rad_s;
+    Accumulate(&prefilter_sum_, e, 1.0);
+    prefilter_write_ = (prefilter_write_ + 1) % pn;
+    prefilter_count_ = std::min(prefilter_count_ + 1, pn);
+    if (prefilter_write_ == 0) {
+      prefilter_sum_ = {};
+      for (const PrefilterEntry& x : prefilter_) Accumulate(&prefilter_sum_, x, 1.0);
+    }
+  }
+  since_static_ = s.is_static ? 0 : since_static_ + 1;
+  // A moment is dynamic when its last sample is (the pair rules below judge its mean rate)
+  // and no sample of its mean is static.
   if (s.is_static || std::abs(s.omega_rad_s) < options_.min_omega_rad_s) return;
+  if (pn > 1 && (prefilter_count_ < pn || since_static_ < pn)) return;
   ++dynamic_count_;
   if (dynamic_count_ % options_.pair_stride != 0) return;
   TwoMomentSample m;
-  m.omega_rad_s = s.omega_rad_s;
-  m.d_mps2 = s.f2_in_a1 - s.f1_in_a1;
-  m.s_mps2 = 0.5 * (s.f1_in_a1 + s.f2_in_a1);
-  m.psi_rad = s.psi_rad;
+  if (pn > 1) {
+    m = PrefilteredMoment(s.psi_rad);
+  } else {
+    m.omega_rad_s = s.omega_rad_s;
+    m.d_mps2 = s.f2_in_a1 - s.f1_in_a1;
+    m.s_mps2 = 0.5 * (s.f1_in_a1 + s.f2_in_a1);
+    m.psi_rad = s.psi_rad;
+  }
   const int w = static_cast<int>(window_.size());
   window_[window_write_] = m;
   const int newest = window_write_;
@@ -92,7 +154,8 @@ void AnalyticEngine::Push(const EngineSample& s) {
       continue;
     }
     const Vec2 u = m.d_mps2 * w2s - m2.d_mps2 * w1s;
-    const double sigma_u = options_.sigma_d_mps2 * std::sqrt(w1s * w1s + w2s * w2s);
+    // A mean of prefilter_samples samples carries sigma_d / √prefilter_samples.
+    const double sigma_u = sigma_d_moment_ * std::sqrt(w1s * w1s + w2s * w2s);
     if (u.norm() < options_.min_u_sigmas * sigma_u) {
       ++summary_.skipped_small_u;
       continue;
@@ -311,7 +374,12 @@ EngineEstimate AnalyticEngine::Estimate() {
   if (n < 20) return e;
   const size_t k = options_.reservoir_size;
   double mode[4];
-  const double n_eff = std::max(1.0, static_cast<double>(n) / options_.pairs_per_sample);
+  // Pairs sharing a moment share its noise, and so do moments less than prefilter_samples
+  // apart (pair_stride dynamic samples separate consecutive ones).
+  const double shared =
+      options_.pairs_per_sample *
+      std::max(1.0, static_cast<double>(options_.prefilter_samples) / options_.pair_stride);
+  const double n_eff = std::max(1.0, static_cast<double>(n) / shared);
   for (int p = 0; p < 4; ++p) {
     double h = 0.0, sd = 0.0;
     // The previous estimate's quartiles as selection hints: the reservoir moves little between
@@ -331,7 +399,25 @@ EngineEstimate AnalyticEngine::Estimate() {
 }
 
 void AnalyticEngine::Save(ArchiveWriter* w) const {
-  w->Tag(0x414e4102);  // "ANA" v2: the paired samples only, a float reservoir
+  w->Tag(0x414e4103);  // "ANA" v3: v2 (the paired samples only, a float reservoir) + prefilter
+  w->I64(prefilter_write_);
+  w->I64(prefilter_count_);
+  w->I64(since_static_);
+  // The running sums as they are (they carry the rounding of the entries that left the ring).
+  w->Matrix(prefilter_sum_.d_mps2);
+  w->Matrix(prefilter_sum_.s_mps2);
+  w->F64(prefilter_sum_.sin_psi);
+  w->F64(prefilter_sum_.cos_psi);
+  w->F64(prefilter_sum_.omega2);
+  // The filled entries only (the ring's first `count` until it wraps, as the window's below).
+  for (int i = 0; i < prefilter_count_ && options_.prefilter_samples > 1; ++i) {
+    const PrefilterEntry& e = prefilter_[static_cast<std::size_t>(i)];
+    w->Matrix(e.d_mps2);
+    w->Matrix(e.s_mps2);
+    w->F64(e.sin_psi);
+    w->F64(e.cos_psi);
+    w->F64(e.omega2);
+  }
   w->I64(window_write_);
   w->I64(window_count_);
   w->I64(dynamic_count_);
@@ -360,7 +446,32 @@ void AnalyticEngine::Save(ArchiveWriter* w) const {
 }
 
 Status AnalyticEngine::Load(ArchiveReader* r) {
-  ACCELPOS_RETURN_IF_ERROR(r->Tag(0x414e4102, "analytic"));
+  ACCELPOS_RETURN_IF_ERROR(r->Tag(0x414e4103, "analytic"));
+  std::int64_t f[3];
+  for (auto& x : f) ACCELPOS_RETURN_IF_ERROR(r->I64(&x, "analytic prefilter counters"));
+  const std::int64_t pn = options_.prefilter_samples;
+  // With the prefilter off the ring is never written: both counters stay 0.
+  const std::int64_t ring = pn > 1 ? pn : 0;
+  if (f[1] < 0 || f[1] > ring || f[0] < 0 || (ring > 0 && f[0] >= ring) ||
+      (ring == 0 && f[0] != 0) || (f[1] < ring && f[0] != f[1]) || f[2] < 0) {
+    return DataLoss("checkpoint: analytic prefilter counters do not fit the configuration");
+  }
+  prefilter_write_ = static_cast<int>(f[0]);
+  prefilter_count_ = static_cast<int>(f[1]);
+  since_static_ = f[2];
+  ACCELPOS_RETURN_IF_ERROR(r->Matrix(&prefilter_sum_.d_mps2, "analytic prefilter sums"));
+  ACCELPOS_RETURN_IF_ERROR(r->Matrix(&prefilter_sum_.s_mps2, "analytic prefilter sums"));
+  ACCELPOS_RETURN_IF_ERROR(r->F64(&prefilter_sum_.sin_psi, "analytic prefilter sums"));
+  ACCELPOS_RETURN_IF_ERROR(r->F64(&prefilter_sum_.cos_psi, "analytic prefilter sums"));
+  ACCELPOS_RETURN_IF_ERROR(r->F64(&prefilter_sum_.omega2, "analytic prefilter sums"));
+  for (int i = 0; i < prefilter_count_; ++i) {
+    PrefilterEntry& e = prefilter_[static_cast<std::size_t>(i)];
+    ACCELPOS_RETURN_IF_ERROR(r->Matrix(&e.d_mps2, "analytic prefilter"));
+    ACCELPOS_RETURN_IF_ERROR(r->Matrix(&e.s_mps2, "analytic prefilter"));
+    ACCELPOS_RETURN_IF_ERROR(r->F64(&e.sin_psi, "analytic prefilter"));
+    ACCELPOS_RETURN_IF_ERROR(r->F64(&e.cos_psi, "analytic prefilter"));
+    ACCELPOS_RETURN_IF_ERROR(r->F64(&e.omega2, "analytic prefilter"));
+  }
   std::int64_t v[3];
   for (auto& x : v) ACCELPOS_RETURN_IF_ERROR(r->I64(&x, "analytic counters"));
   const std::int64_t window_size = static_cast<std::int64_t>(window_.size());

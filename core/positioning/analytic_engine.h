@@ -27,6 +27,18 @@
 //     u = d1 w2² − d2 w1² per component when d carries white noise sigma_d per axis),
 // or when SolveTwoMoment fails or flags the pair.
 //
+// Prefilter (positioning-math.md §4's relations are linear in the data): d = (−w² I + α J) l
+// and v = s − g (sin ψ, cos ψ) = (−w² I + α J) r hold at every sample with constant l, r, so
+// they hold exactly for the means of d, s − g (sin ψ, cos ψ), w² and α over any run of
+// samples. Each moment is such a mean over the last `prefilter_samples` samples (none of them
+// static), with w² the mean of the squared rate (not the square of the mean rate): the
+// accelerometers' white noise, which dominates a pair's error at low rates (thesis, true
+// calibration: the pairs' |A1A2| errors followed the last 15 s of motion, 5-10 % at worst,
+// 0.00 % without noise), drops by √prefilter_samples and the model stays exact. The mean is
+// kept as running sums over a ring of the last prefilter_samples samples (7 doubles each),
+// summed afresh each time the ring wraps; the checkpoint holds both, so a restored engine
+// computes the same bits. 1: off.
+//
 // Push() never allocates (the window and reservoir are preallocated in Create()).
 
 #include <array>
@@ -46,6 +58,7 @@ struct AnalyticEngineOptions {
   int pairs_per_sample = 4;      // partners per paired sample
   int reservoir_size = 4096;     // pair estimates kept for the density
   int kde_grid = 128;            // grid points of the mode search (then mean-shift refinement)
+  int prefilter_samples = 101;   // samples averaged per moment (0.1 s at 1 kHz; header); >= 1
   double min_omega_rad_s = 0.2;  // ≈ 11 °/s: below, w² is small against the accel noise
   double min_omega2_difference = 0.05;  // (rad/s)²
   double min_u_sigmas = 10.0;
@@ -67,12 +80,22 @@ struct AnalyticEngineSummary {
 
 class AnalyticEngine {
  public:
+  // The prefilter's ring entry (header): per sample d, s, sin ψ, cos ψ and w².
+  struct PrefilterEntry {
+    Vec2 d_mps2 = Vec2::Zero();
+    Vec2 s_mps2 = Vec2::Zero();
+    double sin_psi = 0.0, cos_psi = 0.0;
+    double omega2 = 0.0;  // (rad/s)²
+  };
+
   static Result<AnalyticEngine> Create(const AnalyticEngineOptions& options = {});
 
   void Push(const EngineSample& sample);
   // The KDE mode of each parameter; sigma² per parameter = (robust spread)² / n_eff with
   // n_eff = accepted pairs / pairs_per_sample (pairs sharing a moment share its noise).
   // Off-diagonal covariance is left at zero. valid == false before 20 accepted pairs.
+  // (n_eff also divides by prefilter_samples / pair_stride when above 1: moments closer than
+  // the prefilter share samples.)
   EngineEstimate Estimate();
   void Reset();
   const AnalyticEngineSummary& summary() const { return summary_; }
@@ -109,6 +132,16 @@ class AnalyticEngine {
  private:
   AnalyticEngineOptions options_;
   TwoMomentOptions two_moment_;
+  std::vector<PrefilterEntry> prefilter_;
+  PrefilterEntry prefilter_sum_;  // the ring's running sums
+  double sigma_d_moment_ = 0.0;   // a moment's d noise per axis: sigma_d / √prefilter_samples
+  int prefilter_write_ = 0;
+  int prefilter_count_ = 0;
+  long long since_static_ = 0;  // samples since the last static one (the ring holds none when
+                                // >= prefilter_samples)
+  // The mean over the ring as a moment (the window's mean gravity folded into s, so that
+  // SolveTwoMoment's s − g (sin ψ, cos ψ) is the mean of v; ψ is the newest sample's).
+  TwoMomentSample PrefilteredMoment(double psi_rad) const;
   std::vector<TwoMomentSample> window_;  // ring of the paired dynamic samples (header)
   int window_write_ = 0;
   int window_count_ = 0;

@@ -222,8 +222,9 @@ Result<std::string> Decompress(const std::string& blob) {
 // convergence buffers. 5: in-session calibration refinement (the runners' holds and the
 // calibration in force).
 // 6: deflated (zlib). 7: one runner, one front end for every engine. 8: zstd (kCompressedMagic).
-// 9: rls's residual correlation by batch means (rls_engine.h).
-constexpr std::uint32_t kCheckpointVersion = 9;
+// 9: rls's residual correlation by batch means (rls_engine.h). 10: the analytic engine's
+// prefilter ring (analytic_engine.h).
+constexpr std::uint32_t kCheckpointVersion = 10;
 }  // namespace
 
 std::string SessionPipeline::Checkpoint() const {

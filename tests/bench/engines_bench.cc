@@ -72,8 +72,11 @@ void RunEngine(benchmark::State& state, Engine engine) {
   state.SetItemsProcessed(state.iterations());
 }
 
+// Argument: prefilter_samples (1: off, the default 101: what the prefilter costs per sample).
 void BM_AnalyticPush(benchmark::State& state) {
-  RunEngine<AnalyticEngine, AnalyticEngineOptions>(state, *AnalyticEngine::Create());
+  AnalyticEngineOptions o;
+  o.prefilter_samples = static_cast<int>(state.range(0));
+  RunEngine<AnalyticEngine, AnalyticEngineOptions>(state, *AnalyticEngine::Create(o));
 }
 void BM_EkfSeedPush(benchmark::State& state) {
   EkfSeedOptions o;
@@ -92,7 +95,7 @@ void BM_AnalyticEstimate(benchmark::State& state) {
   for (auto _ : state) benchmark::DoNotOptimize(engine.Estimate());
 }
 
-BENCHMARK(BM_AnalyticPush);
+BENCHMARK(BM_AnalyticPush)->Arg(1)->Arg(AnalyticEngineOptions{}.prefilter_samples);
 BENCHMARK(BM_EkfSeedPush);
 BENCHMARK(BM_EkfAugmentedPush);
 BENCHMARK(BM_AnalyticEstimate);

@@ -30,22 +30,60 @@ double RelativeError(const Vec2& estimate, const Vec2& truth) {
   return (estimate - truth).norm() / truth.norm();
 }
 
+// With the prefilter (the default) and without: the mean of exact moments is an exact moment
+// (analytic_engine.h), so both recover the geometry.
 TEST(AnalyticEngine, RecoversTheGeometryFromExactInputs) {
-  for (const char* scenario : {"thesis", "short_arm", "tilted"}) {
-    SCOPED_TRACE(scenario);
-    ExactInputOptions o;
-    o.scenario = scenario;
-    o.duration_s = 30.0;
-    const auto in = MakeExactInputs(o);
-    auto engine = AnalyticEngine::Create();
-    ASSERT_TRUE(engine.ok());
-    for (const EngineSample& s : in.samples) engine->Push(s);
-    const EngineEstimate e = engine->Estimate();
-    ASSERT_TRUE(e.valid);
-    EXPECT_GT(engine->summary().pairs_accepted, 1000);
-    EXPECT_LT(RelativeError(e.l_in_a1, in.l_true), kExactRelativeTolerance);
-    EXPECT_LT(RelativeError(e.r_in_a1, in.r_true), kExactRelativeTolerance);
+  for (const int prefilter : {1, AnalyticEngineOptions{}.prefilter_samples}) {
+    for (const char* scenario : {"thesis", "short_arm", "tilted"}) {
+      SCOPED_TRACE(::testing::Message() << scenario << ", prefilter " << prefilter);
+      ExactInputOptions o;
+      o.scenario = scenario;
+      o.duration_s = 30.0;
+      const auto in = MakeExactInputs(o);
+      AnalyticEngineOptions options;
+      options.prefilter_samples = prefilter;
+      auto engine = AnalyticEngine::Create(options);
+      ASSERT_TRUE(engine.ok());
+      for (const EngineSample& s : in.samples) engine->Push(s);
+      const EngineEstimate e = engine->Estimate();
+      ASSERT_TRUE(e.valid);
+      EXPECT_GT(engine->summary().pairs_accepted, 1000);
+      EXPECT_LT(RelativeError(e.l_in_a1, in.l_true), kExactRelativeTolerance);
+      EXPECT_LT(RelativeError(e.r_in_a1, in.r_true), kExactRelativeTolerance);
+    }
   }
+}
+
+// White accelerometer noise at the seed's datasheet level (2.2 mg per axis) on exact
+// kinematics: the prefilter's mean of 101 samples cuts each moment's noise tenfold, and the
+// density's mode follows. Over 8 noise seeds the worst |l| and |r| errors with it must stay
+// below 1 % (0.61 % seen, 0.25 % with 301 samples) and below half of the unfiltered engine's
+// worst (1.78 % seen).
+TEST(AnalyticEngine, PrefilterCutsTheErrorOfNoisyAccelerometers) {
+  constexpr double kSigmaAccelMps2 = 0.0216;  // 2.2 mg
+  double worst_on = 0.0, worst_off = 0.0;
+  for (std::uint64_t seed = 1; seed <= 8; ++seed) {
+    ExactInputOptions o;
+    o.scenario = "thesis";
+    o.duration_s = 40.0;
+    o.sigma_accel_mps2 = kSigmaAccelMps2;
+    o.noise_seed = seed;
+    const auto in = MakeExactInputs(o);
+    for (const int prefilter : {1, AnalyticEngineOptions{}.prefilter_samples}) {
+      AnalyticEngineOptions options;
+      options.prefilter_samples = prefilter;
+      auto engine = AnalyticEngine::Create(options);
+      ASSERT_TRUE(engine.ok());
+      for (const EngineSample& s : in.samples) engine->Push(s);
+      const EngineEstimate e = engine->Estimate();
+      ASSERT_TRUE(e.valid) << seed;
+      const double err = std::max(std::abs(e.l_in_a1.norm() / in.l_true.norm() - 1.0),
+                                  std::abs(e.r_in_a1.norm() / in.r_true.norm() - 1.0));
+      (prefilter > 1 ? worst_on : worst_off) = std::max(prefilter > 1 ? worst_on : worst_off, err);
+    }
+  }
+  EXPECT_LT(worst_on, 0.01);
+  EXPECT_LT(worst_on, 0.5 * worst_off) << "without the prefilter: " << worst_off;
 }
 
 // The quartiles are the sort's order statistics whatever the hint: none, the set's own, one a
