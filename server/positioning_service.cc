@@ -15,7 +15,6 @@
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
-#include "core/calibration/compute.h"
 #include "core/io/calibration_json.h"
 #include "core/io/result_json.h"
 #include "core/session/session_pipeline.h"
@@ -25,7 +24,6 @@
 #include "server/log.h"
 #include "server/sample_batch.h"
 #include "server/session_messages.h"
-#include "storage/calibration_components.h"
 
 namespace accelpos::server {
 
@@ -131,30 +129,16 @@ namespace {
 
 // The session's refined calibration filed as proposed versions (session_messages.h); every
 // engine of the session refines to the same calibration, so the first engine's. Synchronous on
-// the session's worker: once per session, a few ms. A failure is logged and counted; the close
-// itself does not fail for it.
+// the session's worker: once per session, a few ms.
 void ProposeSessionRefinement(storage::Store* store, const LiveSession& s,
                               const std::vector<session::EngineOutcome>& outcomes,
                               v1::SessionClosed* closed) {
-  const calibration::SessionRefinementResult* refined = nullptr;
   for (const auto& o : outcomes) {
     if (o.status.ok() && o.run.summary.refinement) {
-      refined = &*o.run.summary.refinement;
-      break;
+      ProposeRefinedCalibration(store, s.sensor_set, s.id, o.run.summary.refinement->calibration,
+                                s.metrics, closed->mutable_proposed_calibration_versions());
+      return;
     }
-  }
-  if (!refined) return;
-  auto stored = ProposeRefinedCalibration(store, s.sensor_set, s.id, refined->calibration);
-  if (!stored.ok()) {
-    if (s.metrics) s.metrics->DatabaseError();
-    LogError("proposing the refined calibration failed",
-             {{"session", s.id}, {"error", stored.status().message()}});
-    return;
-  }
-  for (const storage::CalibrationVersion& v : *stored) {
-    v1::CalibrationVersionRef* ref = closed->add_proposed_calibration_versions();
-    ref->set_component(v.component);
-    ref->set_version(v.version);
   }
 }
 

@@ -396,18 +396,8 @@ Result<v1::UploadResult> ProcessUpload(storage::Store* store, const v1::UploadSt
   ACCELPOS_RETURN_IF_ERROR(store->StoreClosedSession(record, rows));
   // As a live session's close: the results stand even when filing the proposal fails.
   if (refined != nullptr) {
-    auto proposed = ProposeRefinedCalibration(store, set->id, record.id, *refined);
-    if (proposed.ok()) {
-      for (const storage::CalibrationVersion& v : *proposed) {
-        v1::CalibrationVersionRef* ref = out.add_proposed_calibration_versions();
-        ref->set_component(v.component);
-        ref->set_version(v.version);
-      }
-    } else {
-      if (metrics) metrics->DatabaseError();
-      LogError("proposing the upload's refined calibration failed",
-               {{"session", record.id}, {"error", proposed.status().message()}});
-    }
+    ProposeRefinedCalibration(store, set->id, record.id, *refined, metrics,
+                              out.mutable_proposed_calibration_versions());
   }
   LogInfo("upload stored", {{"session", record.id},
                             {"sensor_set", set->id},

@@ -3,6 +3,7 @@
 #include "core/calibration/compute.h"
 #include "core/io/calibration_json.h"
 #include "core/session/estimate_history.h"
+#include "server/log.h"
 #include "storage/calibration_components.h"
 
 namespace accelpos::server {
@@ -106,9 +107,10 @@ storage::StoredResult FinalResultOf(const std::string& session_id, double data_t
   return row;
 }
 
-Result<std::vector<storage::CalibrationVersion>> ProposeRefinedCalibration(
+void ProposeRefinedCalibration(
     storage::Store* store, const std::string& sensor_set, const std::string& session_id,
-    const Calibration& refined) {
+    const Calibration& refined, Metrics* metrics,
+    google::protobuf::RepeatedPtrField<v1::CalibrationVersionRef>* proposed) {
   const std::string now = calibration::NowIso8601Utc();
   std::vector<storage::CalibrationVersion> proposals;
   for (const storage::ComponentValue& c : storage::SplitIntoComponents(refined)) {
@@ -119,8 +121,19 @@ Result<std::vector<storage::CalibrationVersion>> ProposeRefinedCalibration(
     v.session_id = session_id;
     proposals.push_back(std::move(v));
   }
-  if (proposals.empty()) return std::vector<storage::CalibrationVersion>{};
-  return store->ProposeCalibrations(proposals);
+  if (proposals.empty()) return;
+  auto stored = store->ProposeCalibrations(proposals);
+  if (!stored.ok()) {
+    if (metrics) metrics->DatabaseError();
+    LogError("proposing the refined calibration failed",
+             {{"session", session_id}, {"error", stored.status().message()}});
+    return;
+  }
+  for (const storage::CalibrationVersion& v : *stored) {
+    v1::CalibrationVersionRef* ref = proposed->Add();
+    ref->set_component(v.component);
+    ref->set_version(v.version);
+  }
 }
 
 }  // namespace accelpos::server

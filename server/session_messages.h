@@ -10,6 +10,7 @@
 #include "core/common/status.h"
 #include "core/session/estimate_history.h"
 #include "core/session/session_pipeline.h"
+#include "server/metrics.h"
 #include "storage/store.h"
 #include "storage/types.h"
 
@@ -32,9 +33,12 @@ storage::StoredResult FinalResultOf(const std::string& session_id, double data_t
 // The positioning issue: the in-session refinement "becomes a proposed new calibration version
 // in the service" (service.md: a version computed inside a session is proposed). Files the
 // components of `refined` that the refinement changed (provenance "session-refinement") as new
-// proposed versions of `sensor_set`, by `session_id`, in one transaction; none: an empty list.
-Result<std::vector<storage::CalibrationVersion>> ProposeRefinedCalibration(
+// proposed versions of `sensor_set`, by `session_id`, in one transaction, and appends each to
+// `proposed`. A failure is logged and counted in `metrics` (when given) and leaves `proposed`
+// as it was: a session's close or an upload stands without its proposal.
+void ProposeRefinedCalibration(
     storage::Store* store, const std::string& sensor_set, const std::string& session_id,
-    const Calibration& refined);
+    const Calibration& refined, Metrics* metrics,
+    google::protobuf::RepeatedPtrField<v1::CalibrationVersionRef>* proposed);
 
 }  // namespace accelpos::server

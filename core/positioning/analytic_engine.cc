@@ -398,25 +398,33 @@ EngineEstimate AnalyticEngine::Estimate() {
   return e;
 }
 
+namespace {
+void SavePrefilterEntry(const AnalyticEngine::PrefilterEntry& e, ArchiveWriter* w) {
+  w->Matrix(e.d_mps2);
+  w->Matrix(e.s_mps2);
+  w->F64(e.sin_psi);
+  w->F64(e.cos_psi);
+  w->F64(e.omega2);
+}
+Status LoadPrefilterEntry(ArchiveReader* r, const char* what, AnalyticEngine::PrefilterEntry* e) {
+  ACCELPOS_RETURN_IF_ERROR(r->Matrix(&e->d_mps2, what));
+  ACCELPOS_RETURN_IF_ERROR(r->Matrix(&e->s_mps2, what));
+  ACCELPOS_RETURN_IF_ERROR(r->F64(&e->sin_psi, what));
+  ACCELPOS_RETURN_IF_ERROR(r->F64(&e->cos_psi, what));
+  return r->F64(&e->omega2, what);
+}
+}  // namespace
+
 void AnalyticEngine::Save(ArchiveWriter* w) const {
   w->Tag(0x414e4103);  // "ANA" v3: v2 (the paired samples only, a float reservoir) + prefilter
   w->I64(prefilter_write_);
   w->I64(prefilter_count_);
   w->I64(since_static_);
   // The running sums as they are (they carry the rounding of the entries that left the ring).
-  w->Matrix(prefilter_sum_.d_mps2);
-  w->Matrix(prefilter_sum_.s_mps2);
-  w->F64(prefilter_sum_.sin_psi);
-  w->F64(prefilter_sum_.cos_psi);
-  w->F64(prefilter_sum_.omega2);
+  SavePrefilterEntry(prefilter_sum_, w);
   // The filled entries only (the ring's first `count` until it wraps, as the window's below).
-  for (int i = 0; i < prefilter_count_ && options_.prefilter_samples > 1; ++i) {
-    const PrefilterEntry& e = prefilter_[static_cast<std::size_t>(i)];
-    w->Matrix(e.d_mps2);
-    w->Matrix(e.s_mps2);
-    w->F64(e.sin_psi);
-    w->F64(e.cos_psi);
-    w->F64(e.omega2);
+  for (int i = 0; i < prefilter_count_; ++i) {
+    SavePrefilterEntry(prefilter_[static_cast<std::size_t>(i)], w);
   }
   w->I64(window_write_);
   w->I64(window_count_);
@@ -459,18 +467,10 @@ Status AnalyticEngine::Load(ArchiveReader* r) {
   prefilter_write_ = static_cast<int>(f[0]);
   prefilter_count_ = static_cast<int>(f[1]);
   since_static_ = f[2];
-  ACCELPOS_RETURN_IF_ERROR(r->Matrix(&prefilter_sum_.d_mps2, "analytic prefilter sums"));
-  ACCELPOS_RETURN_IF_ERROR(r->Matrix(&prefilter_sum_.s_mps2, "analytic prefilter sums"));
-  ACCELPOS_RETURN_IF_ERROR(r->F64(&prefilter_sum_.sin_psi, "analytic prefilter sums"));
-  ACCELPOS_RETURN_IF_ERROR(r->F64(&prefilter_sum_.cos_psi, "analytic prefilter sums"));
-  ACCELPOS_RETURN_IF_ERROR(r->F64(&prefilter_sum_.omega2, "analytic prefilter sums"));
+  ACCELPOS_RETURN_IF_ERROR(LoadPrefilterEntry(r, "analytic prefilter sums", &prefilter_sum_));
   for (int i = 0; i < prefilter_count_; ++i) {
-    PrefilterEntry& e = prefilter_[static_cast<std::size_t>(i)];
-    ACCELPOS_RETURN_IF_ERROR(r->Matrix(&e.d_mps2, "analytic prefilter"));
-    ACCELPOS_RETURN_IF_ERROR(r->Matrix(&e.s_mps2, "analytic prefilter"));
-    ACCELPOS_RETURN_IF_ERROR(r->F64(&e.sin_psi, "analytic prefilter"));
-    ACCELPOS_RETURN_IF_ERROR(r->F64(&e.cos_psi, "analytic prefilter"));
-    ACCELPOS_RETURN_IF_ERROR(r->F64(&e.omega2, "analytic prefilter"));
+    ACCELPOS_RETURN_IF_ERROR(
+        LoadPrefilterEntry(r, "analytic prefilter", &prefilter_[static_cast<std::size_t>(i)]));
   }
   std::int64_t v[3];
   for (auto& x : v) ACCELPOS_RETURN_IF_ERROR(r->I64(&x, "analytic counters"));

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <numbers>
+#include <vector>
 
 #include "core/positioning/analytic_engine.h"
 #include "core/positioning/ekf_augmented.h"
@@ -30,6 +31,20 @@ double RelativeError(const Vec2& estimate, const Vec2& truth) {
   return (estimate - truth).norm() / truth.norm();
 }
 
+// The analytic engine with this prefilter length over `samples`: its final estimate (invalid
+// when the engine could not be made) and its accepted pairs.
+EngineEstimate AnalyticEstimate(const std::vector<EngineSample>& samples, int prefilter_samples,
+                                long long* pairs_accepted = nullptr) {
+  AnalyticEngineOptions options;
+  options.prefilter_samples = prefilter_samples;
+  auto engine = AnalyticEngine::Create(options);
+  EXPECT_TRUE(engine.ok()) << engine.status().ToString();
+  if (!engine.ok()) return {};
+  for (const EngineSample& s : samples) engine->Push(s);
+  if (pairs_accepted != nullptr) *pairs_accepted = engine->summary().pairs_accepted;
+  return engine->Estimate();
+}
+
 // With the prefilter (the default) and without: the mean of exact moments is an exact moment
 // (analytic_engine.h), so both recover the geometry.
 TEST(AnalyticEngine, RecoversTheGeometryFromExactInputs) {
@@ -40,14 +55,10 @@ TEST(AnalyticEngine, RecoversTheGeometryFromExactInputs) {
       o.scenario = scenario;
       o.duration_s = 30.0;
       const auto in = MakeExactInputs(o);
-      AnalyticEngineOptions options;
-      options.prefilter_samples = prefilter;
-      auto engine = AnalyticEngine::Create(options);
-      ASSERT_TRUE(engine.ok());
-      for (const EngineSample& s : in.samples) engine->Push(s);
-      const EngineEstimate e = engine->Estimate();
+      long long pairs = 0;
+      const EngineEstimate e = AnalyticEstimate(in.samples, prefilter, &pairs);
       ASSERT_TRUE(e.valid);
-      EXPECT_GT(engine->summary().pairs_accepted, 1000);
+      EXPECT_GT(pairs, 1000);
       EXPECT_LT(RelativeError(e.l_in_a1, in.l_true), kExactRelativeTolerance);
       EXPECT_LT(RelativeError(e.r_in_a1, in.r_true), kExactRelativeTolerance);
     }
@@ -70,16 +81,12 @@ TEST(AnalyticEngine, PrefilterCutsTheErrorOfNoisyAccelerometers) {
     o.noise_seed = seed;
     const auto in = MakeExactInputs(o);
     for (const int prefilter : {1, AnalyticEngineOptions{}.prefilter_samples}) {
-      AnalyticEngineOptions options;
-      options.prefilter_samples = prefilter;
-      auto engine = AnalyticEngine::Create(options);
-      ASSERT_TRUE(engine.ok());
-      for (const EngineSample& s : in.samples) engine->Push(s);
-      const EngineEstimate e = engine->Estimate();
+      const EngineEstimate e = AnalyticEstimate(in.samples, prefilter);
       ASSERT_TRUE(e.valid) << seed;
       const double err = std::max(std::abs(e.l_in_a1.norm() / in.l_true.norm() - 1.0),
                                   std::abs(e.r_in_a1.norm() / in.r_true.norm() - 1.0));
-      (prefilter > 1 ? worst_on : worst_off) = std::max(prefilter > 1 ? worst_on : worst_off, err);
+      double& worst = prefilter > 1 ? worst_on : worst_off;
+      worst = std::max(worst, err);
     }
   }
   EXPECT_LT(worst_on, 0.01);
