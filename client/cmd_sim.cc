@@ -8,6 +8,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
@@ -29,6 +30,7 @@ struct SimCliOptions {
   std::optional<double> duration_s;
   std::optional<double> rate_hz;
   bool ideal = false;
+  std::vector<std::string> without;  // imperfections switched off, by Imperfections field name
   int accelerometers = 2;
   bool mirror_a2 = false;
   std::optional<double> peak_rate_deg_s;
@@ -53,6 +55,26 @@ Status ApplySlip(const std::string& text, sim::ScenarioOptions* o) {
   }
   o->slip = sim::SensorSlip{sensor - 1, at_s,
                             drawn.placements[sensor - 1].p_from_joint_in_a1 + Vec2(dx, dy)};
+  return Status::Ok();
+}
+
+// --without adc,drift: the scenario with those imperfections off and the others as the
+// scenario has them (noisy keeps its noise scale), to see what one effect costs an estimator.
+// The names are Imperfections' fields, as truth.json lists them.
+Status SwitchOff(const std::vector<std::string>& names, sim::ScenarioOptions* o) {
+  ACCELPOS_ASSIGN_OR_RETURN(const sim::ScenarioSpec drawn, sim::BuildScenario(*o));
+  sim::Imperfections on = drawn.imperfections;
+  for (const std::string& name : names) {
+    if (name == "noise") on.noise = false;
+    if (name == "filters") on.filters = false;
+    if (name == "adc") on.adc = false;
+    if (name == "drift") on.drift = false;
+    if (name == "periodic") on.periodic = false;
+    if (name == "saturation") on.saturation = false;
+    if (name == "out_of_plane") on.out_of_plane = false;
+    if (name == "encoder_quantisation") on.encoder_quantisation = false;
+  }
+  o->imperfections = on;
   return Status::Ok();
 }
 
@@ -84,6 +106,16 @@ int RunSim(const SimCliOptions& cli) {
   if (cli.peak_rate_deg_s) o.peak_rate_rad_s = *cli.peak_rate_deg_s * sim::kDegToRad;
   o.units = cli.units == "si" ? RawUnits::kSi : RawUnits::kVolts;
   o.sensor_set = "sim-" + cli.scenario;
+  if (!cli.without.empty()) {
+    if (cli.ideal) {
+      std::fprintf(stderr, "accelpos sim: --without and --ideal exclude each other\n");
+      return kExitUsage;
+    }
+    if (Status v = SwitchOff(cli.without, &o); !v.ok()) {
+      std::fprintf(stderr, "accelpos sim: %s\n", v.message().c_str());
+      return kExitUsage;
+    }
+  }
   if (!cli.slip.empty()) {
     if (Status v = ApplySlip(cli.slip, &o); !v.ok()) {
       std::fprintf(stderr, "accelpos sim: %s\n", v.message().c_str());
@@ -168,6 +200,12 @@ ACCELPOS_REGISTER_COMMAND(sim, [](CLI::App& app) -> std::function<int()> {
   cmd->add_option("--rate", options->rate_hz, "sample rate in Hz (default 1000; gyro_static 500)");
   cmd->add_flag("--ideal", options->ideal,
                 "every imperfection off: no noise, filters, ADC, drift, saturation");
+  cmd->add_option("--without", options->without,
+                  "imperfections to switch off, the others stay on (comma separated): noise, "
+                  "filters, adc, drift, periodic, saturation, out_of_plane, encoder_quantisation")
+      ->delimiter(',')
+      ->check(CLI::IsMember({"noise", "filters", "adc", "drift", "periodic", "saturation",
+                             "out_of_plane", "encoder_quantisation"}));
   cmd->add_option("--accelerometers", options->accelerometers, "number of accelerometers, 1..8")
       ->check(CLI::Range(1, 8))
       ->capture_default_str();

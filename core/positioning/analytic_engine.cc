@@ -60,6 +60,7 @@ void AnalyticEngine::Reset() {
   prefilter_sum_ = {};
   since_static_ = 0;
   window_write_ = window_count_ = 0;
+  window_sum_ = {};
   dynamic_count_ = 0;
   reservoir_write_ = reservoir_count_ = 0;
   samples_ = 0;
@@ -130,13 +131,27 @@ void AnalyticEngine::Push(const EngineSample& s) {
     m.psi_rad = s.psi_rad;
   }
   const int w = static_cast<int>(window_.size());
+  const double g = options_.gravity_mps2;
+  // The window's running sum as linear moments (for the differenced pairs): the entry that
+  // leaves out, the new one in, summed afresh each time the ring wraps (as the prefilter's).
+  if (window_count_ == w) window_sum_ = window_sum_ - LinearMoment::Of(window_[window_write_], g);
   window_[window_write_] = m;
+  window_sum_ = window_sum_ + LinearMoment::Of(m, g);
   const int newest = window_write_;
   window_write_ = (window_write_ + 1) % w;
   window_count_ = std::min(window_count_ + 1, w);
+  if (window_write_ == 0) {
+    window_sum_ = {};
+    for (const TwoMomentSample& x : window_) window_sum_ = window_sum_ + LinearMoment::Of(x, g);
+  }
   if (window_count_ < 2) return;
 
   const int partners = options_.pairs_per_sample;
+  if (options_.difference_moments) {
+    PushDifferencedPairs(m, newest);
+    return;
+  }
+  const LinearMoment m_linear = LinearMoment::Of(m, g);
   for (int j = 1; j <= partners; ++j) {
     // Lags spread over the filled part of the window (distinct phases of the swing).
     const int lag =
@@ -148,32 +163,68 @@ void AnalyticEngine::Push(const EngineSample& s) {
       ++summary_.skipped_small_omega;
       continue;
     }
-    const double w1s = w1 * w1, w2s = w2 * w2;
-    if (std::abs(w1s - w2s) < options_.min_omega2_difference) {
-      ++summary_.skipped_small_omega2_difference;
+    TryPair(m_linear, LinearMoment::Of(m2, g));
+  }
+}
+
+void AnalyticEngine::TryPair(const LinearMoment& m1, const LinearMoment& m2) {
+  const double w1s = m1.omega2_rad2_s2, w2s = m2.omega2_rad2_s2;
+  if (std::abs(w1s - w2s) < options_.min_omega2_difference) {
+    ++summary_.skipped_small_omega2_difference;
+    return;
+  }
+  const Vec2 u = m1.d_mps2 * w2s - m2.d_mps2 * w1s;
+  // A mean of prefilter_samples samples carries sigma_d / √prefilter_samples (the window's mean,
+  // subtracted from differenced moments, is of window_count moments: its noise is left out).
+  const double sigma_u = sigma_d_moment_ * std::sqrt(w1s * w1s + w2s * w2s);
+  if (u.norm() < options_.min_u_sigmas * sigma_u) {
+    ++summary_.skipped_small_u;
+    return;
+  }
+  auto solved = SolveLinearMoments(m1, m2, two_moment_);
+  if (!solved.ok() || solved->summary.ill_conditioned || !solved->l_in_a1.allFinite() ||
+      !solved->r_in_a1.allFinite()) {
+    ++summary_.skipped_solver;
+    return;
+  }
+  AddToReservoir(*solved);
+}
+
+void AnalyticEngine::AddToReservoir(const TwoMomentResult& solved) {
+  const size_t k = options_.reservoir_size;
+  reservoir_[0 * k + reservoir_write_] = static_cast<float>(solved.r_in_a1.x());
+  reservoir_[1 * k + reservoir_write_] = static_cast<float>(solved.r_in_a1.y());
+  reservoir_[2 * k + reservoir_write_] = static_cast<float>(solved.l_in_a1.x());
+  reservoir_[3 * k + reservoir_write_] = static_cast<float>(solved.l_in_a1.y());
+  reservoir_write_ = (reservoir_write_ + 1) % options_.reservoir_size;
+  reservoir_count_ = std::min(reservoir_count_ + 1, options_.reservoir_size);
+  ++summary_.pairs_accepted;
+}
+
+void AnalyticEngine::PushDifferencedPairs(const TwoMomentSample& newest_moment, int newest) {
+  // Header, "Differenced moments": the newest moment and each partner minus the window's mean
+  // moment, solved as a pair.
+  const int w = static_cast<int>(window_.size());
+  const int partners = options_.pairs_per_sample;
+  if (window_count_ < kMinDifferencedWindow) return;
+  const double g = options_.gravity_mps2;
+  const double inv_n = 1.0 / static_cast<double>(window_count_);
+  const LinearMoment mean{window_sum_.omega2_rad2_s2 * inv_n, window_sum_.d_mps2 * inv_n,
+                          window_sum_.v_mps2 * inv_n};
+  const LinearMoment m1 = LinearMoment::Of(newest_moment, g) - mean;
+  const double min_w2 = options_.min_omega_rad_s * options_.min_omega_rad_s;
+  for (int j = 1; j <= partners; ++j) {
+    const int lag =
+        std::max(1, static_cast<int>((static_cast<long long>(window_count_ - 1) * j) / partners));
+    const LinearMoment m2 = LinearMoment::Of(window_[(newest - lag + w) % w], g) - mean;
+    ++summary_.pairs_tried;
+    // The plain rules on the centred moments (TryPair's, and c's divisor, the larger |w²| by
+    // two_moment.h, at least min_omega_rad_s² as a plain pair's smaller rate must be).
+    if (std::max(std::abs(m1.omega2_rad2_s2), std::abs(m2.omega2_rad2_s2)) < min_w2) {
+      ++summary_.skipped_small_omega;
       continue;
     }
-    const Vec2 u = m.d_mps2 * w2s - m2.d_mps2 * w1s;
-    // A mean of prefilter_samples samples carries sigma_d / √prefilter_samples.
-    const double sigma_u = sigma_d_moment_ * std::sqrt(w1s * w1s + w2s * w2s);
-    if (u.norm() < options_.min_u_sigmas * sigma_u) {
-      ++summary_.skipped_small_u;
-      continue;
-    }
-    auto solved = SolveTwoMoment(m, m2, two_moment_);
-    if (!solved.ok() || solved->summary.ill_conditioned || !solved->l_in_a1.allFinite() ||
-        !solved->r_in_a1.allFinite()) {
-      ++summary_.skipped_solver;
-      continue;
-    }
-    const size_t k = options_.reservoir_size;
-    reservoir_[0 * k + reservoir_write_] = static_cast<float>(solved->r_in_a1.x());
-    reservoir_[1 * k + reservoir_write_] = static_cast<float>(solved->r_in_a1.y());
-    reservoir_[2 * k + reservoir_write_] = static_cast<float>(solved->l_in_a1.x());
-    reservoir_[3 * k + reservoir_write_] = static_cast<float>(solved->l_in_a1.y());
-    reservoir_write_ = (reservoir_write_ + 1) % options_.reservoir_size;
-    reservoir_count_ = std::min(reservoir_count_ + 1, options_.reservoir_size);
-    ++summary_.pairs_accepted;
+    TryPair(m1, m2);
   }
 }
 
@@ -416,7 +467,8 @@ Status LoadPrefilterEntry(ArchiveReader* r, const char* what, AnalyticEngine::Pr
 }  // namespace
 
 void AnalyticEngine::Save(ArchiveWriter* w) const {
-  w->Tag(0x414e4103);  // "ANA" v3: v2 (the paired samples only, a float reservoir) + prefilter
+  w->Tag(0x414e4104);  // "ANA" v4: v3 (v2: the paired samples only, a float reservoir; v3: the
+                       // prefilter) + the window's running sum
   w->I64(prefilter_write_);
   w->I64(prefilter_count_);
   w->I64(since_static_);
@@ -438,6 +490,9 @@ void AnalyticEngine::Save(ArchiveWriter* w) const {
     w->Matrix(s.s_mps2);
     w->F64(s.psi_rad);
   }
+  w->F64(window_sum_.omega2_rad2_s2);
+  w->Matrix(window_sum_.d_mps2);
+  w->Matrix(window_sum_.v_mps2);
   w->I64(reservoir_write_);
   w->I64(reservoir_count_);
   const std::size_t k = options_.reservoir_size;
@@ -454,7 +509,7 @@ void AnalyticEngine::Save(ArchiveWriter* w) const {
 }
 
 Status AnalyticEngine::Load(ArchiveReader* r) {
-  ACCELPOS_RETURN_IF_ERROR(r->Tag(0x414e4103, "analytic"));
+  ACCELPOS_RETURN_IF_ERROR(r->Tag(0x414e4104, "analytic"));
   std::int64_t f[3];
   for (auto& x : f) ACCELPOS_RETURN_IF_ERROR(r->I64(&x, "analytic prefilter counters"));
   const std::int64_t pn = options_.prefilter_samples;
@@ -489,6 +544,9 @@ Status AnalyticEngine::Load(ArchiveReader* r) {
     ACCELPOS_RETURN_IF_ERROR(r->Matrix(&s.s_mps2, "analytic window"));
     ACCELPOS_RETURN_IF_ERROR(r->F64(&s.psi_rad, "analytic window"));
   }
+  ACCELPOS_RETURN_IF_ERROR(r->F64(&window_sum_.omega2_rad2_s2, "analytic window sum"));
+  ACCELPOS_RETURN_IF_ERROR(r->Matrix(&window_sum_.d_mps2, "analytic window sum"));
+  ACCELPOS_RETURN_IF_ERROR(r->Matrix(&window_sum_.v_mps2, "analytic window sum"));
   std::int64_t rw = 0, rc = 0, n = 0;
   ACCELPOS_RETURN_IF_ERROR(r->I64(&rw, "analytic reservoir write"));
   ACCELPOS_RETURN_IF_ERROR(r->I64(&rc, "analytic reservoir count"));

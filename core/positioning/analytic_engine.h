@@ -39,6 +39,27 @@
 // summed afresh each time the ring wraps; the checkpoint holds both, so a restored engine
 // computes the same bits. 1: off.
 //
+// Differenced moments (difference_moments, the default since 24 Dec 2026): the relations are
+// linear, so a moment minus another — or minus the mean of many — is a moment of the same form
+// (with w² and α the differences, w² of either sign; two_moment.h's LinearMoment), and a
+// constant offset of d or of s − g (sin ψ, cos ψ) cancels in it. A pair of plain moments
+// reads |l| through l·d = −w²|l|² alone, so an offset b along l errs it by b / (w² |l|): at
+// the slow moments of a swing (w² ≈ 0.1 (rad/s)²) 1 mg is 2 % of the thesis' |l|. Such
+// offsets are what a hold's correction leaves when the ADC step (8.4 mg) is not averaged by
+// the noise (2.2 mg) within the hold (positioning-math.md §10): thesis, true calibration,
+// seeds 17 and 23 erred by +3.6 and +5.3 % on plain moments, +0.6 and +1.5 % on the same
+// recordings simulated without the ADC (`accelpos sim --without adc`). So each pair is the
+// newest moment and its partner, each minus the window's mean moment (a running sum of the
+// window's moments as LinearMoments, summed afresh when the ring wraps; in the checkpoint).
+// The mean is of window_count moments, so its noise is left out of the pair rule; the rules
+// are the plain ones on the centred moments: the larger |w²| (c's divisor) at least
+// min_omega_rad_s², |w1² − w2²| at least min_omega2_difference, |u| ≥ min_u_sigmas · sigma_u;
+// min_omega_rad_s also still decides which moments enter the window. No pairs before the
+// window holds kMinDifferencedWindow moments. Tried first: triplets (m − p_j, m − p_{j+1}),
+// which double each difference's noise (thesis seeds 6–15 median 1.2 %, `slow` without any
+// pair). The price of centring is noise (the centred |w²| are smaller than the plain ones):
+// docs/accuracy.md has the figures, by scenario. false: the plain pairs above.
+//
 // Push() never allocates (the window and reservoir are preallocated in Create()).
 
 #include <array>
@@ -64,6 +85,7 @@ struct AnalyticEngineOptions {
   double min_u_sigmas = 10.0;
   double sigma_d_mps2 = 0.03;  // accel-difference noise per axis (datasheet: ≈ 2.2 mg·√2)
   double gravity_mps2 = 9.80665;
+  bool difference_moments = true;  // pair moments minus the window's mean moment (header)
   Status Validate() const;
 };
 
@@ -142,6 +164,14 @@ class AnalyticEngine {
   // The mean over the ring as a moment (the window's mean gravity folded into s, so that
   // SolveTwoMoment's s − g (sin ψ, cos ψ) is the mean of v; ψ is the newest sample's).
   TwoMomentSample PrefilteredMoment(double psi_rad) const;
+  void PushDifferencedPairs(const TwoMomentSample& newest_moment, int newest);
+  // The rules every pair passes (close rates, small u, the solver's), then the reservoir.
+  void TryPair(const LinearMoment& m1, const LinearMoment& m2);
+  void AddToReservoir(const TwoMomentResult& solved);
+  // Moments in the window before differenced pairs start: their mean must not be one of the
+  // two (with two moments m − mean and p − mean are collinear).
+  static constexpr int kMinDifferencedWindow = 8;
+  LinearMoment window_sum_;              // Σ LinearMoment::Of(window_[i]) over the filled entries
   std::vector<TwoMomentSample> window_;  // ring of the paired dynamic samples (header)
   int window_write_ = 0;
   int window_count_ = 0;

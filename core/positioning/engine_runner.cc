@@ -829,6 +829,15 @@ void EngineRunner::ProcessAligned(const EngineSample& s) {
   if (estimate_now) ++estimates_;
 }
 
+namespace {
+// The analytic engine's pair rules at work (analytic_engine.h), for the result's message.
+std::string PairCounts(const AnalyticEngineSummary& a) {
+  return fmt::format("pairs {}/{} (skipped: {} slow, {} close rates, {} small u, {} by the solver)",
+                     a.pairs_accepted, a.pairs_tried, a.skipped_small_omega,
+                     a.skipped_small_omega2_difference, a.skipped_small_u, a.skipped_solver);
+}
+}  // namespace
+
 Result<EngineRunResult> EngineRunner::Finish(size_t engine) {
   if (engine >= slots_.size()) return InvalidArgument("engine: no such engine in this runner");
   Slot& slot = slots_[engine];
@@ -845,8 +854,10 @@ Result<EngineRunResult> EngineRunner::Finish(size_t engine) {
   }
   const EngineEstimate e = slot.Estimate();
   if (!e.valid) {
-    return FailedPrecondition(fmt::format("{}: no estimate (insufficient excitation: E = {:.3g})",
-                                          EngineKindName(kind), monitor.excitation()));
+    return FailedPrecondition(
+        fmt::format("{}: no estimate (insufficient excitation: E = {:.3g}{})", EngineKindName(kind),
+                    monitor.excitation(),
+                    slot.analytic ? "; " + PairCounts(slot.analytic->summary()) : std::string()));
   }
   EngineRunResult out;
   PositioningResult& r = out.result;
@@ -891,8 +902,7 @@ Result<EngineRunResult> EngineRunner::Finish(size_t engine) {
     m.message += fmt::format(", calibration refined {} times", calibration_updates_);
   }
   if (slot.analytic) {
-    const auto& a = slot.analytic->summary();
-    m.message += fmt::format(", pairs {}/{}", a.pairs_accepted, a.pairs_tried);
+    m.message += ", " + PairCounts(slot.analytic->summary());
   }
   return out;
 }

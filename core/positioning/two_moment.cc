@@ -8,15 +8,14 @@ namespace accelpos {
 
 namespace {
 
-bool Finite(const TwoMomentSample& m) {
-  return std::isfinite(m.omega_rad_s) && m.d_mps2.allFinite() && m.s_mps2.allFinite() &&
-         std::isfinite(m.psi_rad);
+bool Finite(const LinearMoment& m) {
+  return std::isfinite(m.omega2_rad2_s2) && m.d_mps2.allFinite() && m.v_mps2.allFinite();
 }
 
 // Eq. 2-18, 2-19: solves alpha J r − w² r = v for r.
-Vec2 RFromMoment(const TwoMomentSample& m, double alpha, double g) {
-  const double w2 = m.omega_rad_s * m.omega_rad_s;
-  const Vec2 v = m.s_mps2 - g * Vec2(std::sin(m.psi_rad), std::cos(m.psi_rad));
+Vec2 RFromMoment(const LinearMoment& m, double alpha) {
+  const double w2 = m.omega2_rad2_s2;
+  const Vec2& v = m.v_mps2;
   const double den = alpha * alpha + w2 * w2;
   return Vec2((-w2 * v.x() + alpha * v.y()) / den, (-alpha * v.x() - w2 * v.y()) / den);
 }
@@ -33,11 +32,27 @@ Status TwoMomentOptions::Validate() const {
   return Status::Ok();
 }
 
+LinearMoment LinearMoment::Of(const TwoMomentSample& m, double gravity_mps2) {
+  return {m.omega_rad_s * m.omega_rad_s, m.d_mps2,
+          m.s_mps2 - gravity_mps2 * Vec2(std::sin(m.psi_rad), std::cos(m.psi_rad))};
+}
+
 Result<TwoMomentResult> SolveTwoMoment(const TwoMomentSample& m1, const TwoMomentSample& m2,
                                        const TwoMomentOptions& options) {
   ACCELPOS_RETURN_IF_ERROR(options.Validate());
+  if (!std::isfinite(m1.psi_rad) || !std::isfinite(m2.psi_rad) || !std::isfinite(m1.omega_rad_s) ||
+      !std::isfinite(m2.omega_rad_s)) {
+    return InvalidArgument("two-moment: non-finite input");
+  }
+  return SolveLinearMoments(LinearMoment::Of(m1, options.gravity_mps2),
+                            LinearMoment::Of(m2, options.gravity_mps2), options);
+}
+
+Result<TwoMomentResult> SolveLinearMoments(const LinearMoment& m1, const LinearMoment& m2,
+                                           const TwoMomentOptions& options) {
+  ACCELPOS_RETURN_IF_ERROR(options.Validate());
   if (!Finite(m1) || !Finite(m2)) return InvalidArgument("two-moment: non-finite input");
-  const double w1 = m1.omega_rad_s * m1.omega_rad_s, w2 = m2.omega_rad_s * m2.omega_rad_s;
+  const double w1 = m1.omega2_rad2_s2, w2 = m2.omega2_rad2_s2;
   // positioning-math.md §4: l ⟂ u.
   const Vec2 u = m1.d_mps2 * w2 - m2.d_mps2 * w1;
   const double u2 = u.squaredNorm();
@@ -45,10 +60,11 @@ Result<TwoMomentResult> SolveTwoMoment(const TwoMomentSample& m1, const TwoMomen
   out.summary.omega2_difference = std::abs(w1 - w2);
   out.summary.u_norm = std::sqrt(u2);
   if (!(u2 > 0.0)) return FailedPrecondition("two-moment: u = 0 (the two moments coincide)");
-  if (!(w1 > 0.0) && !(w2 > 0.0)) return FailedPrecondition("two-moment: both rates are 0");
-  // c from the moment with the larger w² (either is exact; the larger divides less noise).
-  const TwoMomentSample& mc = w1 >= w2 ? m1 : m2;
-  const double wc = w1 >= w2 ? w1 : w2;
+  if (!(w1 != 0.0) && !(w2 != 0.0)) return FailedPrecondition("two-moment: both rates are 0");
+  // c from the moment with the larger |w²| (either is exact; the larger divides less noise).
+  const bool first = std::abs(w1) >= std::abs(w2);
+  const LinearMoment& mc = first ? m1 : m2;
+  const double wc = first ? w1 : w2;
   const double c = (u.y() * mc.d_mps2.x() - u.x() * mc.d_mps2.y()) / (wc * u2);
   out.l_in_a1 = c * Vec2(-u.y(), u.x());
   const double l2 = out.l_in_a1.squaredNorm();
@@ -62,8 +78,8 @@ Result<TwoMomentResult> SolveTwoMoment(const TwoMomentSample& m1, const TwoMomen
   if (!(e1 > 0.0) || !(e2 > 0.0)) {
     return FailedPrecondition("two-moment: no rotational excitation at one moment");
   }
-  out.r_in_a1 = RFromMoment(m1, out.alpha1_rad_s2, options.gravity_mps2);
-  out.r_in_a1_moment2 = RFromMoment(m2, out.alpha2_rad_s2, options.gravity_mps2);
+  out.r_in_a1 = RFromMoment(m1, out.alpha1_rad_s2);
+  out.r_in_a1_moment2 = RFromMoment(m2, out.alpha2_rad_s2);
   TwoMomentSummary& s = out.summary;
   if (s.omega2_difference < options.min_omega2_difference) {
     s.ill_conditioned = true;

@@ -63,4 +63,28 @@ struct TwoMomentResult {
 Result<TwoMomentResult> SolveTwoMoment(const TwoMomentSample& m1, const TwoMomentSample& m2,
                                        const TwoMomentOptions& options = {});
 
+// A moment in the form §3's relations take once gravity is removed:
+//   d = (−w² I + alpha J) l,   v = s − g (sin psi, cos psi) = (−w² I + alpha J) r.
+// They are linear in (w², alpha, d, v) with l and r constant, so the difference of two moments
+// satisfies them too, with w² and alpha the differences (w² may then be negative), and a
+// constant offset in d or v (an accelerometer bias residue, a gravity-angle offset) cancels in
+// it. SolveTwoMoment is this solver on two plain moments.
+struct LinearMoment {
+  double omega2_rad2_s2 = 0.0;  // w² (a difference of two: any sign)
+  Vec2 d_mps2 = Vec2::Zero();
+  Vec2 v_mps2 = Vec2::Zero();
+  static LinearMoment Of(const TwoMomentSample& m, double gravity_mps2);
+  LinearMoment operator-(const LinearMoment& o) const {
+    return {omega2_rad2_s2 - o.omega2_rad2_s2, d_mps2 - o.d_mps2, v_mps2 - o.v_mps2};
+  }
+  LinearMoment operator+(const LinearMoment& o) const {
+    return {omega2_rad2_s2 + o.omega2_rad2_s2, d_mps2 + o.d_mps2, v_mps2 + o.v_mps2};
+  }
+};
+
+// The null-vector solution above with w_i² for ω_i² (signed), c taken from the moment with the
+// larger |w²|; the same failures and flags (both w² = 0: "both rates are 0").
+Result<TwoMomentResult> SolveLinearMoments(const LinearMoment& m1, const LinearMoment& m2,
+                                           const TwoMomentOptions& options = {});
+
 }  // namespace accelpos

@@ -223,8 +223,9 @@ Result<std::string> Decompress(const std::string& blob) {
 // calibration in force).
 // 6: deflated (zlib). 7: one runner, one front end for every engine. 8: zstd (kCompressedMagic).
 // 9: rls's residual correlation by batch means (rls_engine.h). 10: the analytic engine's
-// prefilter ring (analytic_engine.h).
-constexpr std::uint32_t kCheckpointVersion = 10;
+// prefilter ring (analytic_engine.h). 11: the analytic engine's window sum (its differenced
+// moments).
+constexpr std::uint32_t kCheckpointVersion = 11;
 }  // namespace
 
 std::string SessionPipeline::Checkpoint() const {

@@ -73,9 +73,11 @@ void RunEngine(benchmark::State& state, Engine engine) {
 }
 
 // Argument: prefilter_samples (1: off, the default 101: what the prefilter costs per sample).
+// Args: prefilter length, and 1 for moments less the window's mean (the default), 0 plain.
 void BM_AnalyticPush(benchmark::State& state) {
   AnalyticEngineOptions o;
   o.prefilter_samples = static_cast<int>(state.range(0));
+  o.difference_moments = state.range(1) != 0;
   RunEngine<AnalyticEngine, AnalyticEngineOptions>(state, *AnalyticEngine::Create(o));
 }
 void BM_EkfSeedPush(benchmark::State& state) {
@@ -95,7 +97,10 @@ void BM_AnalyticEstimate(benchmark::State& state) {
   for (auto _ : state) benchmark::DoNotOptimize(engine.Estimate());
 }
 
-BENCHMARK(BM_AnalyticPush)->Arg(1)->Arg(AnalyticEngineOptions{}.prefilter_samples);
+BENCHMARK(BM_AnalyticPush)
+    ->Args({1, 0})
+    ->Args({AnalyticEngineOptions{}.prefilter_samples, 0})
+    ->Args({AnalyticEngineOptions{}.prefilter_samples, 1});
 BENCHMARK(BM_EkfSeedPush);
 BENCHMARK(BM_EkfAugmentedPush);
 BENCHMARK(BM_AnalyticEstimate);

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <array>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -160,6 +161,52 @@ TEST_F(CliSimSolve, SimSlipMovesTheSensorRelativeToItsDrawnPlace) {
   CliRun bad = RunCli("sim --scenario thesis --slip a2:8:0.03 --out " + (dir_ / "bad").string());
   EXPECT_EQ(bad.exit_code, 2) << bad.out;
   EXPECT_NE(bad.out.find("--slip: expected SENSOR:AT_S:DX_M:DY_M"), std::string::npos) << bad.out;
+}
+
+// --without switches single imperfections off and leaves the scenario's others as they are:
+// without the ADC the volts are no longer whole codes (the 14-bit step over ±10 V, 1.2207 mV),
+// noisy keeps its triple noise, and --ideal cannot be combined with it.
+TEST_F(CliSimSolve, SimWithoutSwitchesOffOnlyTheNamedImperfections) {
+  const fs::path coded = dir_ / "coded", uncoded = dir_ / "uncoded", noisy = dir_ / "noisy";
+  ASSERT_EQ(
+      RunCli("sim --scenario thesis --seed 2 --duration 10 --out " + coded.string()).exit_code, 0);
+  CliRun sim = RunCli("sim --scenario thesis --seed 2 --duration 10 --without adc --out " +
+                      uncoded.string());
+  ASSERT_EQ(sim.exit_code, 0) << sim.out;
+  const auto truth = nlohmann::json::parse(ReadFile(uncoded / "truth.json"));
+  const auto& on = truth.at("imperfections");
+  EXPECT_FALSE(on.at("adc").get<bool>());
+  for (const char* kept : {"noise", "filters", "drift", "periodic", "saturation", "out_of_plane"}) {
+    EXPECT_TRUE(on.at(kept).get<bool>()) << kept;
+  }
+  // The first sample's a1x: a whole number of codes with the ADC, not without it.
+  auto first_a1x = [](const std::string& csv) {
+    std::istringstream in(csv);
+    std::string line;
+    while (std::getline(in, line) && (line.empty() || line[0] == '#' || line[0] == 't')) {
+    }
+    const std::size_t comma = line.find(',');
+    return std::stod(line.substr(comma + 1));
+  };
+  constexpr double kLsbV = 20.0 / 16384.0;
+  const double with_adc = first_a1x(ReadFile(coded / "recording.csv")) / kLsbV;
+  const double without_adc = first_a1x(ReadFile(uncoded / "recording.csv")) / kLsbV;
+  EXPECT_EQ(with_adc, std::round(with_adc));
+  EXPECT_GT(std::abs(without_adc - std::round(without_adc)), 1e-6);
+
+  ASSERT_EQ(RunCli("sim --scenario noisy --seed 2 --duration 10 --without adc,drift --out " +
+                   noisy.string())
+                .exit_code,
+            0);
+  const auto noisy_truth = nlohmann::json::parse(ReadFile(noisy / "truth.json"));
+  EXPECT_EQ(noisy_truth.at("imperfections").at("noise_scale").get<double>(), 3.0);
+  EXPECT_FALSE(noisy_truth.at("imperfections").at("drift").get<bool>());
+
+  CliRun both =
+      RunCli("sim --scenario thesis --ideal --without adc --out " + (dir_ / "x").string());
+  EXPECT_EQ(both.exit_code, 2) << both.out;
+  CliRun unknown = RunCli("sim --scenario thesis --without gravity --out " + (dir_ / "y").string());
+  EXPECT_NE(unknown.exit_code, 0) << unknown.out;
 }
 
 TEST_F(CliSimSolve, SolveReportsBadInputWithLineNumbersAndExitCodes) {

@@ -31,12 +31,15 @@ double RelativeError(const Vec2& estimate, const Vec2& truth) {
   return (estimate - truth).norm() / truth.norm();
 }
 
-// The analytic engine with this prefilter length over `samples`: its final estimate (invalid
-// when the engine could not be made) and its accepted pairs.
+// The analytic engine with this prefilter length over `samples`, on moments less the window's mean
+// (difference_moments, the default) or plain ones: its final estimate (invalid when the engine
+// could not be made) and its accepted pairs.
 EngineEstimate AnalyticEstimate(const std::vector<EngineSample>& samples, int prefilter_samples,
-                                long long* pairs_accepted = nullptr) {
+                                long long* pairs_accepted = nullptr,
+                                bool difference_moments = true) {
   AnalyticEngineOptions options;
   options.prefilter_samples = prefilter_samples;
+  options.difference_moments = difference_moments;
   auto engine = AnalyticEngine::Create(options);
   EXPECT_TRUE(engine.ok()) << engine.status().ToString();
   if (!engine.ok()) return {};
@@ -45,31 +48,60 @@ EngineEstimate AnalyticEstimate(const std::vector<EngineSample>& samples, int pr
   return engine->Estimate();
 }
 
-// With the prefilter (the default) and without: the mean of exact moments is an exact moment
-// (analytic_engine.h), so both recover the geometry.
+// With the prefilter (the default) and without, on moments less the window's mean (the default) and
+// on plain ones: the mean of exact moments is an exact moment, and so is a difference of two
+// (analytic_engine.h), so all recover the geometry. The pair counts say the estimate is a
+// density of many pairs, not of a handful (30 s: 2.0–3.3 thousand plain, 2.2–4.1 thousand
+// differenced).
 TEST(AnalyticEngine, RecoversTheGeometryFromExactInputs) {
-  for (const int prefilter : {1, AnalyticEngineOptions{}.prefilter_samples}) {
-    for (const char* scenario : {"thesis", "short_arm", "tilted"}) {
-      SCOPED_TRACE(::testing::Message() << scenario << ", prefilter " << prefilter);
-      ExactInputOptions o;
-      o.scenario = scenario;
-      o.duration_s = 30.0;
-      const auto in = MakeExactInputs(o);
-      long long pairs = 0;
-      const EngineEstimate e = AnalyticEstimate(in.samples, prefilter, &pairs);
-      ASSERT_TRUE(e.valid);
-      EXPECT_GT(pairs, 1000);
-      EXPECT_LT(RelativeError(e.l_in_a1, in.l_true), kExactRelativeTolerance);
-      EXPECT_LT(RelativeError(e.r_in_a1, in.r_true), kExactRelativeTolerance);
+  for (const bool differenced : {true, false}) {
+    for (const int prefilter : {1, AnalyticEngineOptions{}.prefilter_samples}) {
+      for (const char* scenario : {"thesis", "short_arm", "tilted"}) {
+        SCOPED_TRACE(::testing::Message() << scenario << ", prefilter " << prefilter
+                                          << (differenced ? ", differenced" : ", plain"));
+        ExactInputOptions o;
+        o.scenario = scenario;
+        o.duration_s = 30.0;
+        const auto in = MakeExactInputs(o);
+        long long pairs = 0;
+        const EngineEstimate e = AnalyticEstimate(in.samples, prefilter, &pairs, differenced);
+        ASSERT_TRUE(e.valid);
+        EXPECT_GT(pairs, 1000);
+        EXPECT_LT(RelativeError(e.l_in_a1, in.l_true), kExactRelativeTolerance);
+        EXPECT_LT(RelativeError(e.r_in_a1, in.r_true), kExactRelativeTolerance);
+      }
     }
   }
+}
+
+// A constant offset in the accelerometers' readings (here 1 mg on a2's x and y, a bias
+// residue such as a hold's correction leaves: the ADC step of 8.4 mg is not averaged by 2.2 mg
+// of noise within a hold, positioning-math.md §10) enters d whole and s by half. The
+// moments less the window's mean cancel it exactly; plain pairs read it through w² alone
+// (l·d = −w²|l|²)
+// and err by percent (here −5.0 % on |l|, −4.8 % on |r|; thesis seeds 17 and 23 with the
+// true calibration: +3.6 %, +5.3 %).
+TEST(AnalyticEngine, DifferencedMomentsCancelAConstantAccelerometerOffset) {
+  ExactInputOptions o;
+  o.scenario = "thesis";
+  o.duration_s = 30.0;
+  auto in = MakeExactInputs(o);
+  const Vec2 offset_mps2(0.0098, -0.0098);
+  for (EngineSample& s : in.samples) s.f2_in_a1 += offset_mps2;
+  const EngineEstimate differenced = AnalyticEstimate(in.samples, 101, nullptr, true);
+  const EngineEstimate plain = AnalyticEstimate(in.samples, 101, nullptr, false);
+  ASSERT_TRUE(differenced.valid && plain.valid);
+  EXPECT_LT(RelativeError(differenced.l_in_a1, in.l_true), kExactRelativeTolerance);
+  EXPECT_LT(RelativeError(differenced.r_in_a1, in.r_true), kExactRelativeTolerance);
+  EXPECT_GT(std::abs(plain.l_in_a1.norm() / in.l_true.norm() - 1.0), 0.005)
+      << "the offset must matter to plain pairs";
 }
 
 // White accelerometer noise at the seed's datasheet level (2.2 mg per axis) on exact
 // kinematics: the prefilter's mean of 101 samples cuts each moment's noise tenfold, and the
 // density's mode follows. Over 8 noise seeds the worst |l| and |r| errors with it must stay
-// below 1 % (0.61 % seen, 0.25 % with 301 samples) and below half of the unfiltered engine's
-// worst (1.78 % seen).
+// below 1 % (0.89 % seen; 0.61 % on plain moments, which divide by larger w²) and below half
+// of the unfiltered engine's worst (3.4 % seen; 1.78 % plain).
 TEST(AnalyticEngine, PrefilterCutsTheErrorOfNoisyAccelerometers) {
   constexpr double kSigmaAccelMps2 = 0.0216;  // 2.2 mg
   double worst_on = 0.0, worst_off = 0.0;

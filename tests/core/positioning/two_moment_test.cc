@@ -120,5 +120,38 @@ TEST(TwoMoment, RecoversTheSimulatorsGeometryFromIdealData) {
   }
 }
 
+// A constant offset in d and in v (a bias residue left by a hold's correction, a gravity-angle
+// offset: positioning-math.md §10) biases a pair of plain moments, and cancels in the pair of
+// differences of three moments (two_moment.h), which recovers the geometry exactly; the
+// difference's w² is negative here (moment 1 is the slower), which the solver must accept.
+TEST(TwoMoment, DifferencesOfThreeMomentsCancelAConstantOffset) {
+  const Vec2 l(0.4360, -0.0591), r(0.218, 0.622);
+  const Vec2 offset_d(0.01, -0.008), offset_v(-0.02, 0.015);  // ≈ 1–2 mg
+  LinearMoment m[3];
+  const double omega[3] = {0.35, -0.9, 0.6}, alpha[3] = {1.1, -0.3, -0.9};
+  for (int i = 0; i < 3; ++i) {
+    const Mat2 k = alpha[i] * J90() - omega[i] * omega[i] * Mat2::Identity();
+    m[i] = {omega[i] * omega[i], k * l + offset_d, k * r + offset_v};
+  }
+  auto plain = SolveLinearMoments(m[0], m[1]);
+  ASSERT_TRUE(plain.ok()) << plain.status().ToString();
+  EXPECT_GT((plain->l_in_a1 - l).norm() / l.norm(), 1e-2) << "the offset must matter here";
+  auto differenced = SolveLinearMoments(m[0] - m[2], m[1] - m[2]);
+  ASSERT_TRUE(differenced.ok()) << differenced.status().ToString();
+  EXPECT_LT((m[0] - m[2]).omega2_rad2_s2, 0.0);
+  EXPECT_LT((differenced->l_in_a1 - l).norm(), kExactTolerance);
+  EXPECT_LT((differenced->r_in_a1 - r).norm(), kExactTolerance);
+  EXPECT_LT((differenced->r_in_a1_moment2 - r).norm(), kExactTolerance);
+  EXPECT_NEAR(differenced->alpha1_rad_s2, alpha[0] - alpha[2], kExactTolerance);
+  // The plain moments' solver is this one on LinearMoment::Of: bit for bit.
+  const TwoMomentSample p1 = MomentFromPhysics(l, r, 0.3, 0.9, 1.3);
+  const TwoMomentSample p2 = MomentFromPhysics(l, r, -0.7, 0.4, -0.8);
+  auto a = SolveTwoMoment(p1, p2);
+  auto b = SolveLinearMoments(LinearMoment::Of(p1, kG), LinearMoment::Of(p2, kG));
+  ASSERT_TRUE(a.ok() && b.ok());
+  EXPECT_EQ(a->l_in_a1, b->l_in_a1);
+  EXPECT_EQ(a->r_in_a1, b->r_in_a1);
+}
+
 }  // namespace
 }  // namespace accelpos
