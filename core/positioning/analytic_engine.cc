@@ -61,6 +61,8 @@ void AnalyticEngine::Reset() {
   since_static_ = 0;
   window_write_ = window_count_ = 0;
   window_sum_ = {};
+  slow_sum_ = {};
+  slow_count_ = 0;
   dynamic_count_ = 0;
   reservoir_write_ = reservoir_count_ = 0;
   samples_ = 0;
@@ -134,15 +136,35 @@ void AnalyticEngine::Push(const EngineSample& s) {
   const double g = options_.gravity_mps2;
   // The window's running sum as linear moments (for the differenced pairs): the entry that
   // leaves out, the new one in, summed afresh each time the ring wraps (as the prefilter's).
-  if (window_count_ == w) window_sum_ = window_sum_ - LinearMoment::Of(window_[window_write_], g);
+  if (window_count_ == w) {
+    const LinearMoment out = LinearMoment::Of(window_[window_write_], g);
+    window_sum_ = window_sum_ - out;
+    if (IsSlow(out)) {
+      slow_sum_ = slow_sum_ - out;
+      --slow_count_;
+    }
+  }
   window_[window_write_] = m;
-  window_sum_ = window_sum_ + LinearMoment::Of(m, g);
+  const LinearMoment in = LinearMoment::Of(m, g);
+  window_sum_ = window_sum_ + in;
+  if (IsSlow(in)) {
+    slow_sum_ = slow_sum_ + in;
+    ++slow_count_;
+  }
   const int newest = window_write_;
   window_write_ = (window_write_ + 1) % w;
   window_count_ = std::min(window_count_ + 1, w);
   if (window_write_ == 0) {
-    window_sum_ = {};
-    for (const TwoMomentSample& x : window_) window_sum_ = window_sum_ + LinearMoment::Of(x, g);
+    window_sum_ = slow_sum_ = {};
+    slow_count_ = 0;
+    for (const TwoMomentSample& x : window_) {
+      const LinearMoment lx = LinearMoment::Of(x, g);
+      window_sum_ = window_sum_ + lx;
+      if (IsSlow(lx)) {
+        slow_sum_ = slow_sum_ + lx;
+        ++slow_count_;
+      }
+    }
   }
   if (window_count_ < 2) return;
 
@@ -174,8 +196,8 @@ void AnalyticEngine::TryPair(const LinearMoment& m1, const LinearMoment& m2) {
     return;
   }
   const Vec2 u = m1.d_mps2 * w2s - m2.d_mps2 * w1s;
-  // A mean of prefilter_samples samples carries sigma_d / √prefilter_samples (the window's mean,
-  // subtracted from differenced moments, is of window_count moments: its noise is left out).
+  // A mean of prefilter_samples samples carries sigma_d / √prefilter_samples (the reference a
+  // differenced moment is taken from is a mean of many moments: its noise is left out).
   const double sigma_u = sigma_d_moment_ * std::sqrt(w1s * w1s + w2s * w2s);
   if (u.norm() < options_.min_u_sigmas * sigma_u) {
     ++summary_.skipped_small_u;
@@ -202,15 +224,17 @@ void AnalyticEngine::AddToReservoir(const TwoMomentResult& solved) {
 }
 
 void AnalyticEngine::PushDifferencedPairs(const TwoMomentSample& newest_moment, int newest) {
-  // Header, "Differenced moments": the newest moment and each partner minus the window's mean
-  // moment, solved as a pair.
+  // Header, "Differenced moments": the newest moment and each partner less a reference moment
+  // (the mean of the window's slow moments), solved as a pair.
   const int w = static_cast<int>(window_.size());
   const int partners = options_.pairs_per_sample;
   if (window_count_ < kMinDifferencedWindow) return;
   const double g = options_.gravity_mps2;
-  const double inv_n = 1.0 / static_cast<double>(window_count_);
-  const LinearMoment mean{window_sum_.omega2_rad2_s2 * inv_n, window_sum_.d_mps2 * inv_n,
-                          window_sum_.v_mps2 * inv_n};
+  // Header: the slow moments' mean when there are enough of them, else the whole window's.
+  const bool slow_ref = slow_count_ >= kMinDifferencedWindow;
+  const LinearMoment& sum = slow_ref ? slow_sum_ : window_sum_;
+  const double inv_n = 1.0 / static_cast<double>(slow_ref ? slow_count_ : window_count_);
+  const LinearMoment mean{sum.omega2_rad2_s2 * inv_n, sum.d_mps2 * inv_n, sum.v_mps2 * inv_n};
   const LinearMoment m1 = LinearMoment::Of(newest_moment, g) - mean;
   const double min_w2 = options_.min_omega_rad_s * options_.min_omega_rad_s;
   for (int j = 1; j <= partners; ++j) {
@@ -490,9 +514,12 @@ void AnalyticEngine::Save(ArchiveWriter* w) const {
     w->Matrix(s.s_mps2);
     w->F64(s.psi_rad);
   }
-  w->F64(window_sum_.omega2_rad2_s2);
-  w->Matrix(window_sum_.d_mps2);
-  w->Matrix(window_sum_.v_mps2);
+  for (const LinearMoment* sum : {&window_sum_, &slow_sum_}) {
+    w->F64(sum->omega2_rad2_s2);
+    w->Matrix(sum->d_mps2);
+    w->Matrix(sum->v_mps2);
+  }
+  w->I64(slow_count_);
   w->I64(reservoir_write_);
   w->I64(reservoir_count_);
   const std::size_t k = options_.reservoir_size;
@@ -544,9 +571,17 @@ Status AnalyticEngine::Load(ArchiveReader* r) {
     ACCELPOS_RETURN_IF_ERROR(r->Matrix(&s.s_mps2, "analytic window"));
     ACCELPOS_RETURN_IF_ERROR(r->F64(&s.psi_rad, "analytic window"));
   }
-  ACCELPOS_RETURN_IF_ERROR(r->F64(&window_sum_.omega2_rad2_s2, "analytic window sum"));
-  ACCELPOS_RETURN_IF_ERROR(r->Matrix(&window_sum_.d_mps2, "analytic window sum"));
-  ACCELPOS_RETURN_IF_ERROR(r->Matrix(&window_sum_.v_mps2, "analytic window sum"));
+  for (LinearMoment* sum : {&window_sum_, &slow_sum_}) {
+    ACCELPOS_RETURN_IF_ERROR(r->F64(&sum->omega2_rad2_s2, "analytic window sums"));
+    ACCELPOS_RETURN_IF_ERROR(r->Matrix(&sum->d_mps2, "analytic window sums"));
+    ACCELPOS_RETURN_IF_ERROR(r->Matrix(&sum->v_mps2, "analytic window sums"));
+  }
+  std::int64_t slow = 0;
+  ACCELPOS_RETURN_IF_ERROR(r->I64(&slow, "analytic slow moments"));
+  if (slow < 0 || slow > window_count_) {
+    return DataLoss("checkpoint: analytic slow-moment count exceeds the window's");
+  }
+  slow_count_ = static_cast<int>(slow);
   std::int64_t rw = 0, rc = 0, n = 0;
   ACCELPOS_RETURN_IF_ERROR(r->I64(&rw, "analytic reservoir write"));
   ACCELPOS_RETURN_IF_ERROR(r->I64(&rc, "analytic reservoir count"));

@@ -40,8 +40,8 @@
 // computes the same bits. 1: off.
 //
 // Differenced moments (difference_moments, the default since 24 Dec 2026): the relations are
-// linear, so a moment minus another — or minus the mean of many — is a moment of the same form
-// (with w² and α the differences, w² of either sign; two_moment.h's LinearMoment), and a
+// linear, so a moment less another — or less the mean of several — is a moment of the same
+// form (with w² and α the differences, w² of either sign; two_moment.h's LinearMoment), and a
 // constant offset of d or of s − g (sin ψ, cos ψ) cancels in it. A pair of plain moments
 // reads |l| through l·d = −w²|l|² alone, so an offset b along l errs it by b / (w² |l|): at
 // the slow moments of a swing (w² ≈ 0.1 (rad/s)²) 1 mg is 2 % of the thesis' |l|. Such
@@ -49,16 +49,20 @@
 // the noise (2.2 mg) within the hold (positioning-math.md §10): thesis, true calibration,
 // seeds 17 and 23 erred by +3.6 and +5.3 % on plain moments, +0.6 and +1.5 % on the same
 // recordings simulated without the ADC (`accelpos sim --without adc`). So each pair is the
-// newest moment and its partner, each minus the window's mean moment (a running sum of the
-// window's moments as LinearMoments, summed afresh when the ring wraps; in the checkpoint).
-// The mean is of window_count moments, so its noise is left out of the pair rule; the rules
-// are the plain ones on the centred moments: the larger |w²| (c's divisor) at least
-// min_omega_rad_s², |w1² − w2²| at least min_omega2_difference, |u| ≥ min_u_sigmas · sigma_u;
-// min_omega_rad_s also still decides which moments enter the window. No pairs before the
-// window holds kMinDifferencedWindow moments. Tried first: triplets (m − p_j, m − p_{j+1}),
-// which double each difference's noise (thesis seeds 6–15 median 1.2 %, `slow` without any
-// pair). The price of centring is noise (the centred |w²| are smaller than the plain ones):
-// docs/accuracy.md has the figures, by scenario. false: the plain pairs above.
+// newest moment and its partner, each less a reference moment: the mean of the window's slow
+// moments (w² below 2 min_omega_rad_s²; the window's entries all have |ω| ≥ min_omega_rad_s at
+// their last sample), or of the whole window while it holds fewer than kMinDifferencedWindow
+// slow ones. A slow reference keeps the pair's w² near the plain ones', so c's divisor (the
+// larger |w²|, two_moment.h) and with it the noise stay as they were; the whole window's mean
+// (tried first: its w² sits mid-swing) roughly doubled the reported sd and did worse on
+// `noisy` and `random`, and triplets (m − p_j, m − p_{j+1}), whose differences carry two
+// moments' noise each, gave no pair at all on `slow`. Running sums of the window's moments and
+// of its slow ones as LinearMoments, with the slow count, are kept like the prefilter's (the
+// leaving entry out, the new one in, summed afresh when the ring wraps; all in the checkpoint).
+// The reference is a mean of many moments, so its noise is left out of the pair rule; the rules
+// are the plain ones on the differenced moments: the larger |w²| at least min_omega_rad_s²,
+// |w1² − w2²| at least min_omega2_difference, |u| ≥ min_u_sigmas · sigma_u. What it does by
+// scenario: docs/accuracy.md. false: the plain pairs above.
 //
 // Push() never allocates (the window and reservoir are preallocated in Create()).
 
@@ -85,7 +89,7 @@ struct AnalyticEngineOptions {
   double min_u_sigmas = 10.0;
   double sigma_d_mps2 = 0.03;  // accel-difference noise per axis (datasheet: ≈ 2.2 mg·√2)
   double gravity_mps2 = 9.80665;
-  bool difference_moments = true;  // pair moments minus the window's mean moment (header)
+  bool difference_moments = true;  // pair moments less a reference moment (header)
   Status Validate() const;
 };
 
@@ -168,9 +172,14 @@ class AnalyticEngine {
   // The rules every pair passes (close rates, small u, the solver's), then the reservoir.
   void TryPair(const LinearMoment& m1, const LinearMoment& m2);
   void AddToReservoir(const TwoMomentResult& solved);
-  // Moments in the window before differenced pairs start: their mean must not be one of the
-  // two (with two moments m − mean and p − mean are collinear).
+  // Moments in the window before differenced pairs start, and slow moments before their mean is
+  // the reference: a mean of few moments is noisy, and of two it is collinear with them.
   static constexpr int kMinDifferencedWindow = 8;
+  LinearMoment slow_sum_;  // the same over the window's slow moments (IsSlow), slow_count_ of them
+  int slow_count_ = 0;
+  bool IsSlow(const LinearMoment& m) const {
+    return m.omega2_rad2_s2 < 2.0 * options_.min_omega_rad_s * options_.min_omega_rad_s;
+  }
   LinearMoment window_sum_;              // Σ LinearMoment::Of(window_[i]) over the filled entries
   std::vector<TwoMomentSample> window_;  // ring of the paired dynamic samples (header)
   int window_write_ = 0;

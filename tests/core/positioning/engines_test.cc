@@ -31,7 +31,7 @@ double RelativeError(const Vec2& estimate, const Vec2& truth) {
   return (estimate - truth).norm() / truth.norm();
 }
 
-// The analytic engine with this prefilter length over `samples`, on moments less the window's mean
+// The analytic engine with this prefilter length over `samples`, on moments less a reference moment
 // (difference_moments, the default) or plain ones: its final estimate (invalid when the engine
 // could not be made) and its accepted pairs.
 EngineEstimate AnalyticEstimate(const std::vector<EngineSample>& samples, int prefilter_samples,
@@ -48,10 +48,10 @@ EngineEstimate AnalyticEstimate(const std::vector<EngineSample>& samples, int pr
   return engine->Estimate();
 }
 
-// With the prefilter (the default) and without, on moments less the window's mean (the default) and
-// on plain ones: the mean of exact moments is an exact moment, and so is a difference of two
+// With the prefilter (the default) and without, on moments less a reference moment (the default)
+// and on plain ones: the mean of exact moments is an exact moment, and so is a difference of two
 // (analytic_engine.h), so all recover the geometry. The pair counts say the estimate is a
-// density of many pairs, not of a handful (30 s: 2.0–3.3 thousand plain, 2.2–4.1 thousand
+// density of many pairs, not of a handful (30 s: 2.0–3.3 thousand plain, 2.2–4.2 thousand
 // differenced).
 TEST(AnalyticEngine, RecoversTheGeometryFromExactInputs) {
   for (const bool differenced : {true, false}) {
@@ -77,7 +77,7 @@ TEST(AnalyticEngine, RecoversTheGeometryFromExactInputs) {
 // A constant offset in the accelerometers' readings (here 1 mg on a2's x and y, a bias
 // residue such as a hold's correction leaves: the ADC step of 8.4 mg is not averaged by 2.2 mg
 // of noise within a hold, positioning-math.md §10) enters d whole and s by half. The
-// moments less the window's mean cancel it exactly; plain pairs read it through w² alone
+// moments less a reference moment cancel it exactly; plain pairs read it through w² alone
 // (l·d = −w²|l|²)
 // and err by percent (here −5.0 % on |l|, −4.8 % on |r|; thesis seeds 17 and 23 with the
 // true calibration: +3.6 %, +5.3 %).
@@ -100,8 +100,8 @@ TEST(AnalyticEngine, DifferencedMomentsCancelAConstantAccelerometerOffset) {
 // White accelerometer noise at the seed's datasheet level (2.2 mg per axis) on exact
 // kinematics: the prefilter's mean of 101 samples cuts each moment's noise tenfold, and the
 // density's mode follows. Over 8 noise seeds the worst |l| and |r| errors with it must stay
-// below 1 % (0.89 % seen; 0.61 % on plain moments, which divide by larger w²) and below half
-// of the unfiltered engine's worst (3.4 % seen; 1.78 % plain).
+// below 1 % (0.57 % seen; 0.61 % on plain moments) and below half of the unfiltered engine's
+// worst (2.07 % seen; 1.78 % plain).
 TEST(AnalyticEngine, PrefilterCutsTheErrorOfNoisyAccelerometers) {
   constexpr double kSigmaAccelMps2 = 0.0216;  // 2.2 mg
   double worst_on = 0.0, worst_off = 0.0;
