@@ -80,19 +80,12 @@ void Accumulate(AnalyticEngine::PrefilterEntry* sum, const AnalyticEngine::Prefi
 }
 }  // namespace
 
-TwoMomentSample AnalyticEngine::PrefilteredMoment(double psi_rad) const {
+LinearMoment AnalyticEngine::PrefilteredMoment() const {
   const double inv_n = 1.0 / static_cast<double>(prefilter_.size());
   const double g = options_.gravity_mps2;
   const PrefilterEntry& sum = prefilter_sum_;
-  TwoMomentSample m;
-  m.omega_rad_s = std::sqrt(std::max(0.0, sum.omega2 * inv_n));
-  m.d_mps2 = sum.d_mps2 * inv_n;
-  // SolveTwoMoment subtracts g (sin ψ, cos ψ) from s: with ψ the newest sample's, this s makes
-  // the difference the ring's mean of s − g (sin ψ, cos ψ).
-  m.s_mps2 = sum.s_mps2 * inv_n - g * Vec2(sum.sin_psi * inv_n, sum.cos_psi * inv_n) +
-             g * Vec2(std::sin(psi_rad), std::cos(psi_rad));
-  m.psi_rad = psi_rad;
-  return m;
+  return {sum.omega2 * inv_n, sum.d_mps2 * inv_n,
+          sum.s_mps2 * inv_n - g * Vec2(sum.sin_psi * inv_n, sum.cos_psi * inv_n)};
 }
 
 void AnalyticEngine::Push(const EngineSample& s) {
@@ -123,21 +116,17 @@ void AnalyticEngine::Push(const EngineSample& s) {
   if (pn > 1 && (prefilter_count_ < pn || since_static_ < pn)) return;
   ++dynamic_count_;
   if (dynamic_count_ % options_.pair_stride != 0) return;
-  TwoMomentSample m;
-  if (pn > 1) {
-    m = PrefilteredMoment(s.psi_rad);
-  } else {
-    m.omega_rad_s = s.omega_rad_s;
-    m.d_mps2 = s.f2_in_a1 - s.f1_in_a1;
-    m.s_mps2 = 0.5 * (s.f1_in_a1 + s.f2_in_a1);
-    m.psi_rad = s.psi_rad;
-  }
-  const int w = static_cast<int>(window_.size());
   const double g = options_.gravity_mps2;
+  const LinearMoment m = pn > 1
+                             ? PrefilteredMoment()
+                             : LinearMoment{s.omega_rad_s * s.omega_rad_s, s.f2_in_a1 - s.f1_in_a1,
+                                            0.5 * (s.f1_in_a1 + s.f2_in_a1) -
+                                                g * Vec2(std::sin(s.psi_rad), std::cos(s.psi_rad))};
+  const int w = static_cast<int>(window_.size());
   // The window's running sum as linear moments (for the differenced pairs): the entry that
   // leaves out, the new one in, summed afresh each time the ring wraps (as the prefilter's).
   if (window_count_ == w) {
-    const LinearMoment out = LinearMoment::Of(window_[window_write_], g);
+    const LinearMoment& out = window_[window_write_];
     window_sum_ = window_sum_ - out;
     if (IsSlow(out)) {
       slow_sum_ = slow_sum_ - out;
@@ -145,10 +134,9 @@ void AnalyticEngine::Push(const EngineSample& s) {
     }
   }
   window_[window_write_] = m;
-  const LinearMoment in = LinearMoment::Of(m, g);
-  window_sum_ = window_sum_ + in;
-  if (IsSlow(in)) {
-    slow_sum_ = slow_sum_ + in;
+  window_sum_ = window_sum_ + m;
+  if (IsSlow(m)) {
+    slow_sum_ = slow_sum_ + m;
     ++slow_count_;
   }
   const int newest = window_write_;
@@ -157,11 +145,10 @@ void AnalyticEngine::Push(const EngineSample& s) {
   if (window_write_ == 0) {
     window_sum_ = slow_sum_ = {};
     slow_count_ = 0;
-    for (const TwoMomentSample& x : window_) {
-      const LinearMoment lx = LinearMoment::Of(x, g);
-      window_sum_ = window_sum_ + lx;
-      if (IsSlow(lx)) {
-        slow_sum_ = slow_sum_ + lx;
+    for (const LinearMoment& x : window_) {
+      window_sum_ = window_sum_ + x;
+      if (IsSlow(x)) {
+        slow_sum_ = slow_sum_ + x;
         ++slow_count_;
       }
     }
@@ -173,19 +160,18 @@ void AnalyticEngine::Push(const EngineSample& s) {
     PushDifferencedPairs(m, newest);
     return;
   }
-  const LinearMoment m_linear = LinearMoment::Of(m, g);
+  const double min_w2 = options_.min_omega_rad_s * options_.min_omega_rad_s;
   for (int j = 1; j <= partners; ++j) {
     // Lags spread over the filled part of the window (distinct phases of the swing).
     const int lag =
         std::max(1, static_cast<int>((static_cast<long long>(window_count_ - 1) * j) / partners));
-    const TwoMomentSample& m2 = window_[(newest - lag + w) % w];
+    const LinearMoment& m2 = window_[(newest - lag + w) % w];
     ++summary_.pairs_tried;
-    const double w1 = m.omega_rad_s, w2 = m2.omega_rad_s;
-    if (std::min(std::abs(w1), std::abs(w2)) < options_.min_omega_rad_s) {
+    if (std::min(m.omega2_rad2_s2, m2.omega2_rad2_s2) < min_w2) {
       ++summary_.skipped_small_omega;
       continue;
     }
-    TryPair(m_linear, LinearMoment::Of(m2, g));
+    TryPair(m, m2);
   }
 }
 
@@ -223,24 +209,23 @@ void AnalyticEngine::AddToReservoir(const TwoMomentResult& solved) {
   ++summary_.pairs_accepted;
 }
 
-void AnalyticEngine::PushDifferencedPairs(const TwoMomentSample& newest_moment, int newest) {
+void AnalyticEngine::PushDifferencedPairs(const LinearMoment& newest_moment, int newest) {
   // Header, "Differenced moments": the newest moment and each partner less a reference moment
   // (the mean of the window's slow moments), solved as a pair.
   const int w = static_cast<int>(window_.size());
   const int partners = options_.pairs_per_sample;
   if (window_count_ < kMinDifferencedWindow) return;
-  const double g = options_.gravity_mps2;
   // Header: the slow moments' mean when there are enough of them, else the whole window's.
   const bool slow_ref = slow_count_ >= kMinDifferencedWindow;
   const LinearMoment& sum = slow_ref ? slow_sum_ : window_sum_;
   const double inv_n = 1.0 / static_cast<double>(slow_ref ? slow_count_ : window_count_);
   const LinearMoment mean{sum.omega2_rad2_s2 * inv_n, sum.d_mps2 * inv_n, sum.v_mps2 * inv_n};
-  const LinearMoment m1 = LinearMoment::Of(newest_moment, g) - mean;
+  const LinearMoment m1 = newest_moment - mean;
   const double min_w2 = options_.min_omega_rad_s * options_.min_omega_rad_s;
   for (int j = 1; j <= partners; ++j) {
     const int lag =
         std::max(1, static_cast<int>((static_cast<long long>(window_count_ - 1) * j) / partners));
-    const LinearMoment m2 = LinearMoment::Of(window_[(newest - lag + w) % w], g) - mean;
+    const LinearMoment m2 = window_[(newest - lag + w) % w] - mean;
     ++summary_.pairs_tried;
     // The plain rules on the centred moments (TryPair's, and c's divisor, the larger |w²| by
     // two_moment.h, at least min_omega_rad_s² as a plain pair's smaller rate must be).
@@ -492,7 +477,7 @@ Status LoadPrefilterEntry(ArchiveReader* r, const char* what, AnalyticEngine::Pr
 
 void AnalyticEngine::Save(ArchiveWriter* w) const {
   w->Tag(0x414e4104);  // "ANA" v4: v3 (v2: the paired samples only, a float reservoir; v3: the
-                       // prefilter) + the window's running sum
+                       // prefilter) with the window as LinearMoments and its running sums
   w->I64(prefilter_write_);
   w->I64(prefilter_count_);
   w->I64(since_static_);
@@ -508,11 +493,10 @@ void AnalyticEngine::Save(ArchiveWriter* w) const {
   // Only the filled entries: until a ring wraps they are its first `count` (a young session's
   // checkpoint is small), after that all of them.
   for (int i = 0; i < window_count_; ++i) {
-    const TwoMomentSample& s = window_[static_cast<std::size_t>(i)];
-    w->F64(s.omega_rad_s);
+    const LinearMoment& s = window_[static_cast<std::size_t>(i)];
+    w->F64(s.omega2_rad2_s2);
     w->Matrix(s.d_mps2);
-    w->Matrix(s.s_mps2);
-    w->F64(s.psi_rad);
+    w->Matrix(s.v_mps2);
   }
   for (const LinearMoment* sum : {&window_sum_, &slow_sum_}) {
     w->F64(sum->omega2_rad2_s2);
@@ -565,11 +549,10 @@ Status AnalyticEngine::Load(ArchiveReader* r) {
   window_count_ = static_cast<int>(v[1]);
   dynamic_count_ = v[2];
   for (int i = 0; i < window_count_; ++i) {
-    TwoMomentSample& s = window_[static_cast<std::size_t>(i)];
-    ACCELPOS_RETURN_IF_ERROR(r->F64(&s.omega_rad_s, "analytic window"));
+    LinearMoment& s = window_[static_cast<std::size_t>(i)];
+    ACCELPOS_RETURN_IF_ERROR(r->F64(&s.omega2_rad2_s2, "analytic window"));
     ACCELPOS_RETURN_IF_ERROR(r->Matrix(&s.d_mps2, "analytic window"));
-    ACCELPOS_RETURN_IF_ERROR(r->Matrix(&s.s_mps2, "analytic window"));
-    ACCELPOS_RETURN_IF_ERROR(r->F64(&s.psi_rad, "analytic window"));
+    ACCELPOS_RETURN_IF_ERROR(r->Matrix(&s.v_mps2, "analytic window"));
   }
   for (LinearMoment* sum : {&window_sum_, &slow_sum_}) {
     ACCELPOS_RETURN_IF_ERROR(r->F64(&sum->omega2_rad2_s2, "analytic window sums"));

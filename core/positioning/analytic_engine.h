@@ -18,9 +18,9 @@
 // static) is paired with `pairs_per_sample` older such samples at lags spread evenly over
 // the window, which spans `window_samples` dynamic samples. Only the paired samples can be
 // partners, so the window keeps only them: window_samples / pair_stride moments (410 of
-// 48 bytes by default, 20 kB; it held all 4096 dynamic samples, 196 kB, before 24 Dec 2026,
-// with partners shifted by up to pair_stride − 1 samples from today's). A pair is skipped
-// (ill-conditioned) when
+// 40 bytes by default, 16 kB, as LinearMoments since 24 Dec 2026, 48 bytes before; it held all 4096
+// dynamic samples, 196 kB, before 24 Dec 2026, with partners shifted by up to pair_stride − 1
+// samples from today's). A pair is skipped (ill-conditioned) when
 //   min(|w1|, |w2|) < min_omega_rad_s,
 //   |w1² − w2²| < min_omega2_difference (rad/s)²,
 //   |u| < min_u_sigmas · sigma_u, sigma_u = sigma_d · sqrt(w1⁴ + w2⁴) (the noise of
@@ -165,23 +165,22 @@ class AnalyticEngine {
   int prefilter_count_ = 0;
   long long since_static_ = 0;  // samples since the last static one (the ring holds none when
                                 // >= prefilter_samples)
-  // The mean over the ring as a moment (the window's mean gravity folded into s, so that
-  // SolveTwoMoment's s − g (sin ψ, cos ψ) is the mean of v; ψ is the newest sample's).
-  TwoMomentSample PrefilteredMoment(double psi_rad) const;
-  void PushDifferencedPairs(const TwoMomentSample& newest_moment, int newest);
+  // The mean over the ring as a moment: v the mean of s − g (sin ψ, cos ψ).
+  LinearMoment PrefilteredMoment() const;
+  void PushDifferencedPairs(const LinearMoment& newest_moment, int newest);
   // The rules every pair passes (close rates, small u, the solver's), then the reservoir.
   void TryPair(const LinearMoment& m1, const LinearMoment& m2);
   void AddToReservoir(const TwoMomentResult& solved);
   // Moments in the window before differenced pairs start, and slow moments before their mean is
   // the reference: a mean of few moments is noisy, and of two it is collinear with them.
   static constexpr int kMinDifferencedWindow = 8;
+  LinearMoment window_sum_;  // Σ window_[i] over the filled entries
   LinearMoment slow_sum_;  // the same over the window's slow moments (IsSlow), slow_count_ of them
   int slow_count_ = 0;
   bool IsSlow(const LinearMoment& m) const {
     return m.omega2_rad2_s2 < 2.0 * options_.min_omega_rad_s * options_.min_omega_rad_s;
   }
-  LinearMoment window_sum_;              // Σ LinearMoment::Of(window_[i]) over the filled entries
-  std::vector<TwoMomentSample> window_;  // ring of the paired dynamic samples (header)
+  std::vector<LinearMoment> window_;  // ring of the paired dynamic moments (header)
   int window_write_ = 0;
   int window_count_ = 0;
   long long dynamic_count_ = 0;
