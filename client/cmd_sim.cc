@@ -8,6 +8,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <fmt/format.h>
@@ -61,18 +62,23 @@ Status ApplySlip(const std::string& text, sim::ScenarioOptions* o) {
 // --without adc,drift: the scenario with those imperfections off and the others as the
 // scenario has them (noisy keeps its noise scale), to see what one effect costs an estimator.
 // The names are Imperfections' fields, as truth.json lists them.
+constexpr std::pair<const char*, bool sim::Imperfections::*> kSwitches[] = {
+    {"noise", &sim::Imperfections::noise},
+    {"filters", &sim::Imperfections::filters},
+    {"adc", &sim::Imperfections::adc},
+    {"drift", &sim::Imperfections::drift},
+    {"periodic", &sim::Imperfections::periodic},
+    {"saturation", &sim::Imperfections::saturation},
+    {"out_of_plane", &sim::Imperfections::out_of_plane},
+    {"encoder_quantisation", &sim::Imperfections::encoder_quantisation}};
+
 Status SwitchOff(const std::vector<std::string>& names, sim::ScenarioOptions* o) {
   ACCELPOS_ASSIGN_OR_RETURN(const sim::ScenarioSpec drawn, sim::BuildScenario(*o));
   sim::Imperfections on = drawn.imperfections;
   for (const std::string& name : names) {
-    if (name == "noise") on.noise = false;
-    if (name == "filters") on.filters = false;
-    if (name == "adc") on.adc = false;
-    if (name == "drift") on.drift = false;
-    if (name == "periodic") on.periodic = false;
-    if (name == "saturation") on.saturation = false;
-    if (name == "out_of_plane") on.out_of_plane = false;
-    if (name == "encoder_quantisation") on.encoder_quantisation = false;
+    for (const auto& [switch_name, field] : kSwitches) {
+      if (name == switch_name) on.*field = false;
+    }
   }
   o->imperfections = on;
   return Status::Ok();
@@ -200,12 +206,13 @@ ACCELPOS_REGISTER_COMMAND(sim, [](CLI::App& app) -> std::function<int()> {
   cmd->add_option("--rate", options->rate_hz, "sample rate in Hz (default 1000; gyro_static 500)");
   cmd->add_flag("--ideal", options->ideal,
                 "every imperfection off: no noise, filters, ADC, drift, saturation");
+  std::vector<std::string> switch_names;
+  for (const auto& entry : kSwitches) switch_names.emplace_back(entry.first);
   cmd->add_option("--without", options->without,
                   "imperfections to switch off, the others stay on (comma separated): noise, "
                   "filters, adc, drift, periodic, saturation, out_of_plane, encoder_quantisation")
       ->delimiter(',')
-      ->check(CLI::IsMember({"noise", "filters", "adc", "drift", "periodic", "saturation",
-                             "out_of_plane", "encoder_quantisation"}));
+      ->check(CLI::IsMember(switch_names));
   cmd->add_option("--accelerometers", options->accelerometers, "number of accelerometers, 1..8")
       ->check(CLI::Range(1, 8))
       ->capture_default_str();
