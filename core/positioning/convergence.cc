@@ -152,6 +152,12 @@ bool ConvergenceMonitor::PushSample(const EngineSample& s, double dt_s, double n
     motion_time_s_ += dt_s;
   }
   if (!(nis >= 0.0)) return false;
+  // Only moving samples test the model: at rest omega = alpha = 0 leave l and r out of every
+  // measurement, so a hold's innovations (the calibration's gravity residue there) say nothing
+  // of a slip, and a detection in a hold re-opened the distances where no motion followed to
+  // re-converge them (short_arm seed 10, seed EKF: a false alarm in the recording's last hold,
+  // 0.3 % → 400 %).
+  if (!dynamic) return false;
   if (holdoff_ > 0) {
     --holdoff_;
     return false;

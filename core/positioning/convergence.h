@@ -74,7 +74,11 @@ struct ConvergenceOptions {
   // autocorrelation, and the calibration residue adds a slowly varying mismatch that a 2 s
   // window sees as a small jump. MEASURED, not derived: without a slip T reached 130–380
   // on the thesis (seeds 17, 29, 41, 23, 37; true and perturbed calibration) while a 5 cm
-  // slip of a2 gave 900–5000; 20 × 27.6 = 553 lies between.
+  // slip of a2 gave 900–5000; 20 × 27.6 = 553 lies between. Re-measured on 24 Dec 2026 (R with
+  // the ADC step, the seed EKF's adapted Q; true calibration, same seeds), as the lowest value
+  // held over 10 consecutive blocks: no slip 50–360 (ekf-aug), 55–600 (seed EKF, one false
+  // alarm); a slip 580–1100, and 355–375 on seed 41 (missed). slip_detection_test.cc keeps the
+  // rates.
   double jump_noise_factor = 20.0;
   // A slip persists (every later window holds the jump until the filter adapts), a model
   // mismatch of one stretch of motion does not: the test fires only after this many

@@ -205,7 +205,8 @@ EkfStepInfo EkfAugmented::PushImpl(const EngineSample& s, EkfAugmentedPrior* pri
   Mat58 h = MeasurementJacobian(x_, g);
   if (warm) h.col(6).setZero();
   EkfStepInfo info;
-  SequentialJosephUpdate<8>(h, y - Measurement(x_, g), r_, whitening_, &x_, &p_, &info);
+  SequentialJosephUpdate<8>(h, y - Measurement(x_, g), r_, whitening_, &x_, &p_, &info,
+                            s.is_static);
   if (warm) {
     x_[6] = s.psi_rad;  // the zeroed column leaves psi uncorrected; keep the input exactly
   }

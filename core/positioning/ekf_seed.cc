@@ -263,7 +263,7 @@ EkfStepInfo EkfSeed::Push(const EngineSample& s) {
   Mat56 h = MeasurementJacobian(x_);
   if (!options_.accel_updates_kinematics) h.block<4, 2>(0, 0).setZero();
   EkfStepInfo info;
-  SequentialJosephUpdate<6>(h, y - Measurement(x_), r_, whitening_, &x_, &p_, &info);
+  SequentialJosephUpdate<6>(h, y - Measurement(x_), r_, whitening_, &x_, &p_, &info, s.is_static);
   return info;
 }
 

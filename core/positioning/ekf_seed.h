@@ -11,6 +11,8 @@
 // sensor can still be tracked once the innovation test (convergence.h) re-opens P.
 // R: the covariance of the five measurement channels over a static period with the means
 // removed (EkfSeed::StaticMeasurementCovariance), floored at r_floor on the diagonal.
+// Static samples (EngineSample::is_static) update every state but the distances
+// (SequentialJosephUpdate's hold_distances).
 // Update: Joseph form, one whitened measurement at a time (SequentialJosephUpdate below).
 // Fixed-size Eigen only, no allocation in Push().
 
@@ -144,11 +146,19 @@ struct EkfSeedOptions {
   // noisy gyro the full EKF locked onto ≈ −0.5× the geometry on the thesis).
   bool accel_updates_kinematics = true;
   EkfWarmStartOptions warm_start;
-  // Off for the seed's EKF, which keeps the seed's fixed Q: adapted (scale 1), its worst errors
-  // on the accuracy bench went from 1.1 % to 0.9 % (thesis, true calibration) and from 99 % to
-  // 1.6 % (long_arm), but from 4.7 % to 22 % (thesis, perturbed) and from 70–96 % to 160–230 %
-  // (noisy, random): without psi as a state, a freer alpha absorbs the open-loop angle's errors.
-  QJerkAdaptationOptions q_adaptation = {.enabled = false};
+  // Adapted as the augmented EKF's (the seed's fixed Q: enabled = false). The seed's q_jerk =
+  // 2000 leaves alpha too free for most motions, so it absorbs the open-loop angle's and the
+  // calibration's errors: thesis seed 24, true calibration, +4.1 % with it, 0.2 % adapted.
+  // Adapted, it first diverged on 4 of 160 bench cases (short_arm, long_arm, slow: 70–980 %);
+  // those were faults around it, not of the adaptation: the hold's innovations fed the
+  // divergence test (a false alarm re-opened the distances in a recording's last hold,
+  // convergence.cc), R lacked the ADC step (engine_runner.cc QuantisationVariance) and a
+  // hold's update moved the distances through their correlation with alpha
+  // (SequentialJosephUpdate's hold_distances). With the three fixed, seeds 6–15 of the bench
+  // (worst over the three distances, true / perturbed calibration): thesis 1.17 / 2.22 →
+  // 0.52 / 1.03 %, random 22 / 38 → 2.7 / 2.0 %, long_arm 97 / 11 → 1.4 / 3.7 %, slow 71 / 120
+  // → 12 / 9.9 % (docs/accuracy.md).
+  QJerkAdaptationOptions q_adaptation;
   Status Validate() const;
 };
 
@@ -266,10 +276,22 @@ void ApplyWarmStart(const EkfWarmStart& w, Eigen::Matrix<double, N, 1>* x,
 // symmetric (each element's expression is symmetric in its two indices, bit for bit). `h` and
 // `innovation` are the unwhitened ones (rows [dx, dy, sx, sy, omega_gyro]); info gets the
 // innovation, the NIS νᵀ S⁻¹ ν (Σ ν̃ᵢ² / sᵢ) and score_l / information_l (from the prior P).
+//
+// `hold_distances`: the distance states (2..5) are considered, not estimated (a Schmidt
+// update): their gain rows are zero, so x and P of r, l stay as they are, while the other
+// states' update still accounts for their uncertainty. The expanded Joseph form above is exact
+// for any gain, so P stays the covariance of the (now suboptimal) estimate. For static samples
+// (positioning-math.md §3: no information on the geometry): with omega ≈ alpha ≈ 0 the rows'
+// l and r columns vanish, and what moved the distances was their correlation with alpha
+// linearised at ≈ 0, against a residual that is the calibration's gravity leak, not motion.
+// Measured with the other changes of 24 Dec 2026 in place (docs/accuracy.md, last section):
+// slow seed 11, perturbed calibration, seed EKF 189 % without, 6.1 % with; random perturbed,
+// worst of seeds 6–15, 4.9 → 2.0 %.
 template <int N>
 void SequentialJosephUpdate(const Eigen::Matrix<double, 5, N>& h, const Vec5& innovation,
                             const Mat5& r, const Mat5& whitening, Eigen::Matrix<double, N, 1>* x,
-                            Eigen::Matrix<double, N, N>* p, EkfStepInfo* info) {
+                            Eigen::Matrix<double, N, N>* p, EkfStepInfo* info,
+                            bool hold_distances = false) {
   using VecN = Eigen::Matrix<double, N, 1>;
   info->innovation = innovation;
   {  // EkfStepInfo::score_l: the d rows' own S block, S_dd = H_d P H_dᵀ + R_dd.
@@ -298,7 +320,8 @@ void SequentialJosephUpdate(const Eigen::Matrix<double, 5, N>& h, const Vec5& in
     VecN a;  // P hᵀ, as Pᵀ hᵀ (P is exactly symmetric): contiguous column dot products
     for (int rr = 0; rr < N; ++rr) a[rr] = p->col(rr).dot(hi);
     const double s = hi.dot(a) + 1.0;
-    const VecN k = a / s;
+    VecN k = a / s;
+    if (hold_distances) k.template segment<4>(2).setZero();
     const double v = nu[i];
     nis += v * v / s;
     x->noalias() += v * k;

@@ -26,6 +26,32 @@ Result<Filter> CreateFilter(FilterOptions o, const Mat5& r, double gravity_mps2,
   o.warm_start.alpha_noise_variance = alpha_noise_variance;
   return Filter::Create(o);
 }
+
+// The per-channel variance the ADC step adds to the EKFs' measurements [d (2), m (2), gyro]
+// during motion, LSB²/12 per raw axis converted with `calibration` (positioning-math.md §10: do
+// not assume white noise below the ADC step). A static period whose noise stays below the step
+// reads the same code throughout, so its scatter (§5's R) misses that error; in motion the
+// signal sweeps the codes and it is there. Zero where the step is unknown (SI input: lsb 0).
+Vec5 QuantisationVariance(const Calibration& calibration, double lsb_raw, double gravity_mps2) {
+  Vec5 q = Vec5::Zero();
+  if (!(lsb_raw > 0.0)) return q;
+  const double step_var = lsb_raw * lsb_raw / 12.0;
+  double accel_var[2] = {0.0, 0.0};  // (m/s²)² per axis: the mean of S⁻¹S⁻ᵀ's diagonal
+  for (int k = 0; k < 2; ++k) {
+    const auto& a = calibration.accelerometers[static_cast<size_t>(k)];
+    if (!a) continue;
+    const Mat2 to_si = gravity_mps2 * a->sensitivity_per_g.inverse();
+    accel_var[k] = step_var * 0.5 * to_si.squaredNorm();
+  }
+  // d = f2 − f1, m = (f1 + f2)/2 (EkfSeed::Observe); a2's rotation keeps an isotropic variance.
+  q.head<2>().setConstant(accel_var[0] + accel_var[1]);
+  q.segment<2>(2).setConstant(0.25 * (accel_var[0] + accel_var[1]));
+  if (calibration.gyro) {
+    const double s = calibration.gyro->sensitivity_per_rad_s;
+    q[4] = step_var / (s * s);
+  }
+  return q;
+}
 }  // namespace
 
 const char* EngineKindName(EngineKind k) {
@@ -763,6 +789,17 @@ void EngineRunner::ProcessAligned(const EngineSample& s) {
     r_ = static_aligned_n_ > 1
              ? Mat5(0.5 * (static_scatter_ + static_scatter_.transpose()) / (n - 1.0))
              : Mat5::Zero();
+    // Plus the ADC step's variance (QuantisationVariance), which the motion adds to the noise
+    // whatever the static scatter caught of it: a sensor quieter than its step reads one code at
+    // rest, gives R ≈ 0 there, and the EKFs lock onto their first linearisation (thesis seed 24
+    // simulated without noise: ekf-aug −95 %, rts −94 %, seed EKF −92 %). In motion the error
+    // is σ² + LSB²/12 (uniform quantisation error, independent of the noise, once the signal
+    // sweeps the codes); the static scatter is ≈ 0 for σ ≪ LSB and σ² + LSB²/12 for σ ≳ LSB/2,
+    // so the sum is never under the motion's error and over by at most LSB²/12 (the thesis' σ ≈
+    // 0.26 LSB: scatter 0.05–0.15 LSB² against 0.15 in motion). The maximum of the two instead
+    // stays under (and let ekf-aug diverge on slow seed 7, perturbed calibration: 1.2 → 1600 %).
+    const Vec5 q = QuantisationVariance(prior_, adc_lsb_, gravity_mps2_);
+    for (int i = 0; i < 5; ++i) r_(i, i) += q[i];
     // The smoothed alpha's noise variance (errors in variables of the EKFs' warm start).
     const double alpha_var = static_aligned_n_ > 1 ? std::max(0.0, static_alpha_scatter_ / n) : 0.0;
     // The holds' stillness threshold: at least 5 sd of the smoothed omega at rest

@@ -92,26 +92,60 @@ TEST(ConvergenceMonitor, EstimatesEverySampleStillCoverTheStabilityWindow) {
   EXPECT_EQ(m->state(), ConvergenceState::kConverged);
 }
 
-TEST(ConvergenceMonitor, InconsistentInnovationsMarkDivergedOnlyWhenConverged) {
+// A monitor (NIS window 100) brought to converged by 15 s of moving samples with consistent
+// innovations (NIS 5, χ²(5)'s mean) and a steady estimate; `t_s` gets the time reached.
+ConvergenceMonitor ConvergedMonitor(double* t_s) {
   ConvergenceOptions o;
   o.nis_window = 100;
   auto m = ConvergenceMonitor::Create(o);
-  ASSERT_TRUE(m.ok());
-  EngineSample s;
-  s.omega_rad_s = 1.0;
-  double t = 0.0;
+  EXPECT_TRUE(m.ok());
+  EngineSample moving;
+  moving.omega_rad_s = 1.0;
+  *t_s = 0.0;
   bool fired = false;
   for (int k = 0; k < 15; ++k) {
-    for (int i = 0; i < 1000; ++i) fired |= m->PushSample(s, 1e-3, 5.0);  // consistent NIS
-    m->Update(t += 1.0, Estimate(1.0, 1e-4));
+    for (int i = 0; i < 1000; ++i) fired |= m->PushSample(moving, 1e-3, 5.0);
+    m->Update(*t_s += 1.0, Estimate(1.0, 1e-4));
   }
   EXPECT_FALSE(fired);
-  ASSERT_EQ(m->state(), ConvergenceState::kConverged);
-  for (int i = 0; i < 200 && !fired; ++i) fired = m->PushSample(s, 1e-3, 500.0);
+  EXPECT_EQ(m->state(), ConvergenceState::kConverged);
+  return std::move(m).value();
+}
+
+TEST(ConvergenceMonitor, InconsistentInnovationsMarkDivergedOnlyWhenConverged) {
+  double t = 0.0;
+  auto m = ConvergedMonitor(&t);
+  ASSERT_EQ(m.state(), ConvergenceState::kConverged);
+  EngineSample s;
+  s.omega_rad_s = 1.0;
+  bool fired = false;
+  for (int i = 0; i < 200 && !fired; ++i) fired = m.PushSample(s, 1e-3, 500.0);
   EXPECT_TRUE(fired);
-  EXPECT_EQ(m->state(), ConvergenceState::kDiverged);
-  EXPECT_EQ(m->slips_detected(), 1);
-  EXPECT_EQ(m->Update(t + 1.0, Estimate(1.0, 1e-4)), ConvergenceState::kDiverged);
+  EXPECT_EQ(m.state(), ConvergenceState::kDiverged);
+  EXPECT_EQ(m.slips_detected(), 1);
+  EXPECT_EQ(m.Update(t + 1.0, Estimate(1.0, 1e-4)), ConvergenceState::kDiverged);
+}
+
+// A hold says nothing of the geometry (omega = alpha = 0 leave l and r out of every
+// measurement), so its innovations — there the calibration's gravity residue, not a slip — stay
+// out of the NIS test: a converged filter's distances must not be re-opened by a hold (short_arm
+// seed 10: a false alarm in the last hold of the recording left it 400 % off), while the same
+// innovations in motion still fire.
+TEST(ConvergenceMonitor, InnovationsOfAHoldDoNotMarkDiverged) {
+  double t = 0.0;
+  auto m = ConvergedMonitor(&t);
+  ASSERT_EQ(m.state(), ConvergenceState::kConverged);
+  EngineSample hold;
+  hold.is_static = true;
+  bool fired = false;
+  for (int i = 0; i < 1000; ++i) fired |= m.PushSample(hold, 1e-3, 500.0);
+  EXPECT_FALSE(fired);
+  EXPECT_EQ(m.Update(t += 1.0, Estimate(1.0, 1e-4)), ConvergenceState::kConverged);
+  EXPECT_EQ(m.slips_detected(), 0);
+  EngineSample moving;
+  moving.omega_rad_s = 1.0;
+  for (int i = 0; i < 200 && !fired; ++i) fired = m.PushSample(moving, 1e-3, 500.0);
+  EXPECT_TRUE(fired);
 }
 
 // The jump test (convergence.h) on synthetic innovations of a converged filter: with

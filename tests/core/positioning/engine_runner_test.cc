@@ -18,8 +18,6 @@ using testing::WorstRelativeError;
 // The target: the seed's EKF and analytic engines within 3 % on the thesis with the
 // true calibration (datasheet noise, 14-bit ADC, sensor filters).
 constexpr double kThesisTrueCalibrationTolerance = 0.03;
-// The target for the augmented EKF: converged within 60 s of motion.
-constexpr double kAugmentedMaxMotionToConverge_s = 60.0;
 
 // Fixed seed 5, 90 s, full sensor model. Measured worst errors: analytic 1.51 %, ekf 1.32 %,
 // ekf-aug 0.14 % (0.54 %, 0.65 %, 0.11 % before the in-session refinement, which moves even the
@@ -59,6 +57,29 @@ TEST(EngineRunner, AugmentedEkfOnSlowAndCraneLikeSwingsWithTrueCalibration) {
     EXPECT_LT(worst, tolerance);
     EXPECT_TRUE(run->result.converged);
   }
+}
+
+// Sensors quieter than their ADC step read one code throughout the initial static period, so
+// §5's R (its scatter) is ≈ 0 on those channels although the step's error, LSB²/12 per axis, is
+// there as soon as the link moves (positioning-math.md §10). Thesis seed 24 without noise (ADC,
+// filters and drifts kept): the augmented EKF ended −95 % / +100 % off before R took the step
+// into account (engine_runner.cc QuantisationVariance). Bound: the 3 % for the thesis.
+TEST(EngineRunner, AugmentedEkfWithSensorsQuieterThanTheAdcStep) {
+  sim::ScenarioOptions options;
+  options.name = "thesis";
+  options.seed = 24;
+  auto drawn = sim::BuildScenario(options);
+  ASSERT_TRUE(drawn.ok()) << drawn.status().ToString();
+  options.imperfections = drawn->imperfections;
+  options.imperfections->noise = false;
+  auto sim = sim::Simulate(options);
+  ASSERT_TRUE(sim.ok()) << sim.status().ToString();
+  auto run = RunEngineOnRecording(sim->recording, sim->true_calibration, EngineKind::kEkfAugmented,
+                                  EngineRunOptions{});
+  ASSERT_TRUE(run.ok()) << run.status().ToString();
+  const double worst = WorstRelativeError(run->result, sim->truth);
+  std::printf("worst %.4f; %s\n", worst, run->summary.message.c_str());
+  EXPECT_LT(worst, kThesisTrueCalibrationTolerance);
 }
 
 // The rls path gets the static holds' corrections too (its own gravity angle re-anchored at each

@@ -1,10 +1,12 @@
 // Streaming engines on exact inputs (the engine alone: no sensor, no smoother).
 #include <gtest/gtest.h>
+#include <Eigen/Cholesky>
 
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <numbers>
+#include <random>
 #include <vector>
 
 #include "core/positioning/analytic_engine.h"
@@ -283,6 +285,60 @@ TEST(SequentialJosephUpdate, EqualsTheJointJosephUpdate) {
               1e-10 * info.score_l.norm())
         << trial;
   }
+}
+
+// hold_distances (the static samples' update): the distance states are left exactly as they
+// were, and P stays the covariance of the estimate's error — Joseph's form holds for any gain,
+// so the masked gain must not be paired with the optimal-gain shortcut P − K S Kᵀ. Checked by
+// Monte Carlo on the linear model y = H x + v: 40000 draws of x ~ N(x0, P) and v ~ N(0, R),
+// each updated from x0 with its innovation; the error covariance after the update must match
+// the P returned (entries O(1); 4 % of the largest prior variance is > 5 sd of the sampling
+// error of a covariance estimate from 40000 draws, sqrt(2/40000) ≈ 0.7 %); the shortcut
+// P − s k kᵀ with the masked gain misses by 24–52 % of it on such draws (numpy, 3 draws).
+TEST(SequentialJosephUpdate, HoldDistancesKeepsThemAndTheCovarianceOfTheRest) {
+  std::srand(11);
+  const Mat8 a = Mat8::Random();
+  const Mat8 p = a * a.transpose() + 0.1 * Mat8::Identity();
+  const Mat5 b = Mat5::Random();
+  const Mat5 r = 0.3 * (b * b.transpose() + 0.05 * Mat5::Identity());
+  const Eigen::Matrix<double, 5, 8> h = Eigen::Matrix<double, 5, 8>::Random();
+  const Vec8 x0 = Vec8::Random();
+  const Mat5 w = WhiteningOf(r);
+
+  Vec8 x = x0;
+  Mat8 p_post = p;
+  EkfStepInfo info;
+  SequentialJosephUpdate<8>(h, Vec5::Zero(), r, w, &x, &p_post, &info, /*hold_distances=*/true);
+  EXPECT_EQ(x, x0);
+  EXPECT_EQ(Mat4(p_post.block<4, 4>(2, 2)), Mat4(p.block<4, 4>(2, 2)));
+  EXPECT_EQ(p_post, p_post.transpose());
+  EXPECT_LT(p_post(0, 0), p(0, 0));  // the other states did learn
+
+  const Eigen::LLT<Mat8> lp(p);
+  const Eigen::LLT<Mat5> lr(r);
+  std::mt19937 rng(3);
+  std::normal_distribution<double> n01;
+  const int draws = 40000;
+  Mat8 scatter = Mat8::Zero();
+  for (int i = 0; i < draws; ++i) {
+    Vec8 zx;
+    Vec5 zv;
+    for (int j = 0; j < 8; ++j) zx[j] = n01(rng);
+    for (int j = 0; j < 5; ++j) zv[j] = n01(rng);
+    const Vec8 x_true = x0 + lp.matrixL() * zx;
+    const Vec5 y = h * x_true + lr.matrixL() * zv;
+    Vec8 xi = x0;
+    Mat8 pi = p;
+    SequentialJosephUpdate<8>(h, y - h * x0, r, w, &xi, &pi, &info, true);
+    EXPECT_EQ(Vec4(xi.segment<4>(2)), Vec4(x0.segment<4>(2)));
+    const Vec8 e = xi - x_true;
+    scatter.noalias() += e * e.transpose();
+  }
+  scatter /= draws;
+  EXPECT_LE((scatter - p_post).cwiseAbs().maxCoeff(), 0.04 * p.diagonal().maxCoeff())
+      << "scatter\n"
+      << scatter << "\nP\n"
+      << p_post;
 }
 
 TEST(EkfSeed, ConvergesOnExactInputs) {
