@@ -77,7 +77,7 @@ struct ConvergenceOptions {
   // slip of a2 gave 900–5000; 20 × 27.6 = 553 lies between. Re-measured on 24 Dec 2026 (R with
   // the ADC step, the seed EKF's adapted Q; true calibration, same seeds), as the lowest value
   // held over 10 consecutive blocks: no slip 50–360 (ekf-aug), 55–600 (seed EKF, one false
-  // alarm); a slip 580–1100, and 355–375 on seed 41 (missed). slip_detection_test.cc keeps the
+  // alarm); a slip 570–1100, and 355–375 on seed 41 (missed). slip_detection_test.cc keeps the
   // rates.
   double jump_noise_factor = 20.0;
   // A slip persists (every later window holds the jump until the filter adapts), a model
