@@ -208,9 +208,10 @@ ACCELPOS_REGISTER_COMMAND(sim, [](CLI::App& app) -> std::function<int()> {
                 "every imperfection off: no noise, filters, ADC, drift, saturation");
   std::vector<std::string> switch_names;
   for (const auto& entry : kSwitches) switch_names.emplace_back(entry.first);
-  cmd->add_option("--without", options->without,
-                  "imperfections to switch off, the others stay on (comma separated): noise, "
-                  "filters, adc, drift, periodic, saturation, out_of_plane, encoder_quantisation")
+  cmd->add_option(
+         "--without", options->without,
+         fmt::format("imperfections to switch off, the others stay on (comma separated): {}",
+                     fmt::join(switch_names, ", ")))
       ->delimiter(',')
       ->check(CLI::IsMember(switch_names));
   cmd->add_option("--accelerometers", options->accelerometers, "number of accelerometers, 1..8")

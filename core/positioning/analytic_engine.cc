@@ -125,47 +125,26 @@ void AnalyticEngine::Push(const EngineSample& s) {
   const int w = static_cast<int>(window_.size());
   // The window's running sum as linear moments (for the differenced pairs): the entry that
   // leaves out, the new one in, summed afresh each time the ring wraps (as the prefilter's).
-  if (window_count_ == w) {
-    const LinearMoment& out = window_[window_write_];
-    window_sum_ = window_sum_ - out;
-    if (IsSlow(out)) {
-      slow_sum_ = slow_sum_ - out;
-      --slow_count_;
-    }
-  }
+  if (window_count_ == w) AccumulateWindow(window_[window_write_], /*add=*/false);
   window_[window_write_] = m;
-  window_sum_ = window_sum_ + m;
-  if (IsSlow(m)) {
-    slow_sum_ = slow_sum_ + m;
-    ++slow_count_;
-  }
+  AccumulateWindow(m, /*add=*/true);
   const int newest = window_write_;
   window_write_ = (window_write_ + 1) % w;
   window_count_ = std::min(window_count_ + 1, w);
   if (window_write_ == 0) {
     window_sum_ = slow_sum_ = {};
     slow_count_ = 0;
-    for (const LinearMoment& x : window_) {
-      window_sum_ = window_sum_ + x;
-      if (IsSlow(x)) {
-        slow_sum_ = slow_sum_ + x;
-        ++slow_count_;
-      }
-    }
+    for (const LinearMoment& x : window_) AccumulateWindow(x, /*add=*/true);
   }
   if (window_count_ < 2) return;
 
-  const int partners = options_.pairs_per_sample;
   if (options_.difference_moments) {
     PushDifferencedPairs(m, newest);
     return;
   }
   const double min_w2 = options_.min_omega_rad_s * options_.min_omega_rad_s;
-  for (int j = 1; j <= partners; ++j) {
-    // Lags spread over the filled part of the window (distinct phases of the swing).
-    const int lag =
-        std::max(1, static_cast<int>((static_cast<long long>(window_count_ - 1) * j) / partners));
-    const LinearMoment& m2 = window_[(newest - lag + w) % w];
+  for (int j = 1; j <= options_.pairs_per_sample; ++j) {
+    const LinearMoment& m2 = Partner(newest, j);
     ++summary_.pairs_tried;
     if (std::min(m.omega2_rad2_s2, m2.omega2_rad2_s2) < min_w2) {
       ++summary_.skipped_small_omega;
@@ -209,11 +188,25 @@ void AnalyticEngine::AddToReservoir(const TwoMomentResult& solved) {
   ++summary_.pairs_accepted;
 }
 
+void AnalyticEngine::AccumulateWindow(const LinearMoment& m, bool add) {
+  window_sum_ = add ? window_sum_ + m : window_sum_ - m;
+  if (IsSlow(m)) {
+    slow_sum_ = add ? slow_sum_ + m : slow_sum_ - m;
+    slow_count_ += add ? 1 : -1;
+  }
+}
+
+const LinearMoment& AnalyticEngine::Partner(int newest, int j) const {
+  // Lags spread over the filled part of the window (distinct phases of the swing).
+  const int w = static_cast<int>(window_.size());
+  const int lag = std::max(1, static_cast<int>((static_cast<long long>(window_count_ - 1) * j) /
+                                               options_.pairs_per_sample));
+  return window_[static_cast<size_t>((newest - lag + w) % w)];
+}
+
 void AnalyticEngine::PushDifferencedPairs(const LinearMoment& newest_moment, int newest) {
   // Header, "Differenced moments": the newest moment and each partner less a reference moment
   // (the mean of the window's slow moments), solved as a pair.
-  const int w = static_cast<int>(window_.size());
-  const int partners = options_.pairs_per_sample;
   if (window_count_ < kMinDifferencedWindow) return;
   // Header: the slow moments' mean when there are enough of them, else the whole window's.
   const bool slow_ref = slow_count_ >= kMinDifferencedWindow;
@@ -222,10 +215,8 @@ void AnalyticEngine::PushDifferencedPairs(const LinearMoment& newest_moment, int
   const LinearMoment mean{sum.omega2_rad2_s2 * inv_n, sum.d_mps2 * inv_n, sum.v_mps2 * inv_n};
   const LinearMoment m1 = newest_moment - mean;
   const double min_w2 = options_.min_omega_rad_s * options_.min_omega_rad_s;
-  for (int j = 1; j <= partners; ++j) {
-    const int lag =
-        std::max(1, static_cast<int>((static_cast<long long>(window_count_ - 1) * j) / partners));
-    const LinearMoment m2 = window_[(newest - lag + w) % w] - mean;
+  for (int j = 1; j <= options_.pairs_per_sample; ++j) {
+    const LinearMoment m2 = Partner(newest, j) - mean;
     ++summary_.pairs_tried;
     // The plain rules on the centred moments (TryPair's, and c's divisor, the larger |w²| by
     // two_moment.h, at least min_omega_rad_s² as a plain pair's smaller rate must be).

@@ -171,6 +171,10 @@ class AnalyticEngine {
   // The rules every pair passes (close rates, small u, the solver's), then the reservoir.
   void TryPair(const LinearMoment& m1, const LinearMoment& m2);
   void AddToReservoir(const TwoMomentResult& solved);
+  // window_sum_ and, for a slow moment, slow_sum_ and slow_count_ with `m` added or taken out.
+  void AccumulateWindow(const LinearMoment& m, bool add);
+  // The newest moment's j-th partner (1..pairs_per_sample) in the window.
+  const LinearMoment& Partner(int newest, int j) const;
   // Moments in the window before differenced pairs start, and slow moments before their mean is
   // the reference: a mean of few moments is noisy, and of two it is collinear with them.
   static constexpr int kMinDifferencedWindow = 8;

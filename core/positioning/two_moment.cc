@@ -39,11 +39,8 @@ LinearMoment LinearMoment::Of(const TwoMomentSample& m, double gravity_mps2) {
 
 Result<TwoMomentResult> SolveTwoMoment(const TwoMomentSample& m1, const TwoMomentSample& m2,
                                        const TwoMomentOptions& options) {
-  ACCELPOS_RETURN_IF_ERROR(options.Validate());
-  if (!std::isfinite(m1.psi_rad) || !std::isfinite(m2.psi_rad) || !std::isfinite(m1.omega_rad_s) ||
-      !std::isfinite(m2.omega_rad_s)) {
-    return InvalidArgument("two-moment: non-finite input");
-  }
+  // SolveLinearMoments validates the options first and refuses the non-finite moments a
+  // non-finite psi or omega gives, as this function did itself.
   return SolveLinearMoments(LinearMoment::Of(m1, options.gravity_mps2),
                             LinearMoment::Of(m2, options.gravity_mps2), options);
 }

@@ -72,8 +72,8 @@ void RunEngine(benchmark::State& state, Engine engine) {
   state.SetItemsProcessed(state.iterations());
 }
 
-// Argument: prefilter_samples (1: off, the default 101: what the prefilter costs per sample).
-// Args: prefilter length, and 1 for moments less the window's mean (the default), 0 plain.
+// Args: prefilter_samples (1: off, the default 101: what the prefilter costs per sample), and
+// 1 for differenced moments (the default, analytic_engine.h), 0 for plain pairs.
 void BM_AnalyticPush(benchmark::State& state) {
   AnalyticEngineOptions o;
   o.prefilter_samples = static_cast<int>(state.range(0));
