@@ -45,6 +45,7 @@ Status ConvergenceOptions::Validate() const {
   }
   if (!(nis_model_factor >= 1.0)) return InvalidArgument("convergence: nis_model_factor >= 1");
   if (nis_holdoff_samples < 0) return InvalidArgument("convergence: nis_holdoff_samples >= 0");
+  if (nis_persist_samples < 0) return InvalidArgument("convergence: nis_persist_samples >= 0");
   if (!(history_bucket_s > 0.0) || !(history_bucket_s <= stability_window_s)) {
     return InvalidArgument("convergence: history_bucket_s must be in (0, stability_window_s]");
   }
@@ -83,7 +84,7 @@ void ConvergenceMonitor::RestartInnovations() {
 }
 
 void ConvergenceMonitor::ClearInnovationWindows() {
-  nis_count_ = nis_write_ = 0;
+  nis_count_ = nis_write_ = nis_over_ = 0;
   nis_sum_ = 0.0;
   block_score_.setZero();
   block_information_.setZero();
@@ -173,8 +174,11 @@ bool ConvergenceMonitor::PushSample(const EngineSample& s, double dt_s, double n
   last_nis_mean_ = nis_sum_ / w;
   // Only once the engine has settled: a filter that is still converging has large
   // innovations by construction.
-  if (state_ != ConvergenceState::kConverged) return false;
-  if (last_nis_mean_ <= nis_threshold_) return false;
+  if (state_ != ConvergenceState::kConverged || last_nis_mean_ <= nis_threshold_) {
+    nis_over_ = 0;
+    return false;
+  }
+  if (++nis_over_ <= options_.nis_persist_samples) return false;
   return Fire();
 }
 
@@ -249,7 +253,7 @@ ConvergenceState ConvergenceMonitor::Update(double t_s, const EngineEstimate& e)
 }
 
 void ConvergenceMonitor::Save(ArchiveWriter* w) const {
-  w->Tag(0x434f4e03);  // "CON" v3: bucketed history
+  w->Tag(0x434f4e04);  // "CON" v4: + the NIS test's persistence count (v3: bucketed history)
   w->I64(static_cast<std::int64_t>(state_));
   w->F64(excitation_);
   w->F64(motion_time_s_);
@@ -286,6 +290,7 @@ void ConvergenceMonitor::Save(ArchiveWriter* w) const {
   w->F64(nis_threshold_);
   w->F64(last_nis_mean_);
   w->I64(holdoff_);
+  w->I64(nis_over_);
   w->I64(slips_);
   w->Bool(diverged_pending_);
   w->F64(converged_since_s_);
@@ -307,7 +312,7 @@ void ConvergenceMonitor::Save(ArchiveWriter* w) const {
 }
 
 Status ConvergenceMonitor::Load(ArchiveReader* r) {
-  ACCELPOS_RETURN_IF_ERROR(r->Tag(0x434f4e03, "convergence"));
+  ACCELPOS_RETURN_IF_ERROR(r->Tag(0x434f4e04, "convergence"));
   std::int64_t state = 0, hc = 0, nc = 0, holdoff = 0, slips = 0;
   ACCELPOS_RETURN_IF_ERROR(r->I64(&state, "convergence state"));
   if (state < 0 || state > static_cast<std::int64_t>(ConvergenceState::kDiverged)) {
@@ -340,6 +345,9 @@ Status ConvergenceMonitor::Load(ArchiveReader* r) {
   ACCELPOS_RETURN_IF_ERROR(r->F64(&nis_threshold_, "convergence nis threshold"));
   ACCELPOS_RETURN_IF_ERROR(r->F64(&last_nis_mean_, "convergence nis mean"));
   ACCELPOS_RETURN_IF_ERROR(r->I64(&holdoff, "convergence holdoff"));
+  std::int64_t over = 0;
+  ACCELPOS_RETURN_IF_ERROR(r->I64(&over, "convergence nis persistence"));
+  nis_over_ = static_cast<int>(over);
   ACCELPOS_RETURN_IF_ERROR(r->I64(&slips, "convergence slips"));
   holdoff_ = static_cast<int>(holdoff);
   slips_ = static_cast<int>(slips);

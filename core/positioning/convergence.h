@@ -62,6 +62,14 @@ struct ConvergenceOptions {
   double nis_false_alarm = 1e-6;
   double nis_model_factor = 3.0;
   int nis_holdoff_samples = 5000;  // after a detection (the re-opened filter's transient)
+  // The NIS mean must stay above its threshold for this many further moving samples: the
+  // start of a large move (a step of alpha the white-jerk model lags, and the gravity the
+  // calibration leaves away from the last hold, EngineRunOptions::calibration_noise) lifts it
+  // for about a second, and a detection there re-opened the distances with too little motion
+  // left to re-converge (long_arm seed 24, true calibration, seed EKF: 0.8 % before a detection
+  // at the start of the recording's last move, 4.5 % at the end; 48 % with the calibration
+  // noise; 2.4 % with this persistence). A real slip's NIS stays up: it is detected 2 s later.
+  int nis_persist_samples = 2000;
   // OFF by default: with the PERTURBED calibration it raised false alarms late in
   // recordings (measured, ekf-aug, seeds 23/37/41 × thesis/tilted/noisy/short_arm: 6 of 12
   // perturbed runs, 0 of 12 with the true calibration), and a re-opening with too little
@@ -162,6 +170,7 @@ class ConvergenceMonitor {
   void ClearInnovationWindows();
   bool Fire();
   int holdoff_ = 0;
+  int nis_over_ = 0;  // consecutive tested samples with the NIS mean above its threshold
   int slips_ = 0;
   bool diverged_pending_ = false;
   double converged_since_s_ = -1.0;

@@ -205,6 +205,10 @@ EkfStepInfo EkfAugmented::PushImpl(const EngineSample& s, EkfAugmentedPrior* pri
   Mat58 h = MeasurementJacobian(x_, g);
   if (warm) h.col(6).setZero();
   EkfStepInfo info;
+  // Not EngineSample::calibration_variance (the seed EKF's): measured on the accuracy bench
+  // (seeds 6–15, docs/accuracy.md), the difference channel's part changed nothing beyond
+  // ±0.2 points, and the mean channel's let psi, a state here that the white-jerk model lets
+  // follow an angle error, drift with the gyro (static_heavy seed 9, perturbed: 0.7 → 290 %).
   SequentialJosephUpdate<8>(h, y - Measurement(x_, g), r_, whitening_, &x_, &p_, &info,
                             s.is_static);
   if (warm) {

@@ -263,7 +263,10 @@ EkfStepInfo EkfSeed::Push(const EngineSample& s) {
   Mat56 h = MeasurementJacobian(x_);
   if (!options_.accel_updates_kinematics) h.block<4, 2>(0, 0).setZero();
   EkfStepInfo info;
-  SequentialJosephUpdate<6>(h, y - Measurement(x_), r_, whitening_, &x_, &p_, &info, s.is_static);
+  Mat5 r_sample, w_sample;
+  const bool own = SampleMeasurementNoise(r_, s.calibration_variance, &r_sample, &w_sample);
+  SequentialJosephUpdate<6>(h, y - Measurement(x_), own ? r_sample : r_,
+                            own ? w_sample : whitening_, &x_, &p_, &info, s.is_static);
   return info;
 }
 

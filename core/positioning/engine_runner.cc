@@ -149,7 +149,9 @@ Result<std::unique_ptr<EngineRunner>> EngineRunner::Create(const Calibration& ca
   // recording without one converts through the identity, which is no prior).
   if (!calibration.gyro || !calibration.accelerometers[0] || !calibration.accelerometers[1]) {
     r->options_.refine_calibration = false;
+    r->options_.calibration_noise = false;  // nor any calibration to be uncertain about
   }
+  r->calibration_noise_ = r->CalibrationNoiseOf();
   if (r->options_.refine_calibration) {
     r->ref_holds_.reserve(static_cast<size_t>(options.refinement_max_holds) + 1);
     r->ref_steps_.reserve(static_cast<size_t>(options.refinement_max_holds));
@@ -293,6 +295,7 @@ void EngineRunner::Anchor() {
   UpdateOmegaCorrection();
   psi_ = std::atan2(mean_f1.x(), mean_f1.y());  // §2: psi0 = atan2(f1x, f1y)
   psi_raw_ = psi_;
+  anchor_psi_rad_ = psi_;
   anchored_ = true;
   SetPhase(ConvergenceState::kAligning);
   for (const StaticRaw& b : static_raw_) {
@@ -391,6 +394,7 @@ void EngineRunner::ProcessRaw(const Sample& raw) {
   prev_omega_ = est.value;
   prev_t_ = old.t_s;
   s.psi_rad = psi_;
+  s.calibration_variance = CalibrationVarianceAt(psi_);
   if (!rls_sg_.empty() && rls_latest_ready_) RlsStep(est.value, old.t_s);
   s.is_static = std::abs(est.value) < options_.convergence.dynamic_omega_rad_s &&
                 std::abs(est.first_derivative) < options_.convergence.dynamic_omega_rad_s;
@@ -464,6 +468,7 @@ void EngineRunner::HoldStep(const EngineSample& s, const Converted& c) {
     // §2 at rest: m = g (sin psi, cos psi).
     const double psi_acc = std::atan2(m.x(), m.y());
     psi_ += psi_acc - (end->psi - hold_start_.psi) / nn;
+    anchor_psi_rad_ = psi_acc;
     // The rls path's angle, integrated at the raw rate, re-anchored to the same hold angle (its
     // samples after this one see the hold's corrections too, ProcessRawForRls).
     psi_raw_ += psi_acc - (end->psi_raw - hold_start_.psi_raw) / nn;
@@ -492,6 +497,57 @@ void EngineRunner::HoldStep(const EngineSample& s, const Converted& c) {
     if (options_.refine_calibration) RefineAtHold(hold_start_, *end);
   }
   ResetHold();
+}
+
+EngineRunner::CalibrationNoise EngineRunner::CalibrationNoiseOf() const {
+  CalibrationNoise out;
+  if (!options_.calibration_noise) return out;
+  const double g = gravity_mps2_;
+  // Per accelerometer: bias sd (m/s²) and relative sensitivity sd; delta's and the gyro
+  // scale's sd (rad, relative). The prior's before any refinement: its bias width is stated in
+  // volts at the nominal sensitivity (session_refinement.h), i.e. in g.
+  constexpr double kNominalAccelVPerG = 0.145;  // as session_refinement.cc
+  const calibration::SessionRefinementOptions& ro = options_.refinement;
+  const double prior_bias_mps2 = ro.bias_prior_sigma_v / kNominalAccelVPerG * g;
+  double bias[2] = {prior_bias_mps2, prior_bias_mps2};
+  double sens[2] = {ro.sensitivity_prior_relative, ro.sensitivity_prior_relative};
+  double delta = ro.delta_prior_sigma_rad, scale = ro.gyro_scale_prior_relative;
+  if (last_refinement_) {
+    const Calibration& c = last_refinement_->calibration;
+    auto sigma = [&](const std::string& name) {
+      for (const calibration::RefinedParameter& p : last_refinement_->parameters) {
+        if (p.name == name) return p.posterior_sigma;
+      }
+      return 0.0;
+    };
+    for (int k = 0; k < 2; ++k) {
+      const Mat2& s = c.accelerometers[k]->sensitivity_per_g;
+      const std::string a = k == 0 ? "a1." : "a2.";
+      bias[k] = g * std::max(sigma(a + "bias_x") / std::abs(s(0, 0)),
+                             sigma(a + "bias_y") / std::abs(s(1, 1)));
+      const double diag = 0.5 * (std::abs(s(0, 0)) + std::abs(s(1, 1)));
+      sens[k] = std::max({sigma(a + "sensitivity_xx"), sigma(a + "sensitivity_xy"),
+                          sigma(a + "sensitivity_yy")}) /
+                diag;
+    }
+    delta = sigma("a2.delta_rad");
+    scale = sigma("gyro.sensitivity_per_rad_s") / c.gyro->sensitivity_per_rad_s;
+  }
+  // m = (f1 + f2)/2, d = f2 − f1 (EngineRunOptions::calibration_noise).
+  out.m_per_chord2 = 0.25 * (bias[0] * bias[0] + bias[1] * bias[1]) +
+                     0.25 * g * g * (sens[0] * sens[0] + sens[1] * sens[1]);
+  out.d_per_chord2 = g * g * (sens[0] * sens[0] + sens[1] * sens[1] + delta * delta);
+  out.m_per_rad2 = g * g * scale * scale;
+  return out;
+}
+
+Vec4 EngineRunner::CalibrationVarianceAt(double psi_rad) const {
+  const double turn = psi_rad - anchor_psi_rad_;
+  const double chord2 = 2.0 - 2.0 * std::cos(turn);  // |u(psi) − u(anchor)|²
+  const CalibrationNoise& cn = calibration_noise_;
+  const double vm = cn.m_per_chord2 * chord2 + cn.m_per_rad2 * turn * turn;
+  const double vd = cn.d_per_chord2 * chord2;
+  return Vec4(vd, vd, vm, vm);
 }
 
 double EngineRunner::PriorGyroOffset() const { return prior_.gyro ? prior_.gyro->offset : 0.0; }
@@ -643,6 +699,7 @@ void EngineRunner::ApplyCalibration(calibration::SessionRefinementResult refined
   const double dpsi = std::atan2(m_new.x(), m_new.y()) - std::atan2(m_old.x(), m_old.y());
   psi_ += dpsi;
   psi_raw_ += dpsi;
+  anchor_psi_rad_ += dpsi;
   // The samples in the delay line are not yet aligned: convert them anew (their raw readings
   // through the old calibration).
   for (Converted& c : delay_) {
@@ -660,6 +717,7 @@ void EngineRunner::ApplyCalibration(calibration::SessionRefinementResult refined
   last_refinement_ =
       std::make_unique<const calibration::SessionRefinementResult>(std::move(refined));
   last_refinement_cbor_ = RefinementToCbor(*last_refinement_);
+  calibration_noise_ = CalibrationNoiseOf();
   const Calibration& in_force = last_refinement_->calibration;
   if (in_force.accelerometers[1]) delta_rad_ = in_force.accelerometers[1]->delta_rad;
   d_correction_ = d_new;
@@ -960,13 +1018,16 @@ namespace {
 // "RUN" v5: O(1) alignment statistics; the rls path's hold corrections; long gaps; in-session
 // refinement (the raw delay line, the raw hold sums and pool, the refinement's holds).
 // v6: several engines behind one front end (the engines' count and kinds, then each one's).
-constexpr std::uint32_t kRunnerTag = 0x52554e06;
+// v7: the anchor angle of the calibration noise (EngineRunOptions::calibration_noise) and the
+// engine sample's calibration variance.
+constexpr std::uint32_t kRunnerTag = 0x52554e07;
 
 void SaveEngineSample(ArchiveWriter* w, const EngineSample& s) {
   for (double v : {s.t_s, s.omega_rad_s, s.alpha_rad_s2, s.omega_gyro_rad_s, s.psi_rad}) w->F64(v);
   w->Matrix(s.f1_in_a1);
   w->Matrix(s.f2_in_a1);
   w->Bool(s.is_static);
+  w->Matrix(s.calibration_variance);
 }
 Status LoadEngineSample(ArchiveReader* r, EngineSample* s) {
   for (double* v :
@@ -975,7 +1036,8 @@ Status LoadEngineSample(ArchiveReader* r, EngineSample* s) {
   }
   ACCELPOS_RETURN_IF_ERROR(r->Matrix(&s->f1_in_a1, "engine sample f1"));
   ACCELPOS_RETURN_IF_ERROR(r->Matrix(&s->f2_in_a1, "engine sample f2"));
-  return r->Bool(&s->is_static, "engine sample static");
+  ACCELPOS_RETURN_IF_ERROR(r->Bool(&s->is_static, "engine sample static"));
+  return r->Matrix(&s->calibration_variance, "engine sample calibration variance");
 }
 }  // namespace
 
@@ -1008,7 +1070,9 @@ void EngineRunner::Save(ArchiveWriter* w) const {
   w->F64(static_omega_mean_);
   w->F64(static_omega_scatter_);
   w->F64(hold_threshold_rad_s_);
-  for (double v : {psi_, prev_omega_, prev_t_, gyro_offset_, last_t_s_}) w->F64(v);
+  for (double v : {psi_, prev_omega_, prev_t_, gyro_offset_, last_t_s_, anchor_psi_rad_}) {
+    w->F64(v);
+  }
   w->Bool(have_prev_);
   w->Bool(engine_started_);
   for (long long v : {aligned_count_, engine_samples_, estimates_}) w->I64(v);
@@ -1119,7 +1183,7 @@ Status EngineRunner::Load(ArchiveReader* r) {
   ACCELPOS_RETURN_IF_ERROR(r->F64(&static_omega_mean_, "aligned static omega"));
   ACCELPOS_RETURN_IF_ERROR(r->F64(&static_omega_scatter_, "aligned static omega"));
   ACCELPOS_RETURN_IF_ERROR(r->F64(&hold_threshold_rad_s_, "hold threshold"));
-  for (double* v : {&psi_, &prev_omega_, &prev_t_, &gyro_offset_, &last_t_s_}) {
+  for (double* v : {&psi_, &prev_omega_, &prev_t_, &gyro_offset_, &last_t_s_, &anchor_psi_rad_}) {
     ACCELPOS_RETURN_IF_ERROR(r->F64(v, "runner state"));
   }
   ACCELPOS_RETURN_IF_ERROR(r->Bool(&have_prev_, "runner have_prev"));
@@ -1170,7 +1234,9 @@ Status EngineRunner::Load(ArchiveReader* r) {
   ACCELPOS_RETURN_IF_ERROR(r->Bool(&stretch_start_, "gap bridge"));
   ACCELPOS_RETURN_IF_ERROR(r->Bool(&awaiting_hold_, "long gap"));
   ACCELPOS_RETURN_IF_ERROR(r->Bool(&reanchor_engines_, "long gap"));
-  return LoadRefinement(r);
+  ACCELPOS_RETURN_IF_ERROR(LoadRefinement(r));
+  calibration_noise_ = CalibrationNoiseOf();  // of the calibration in force, as ApplyCalibration
+  return Status::Ok();
 }
 
 Status EngineRunner::LoadSlot(ArchiveReader* r, Slot* slot) const {

@@ -118,6 +118,23 @@ struct EngineRunOptions {
   // left). The seed's EKF is never re-opened (see ApplyCalibration).
   bool refine_calibration = true;
   calibration::SessionRefinementOptions refinement;
+  // The calibration in force is uncertain, and its errors put gravity into d and s where no
+  // hold correction removes it: the hold's d and m are subtracted (reanchor_at_holds above),
+  // which is exact at the hold's angle only. Away from it, with the link turned by
+  // Δ = psi − psi_anchor (the anchor: the last hold's angle), a constant error c of m (the
+  // biases, link frame) leaves |c|·|u(psi) − u(anchor)| (u = (sin, cos); |u − u_a|² =
+  // 2 − 2 cos Δ), a relative sensitivity error ε leaves ε g |u − u_a| in both channels (in d the
+  // two sensors' errors and delta's, since the biases cancel in d), and a gyro scale error k
+  // turns the integrated angle by k Δ (g k Δ in s). Given to the seed EKF as measurement noise
+  // (EngineSample::calibration_variance; white, which a slowly varying leak is not, so it
+  // de-weights the samples far from the hold rather than modelling the leak), with the
+  // refinement's posterior sds of the calibration in force, or its prior sds before the first
+  // refinement (or without one). Without it, a 3 mV bias left 0.2 m/s² in s over a slow 104°
+  // move whose centripetal signal is 0.03 m/s² (slow seed 7, only the biases perturbed: seed
+  // EKF 5.0 → 2.0 %, engine_runner_test.cc); on the accuracy bench the seed EKF's worst of ten
+  // seeds on `slow` went 9.9 → 5.7 % (perturbed) and 12.2 → 4.7 % (true), docs/accuracy.md.
+  // Not for the augmented EKF, whose psi is a state (ekf_augmented.cc says what it did there).
+  bool calibration_noise = true;
   // The ADC step for the refinement's quantisation term; unset: calibration::DefaultAdcLsb.
   std::optional<double> refinement_adc_lsb;
   int refinement_max_holds = 16;  // ≈ 4 min of the thesis' holds; older ones are forgotten
@@ -339,6 +356,17 @@ class EngineRunner {
   HoldSums hold_, hold_start_, hold_snap_[kHoldSnapshots];  // running, window start, snapshots
   std::array<double, 5> hold_ref_{}, hold_prev_{};
   Vec2 d_correction_ = Vec2::Zero(), m_correction_ = Vec2::Zero();  // m/s², a1 axes
+  // The gravity angle those corrections were taken at (the last re-anchoring), and the
+  // calibration's uncertainty as the EKFs' measurement noise away from it
+  // (EngineRunOptions::calibration_noise; CalibrationNoiseOf in engine_runner.cc).
+  double anchor_psi_rad_ = 0.0;
+  struct CalibrationNoise {
+    double m_per_chord2 = 0.0;  // (m/s²)² per |u(psi) − u(anchor)|², mean channel
+    double d_per_chord2 = 0.0;  // the same, difference channel
+    double m_per_rad2 = 0.0;  // (m/s²)² per rad² of (psi − anchor), mean channel (gyro scale)
+  } calibration_noise_;
+  CalibrationNoise CalibrationNoiseOf() const;       // of the calibration in force
+  Vec4 CalibrationVarianceAt(double psi_rad) const;  // EngineSample::calibration_variance
   // The pooled gyro offset in raw units: Σ (raw − the stored offset) and Σ (t − t0) over the
   // pooled hold samples, so that any calibration in force converts it (ApplyCalibration).
   double pool_n_ = 0.0, pool_sum_raw_ = 0.0, pool_sum_t_ = 0.0;

@@ -24,6 +24,9 @@ struct EngineSample {
   Vec2 f2_in_a1 = Vec2::Zero();   // specific force of a2 rotated into a1's axes, m/s²
   double psi_rad = 0.0;           // gravity angle psi0 + ∫ omega dt (§3)
   bool is_static = false;         // the driver's static flag (information-free sample, §3)
+  // The calibration's uncertainty as measurement noise, (m/s²)² added to R's diagonal for the
+  // channels dx, dy, sx, sy (EngineRunOptions::calibration_noise; zero: R alone).
+  Vec4 calibration_variance = Vec4::Zero();
 };
 
 // An engine's current geometry. cov_lr is the 4x4 covariance of [rx, ry, lx, ly] (m²).

@@ -92,11 +92,13 @@ TEST(ConvergenceMonitor, EstimatesEverySampleStillCoverTheStabilityWindow) {
   EXPECT_EQ(m->state(), ConvergenceState::kConverged);
 }
 
-// A monitor (NIS window 100) brought to converged by 15 s of moving samples with consistent
-// innovations (NIS 5, χ²(5)'s mean) and a steady estimate; `t_s` gets the time reached.
-ConvergenceMonitor ConvergedMonitor(double* t_s) {
+// A monitor (NIS window 100, the NIS test's persistence `persist` samples) brought to converged
+// by 15 s of moving samples with consistent innovations (NIS 5, χ²(5)'s mean) and a steady
+// estimate; `t_s` gets the time reached.
+ConvergenceMonitor ConvergedMonitor(double* t_s, int persist = 100) {
   ConvergenceOptions o;
   o.nis_window = 100;
+  o.nis_persist_samples = persist;
   auto m = ConvergenceMonitor::Create(o);
   EXPECT_TRUE(m.ok());
   EngineSample moving;
@@ -124,6 +126,32 @@ TEST(ConvergenceMonitor, InconsistentInnovationsMarkDivergedOnlyWhenConverged) {
   EXPECT_EQ(m.state(), ConvergenceState::kDiverged);
   EXPECT_EQ(m.slips_detected(), 1);
   EXPECT_EQ(m.Update(t + 1.0, Estimate(1.0, 1e-4)), ConvergenceState::kDiverged);
+}
+
+// The NIS mean must stay above its threshold for nis_persist_samples more moving samples: a
+// burst shorter than that (the start of a large move) is no divergence, a lasting one is.
+TEST(ConvergenceMonitor, InconsistentInnovationsMustPersistToMarkDiverged) {
+  double t = 0.0;
+  auto m = ConvergedMonitor(&t, 300);
+  EngineSample s;
+  s.omega_rad_s = 1.0;
+  bool fired = false;
+  // 150 samples of NIS 500: the window's mean (threshold ≈ 20) is above from the burst's ~4th
+  // sample until ~4 of them are left in the window, ~96 samples after it: ≈ 240 < 300.
+  for (int i = 0; i < 150; ++i) fired |= m.PushSample(s, 1e-3, 500.0);
+  for (int i = 0; i < 1000; ++i) fired |= m.PushSample(s, 1e-3, 5.0);
+  EXPECT_FALSE(fired);
+  EXPECT_EQ(m.slips_detected(), 0);
+  EXPECT_EQ(m.Update(t + 1.0, Estimate(1.0, 1e-4)), ConvergenceState::kConverged);
+  // A lasting one fires once the mean has been above it for the persistence.
+  int samples = 0;
+  while (!fired && samples < 1000) {
+    fired = m.PushSample(s, 1e-3, 500.0);
+    ++samples;
+  }
+  EXPECT_TRUE(fired);
+  EXPECT_GT(samples, 300);  // the persistence
+  EXPECT_LT(samples, 320);  // plus the few samples the window's mean needs to pass
 }
 
 // A hold says nothing of the geometry (omega = alpha = 0 leave l and r out of every

@@ -82,6 +82,33 @@ TEST(EngineRunner, AugmentedEkfWithSensorsQuieterThanTheAdcStep) {
   EXPECT_LT(worst, kThesisTrueCalibrationTolerance);
 }
 
+// The calibration's uncertainty as the seed EKF's measurement noise away from the last hold
+// (EngineRunOptions::calibration_noise): slow seed 7 with only the accelerometer biases
+// perturbed (the true calibration otherwise), whose 104° move of 16 s before the third hold
+// carries 0.2 m/s² of bias leak in s against a 0.03 m/s² centripetal signal. Measured: worst
+// +5.0 % without, +2.0 % with. Bound: 3 %, the for the seed EKF (here on a harder
+// scenario than the thesis it names); the run without must stay above it, or the case no longer
+// shows what the noise is for.
+TEST(EngineRunner, CalibrationNoiseKeepsTheSeedEkfThroughASlowMoveWithBiasedAccelerometers) {
+  const auto sim = testing::SimulateScenario("slow", 7, /*ideal=*/false, std::nullopt);
+  Calibration biased = sim.true_calibration;
+  for (int k = 0; k < 2; ++k) {
+    biased.accelerometers[k]->bias = sim.perturbed_calibration.accelerometers[k]->bias;
+  }
+  double worst[2] = {0.0, 0.0};
+  for (const bool noise : {false, true}) {
+    EngineRunOptions options;
+    options.calibration_noise = noise;
+    auto run = RunEngineOnRecording(sim.recording, biased, EngineKind::kEkf, options);
+    ASSERT_TRUE(run.ok()) << run.status().ToString();
+    worst[noise] = WorstRelativeError(run->result, sim.truth);
+    std::printf("calibration noise %d: worst %.4f; %s\n", noise, worst[noise],
+                run->summary.message.c_str());
+  }
+  EXPECT_LT(worst[1], 0.03);
+  EXPECT_GT(worst[0], 0.03);
+}
+
 // The rls path gets the static holds' corrections too (its own gravity angle re-anchored at each
 // hold, the pooled gyro offset residue, the accelerometers' static residue): tilted seed 7 with
 // the perturbed calibration, full sensor model. Measured worst error 0.13 % with the in-session
