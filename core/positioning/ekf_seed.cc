@@ -144,6 +144,7 @@ Result<EkfSeed> EkfSeed::Create(const EkfSeedOptions& options) {
   e.options_ = options;
   e.r_ = RegularisedMeasurementNoise(options.r, options.r_floor);
   e.whitening_ = WhiteningOf(e.r_);
+  e.UpdateSampleNoise();
   e.Reset();
   return e;
 }
@@ -161,6 +162,8 @@ void EkfSeed::Reset() {
   for (int i = 2; i < 6; ++i) p_(i, i) = options_.initial_sigma_m * options_.initial_sigma_m;
   samples_ = 0;
   last_t_s_ = 0.0;
+  calibration_variance_.setZero();
+  UpdateSampleNoise();
 }
 
 void EkfSeed::ReopenDistances() { ReopenDistances(options_.initial_sigma_m); }
@@ -263,11 +266,24 @@ EkfStepInfo EkfSeed::Push(const EngineSample& s) {
   Mat56 h = MeasurementJacobian(x_);
   if (!options_.accel_updates_kinematics) h.block<4, 2>(0, 0).setZero();
   EkfStepInfo info;
-  Mat5 r_sample, w_sample;
-  const bool own = SampleMeasurementNoise(r_, s.calibration_variance, &r_sample, &w_sample);
-  SequentialJosephUpdate<6>(h, y - Measurement(x_), own ? r_sample : r_,
-                            own ? w_sample : whitening_, &x_, &p_, &info, s.is_static);
+  // The sample's calibration variance, taken every kCalibrationNoiseEvery samples (by the
+  // filter's own count, so independent of batching and restored with it): the 5×5 Cholesky of
+  // R per sample cost the seed configuration 17 % of its speed, and the variance follows the
+  // link's angle, which moves little in 20 ms.
+  if ((samples_ - 1) % kCalibrationNoiseEvery == 0) {
+    calibration_variance_ = s.calibration_variance;
+    UpdateSampleNoise();
+  }
+  SequentialJosephUpdate<6>(h, y - Measurement(x_), r_sample_, whitening_sample_, &x_, &p_, &info,
+                            s.is_static);
   return info;
+}
+
+void EkfSeed::UpdateSampleNoise() {
+  if (!SampleMeasurementNoise(r_, calibration_variance_, &r_sample_, &whitening_sample_)) {
+    r_sample_ = r_;
+    whitening_sample_ = whitening_;
+  }
 }
 
 EngineEstimate EkfSeed::Estimate() const {
@@ -281,7 +297,7 @@ EngineEstimate EkfSeed::Estimate() const {
 }
 
 void EkfSeed::Save(ArchiveWriter* w) const {
-  w->Tag(0x454b4603);  // "EKF" v3: + warm start motion time, adapted q_jerk
+  w->Tag(0x454b4604);  // "EKF" v4: + the calibration variance in use (v3: adapted q_jerk)
   w->Matrix(x_);
   w->Matrix(p_);
   w->Matrix(r_);
@@ -291,10 +307,11 @@ void EkfSeed::Save(ArchiveWriter* w) const {
   w->Bool(warm_done_);
   w->F64(q_jerk_);
   jerk_.Save(w);
+  w->Matrix(calibration_variance_);
 }
 
 Status EkfSeed::Load(ArchiveReader* r) {
-  ACCELPOS_RETURN_IF_ERROR(r->Tag(0x454b4603, "EkfSeed"));
+  ACCELPOS_RETURN_IF_ERROR(r->Tag(0x454b4604, "EkfSeed"));
   ACCELPOS_RETURN_IF_ERROR(r->Matrix(&x_, "EkfSeed x"));
   ACCELPOS_RETURN_IF_ERROR(r->Matrix(&p_, "EkfSeed P"));
   ACCELPOS_RETURN_IF_ERROR(r->Matrix(&r_, "EkfSeed R"));
@@ -309,7 +326,10 @@ Status EkfSeed::Load(ArchiveReader* r) {
   options_.warm_start.alpha_noise_variance = warm_.options().alpha_noise_variance;
   ACCELPOS_RETURN_IF_ERROR(r->Bool(&warm_done_, "EkfSeed warm start done"));
   ACCELPOS_RETURN_IF_ERROR(r->F64(&q_jerk_, "EkfSeed q_jerk"));
-  return jerk_.Load(r);
+  ACCELPOS_RETURN_IF_ERROR(jerk_.Load(r));
+  ACCELPOS_RETURN_IF_ERROR(r->Matrix(&calibration_variance_, "EkfSeed calibration variance"));
+  UpdateSampleNoise();
+  return Status::Ok();
 }
 
 }  // namespace accelpos::positioning

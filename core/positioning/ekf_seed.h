@@ -221,6 +221,13 @@ class EkfSeed {
   Mat6 p_ = Mat6::Zero();
   Mat5 r_ = Mat5::Identity();
   Mat5 whitening_ = Mat5::Identity();  // WhiteningOf(r_): not saved, derived from r_
+  // EngineSample::calibration_variance in use (refreshed every kCalibrationNoiseEvery samples),
+  // and R with it and its whitening (derived, not saved).
+  static constexpr long long kCalibrationNoiseEvery = 20;
+  Vec4 calibration_variance_ = Vec4::Zero();
+  Mat5 r_sample_ = Mat5::Identity();
+  Mat5 whitening_sample_ = Mat5::Identity();
+  void UpdateSampleNoise();
   double last_t_s_ = 0.0;
   long long samples_ = 0;
   EkfWarmStart warm_;

@@ -151,6 +151,10 @@ Result<std::unique_ptr<EngineRunner>> EngineRunner::Create(const Calibration& ca
     r->options_.refine_calibration = false;
     r->options_.calibration_noise = false;  // nor any calibration to be uncertain about
   }
+  // Only the seed EKF uses it (EngineRunOptions::calibration_noise).
+  if (std::find(kinds.begin(), kinds.end(), EngineKind::kEkf) == kinds.end()) {
+    r->options_.calibration_noise = false;
+  }
   r->calibration_noise_ = r->CalibrationNoiseOf();
   if (r->options_.refine_calibration) {
     r->ref_holds_.reserve(static_cast<size_t>(options.refinement_max_holds) + 1);
@@ -542,6 +546,7 @@ EngineRunner::CalibrationNoise EngineRunner::CalibrationNoiseOf() const {
 }
 
 Vec4 EngineRunner::CalibrationVarianceAt(double psi_rad) const {
+  if (!options_.calibration_noise) return Vec4::Zero();
   const double turn = psi_rad - anchor_psi_rad_;
   const double chord2 = 2.0 - 2.0 * std::cos(turn);  // |u(psi) − u(anchor)|²
   const CalibrationNoise& cn = calibration_noise_;
