@@ -518,24 +518,28 @@ EngineRunner::CalibrationNoise EngineRunner::CalibrationNoiseOf() const {
   double delta = ro.delta_prior_sigma_rad, scale = ro.gyro_scale_prior_relative;
   if (last_refinement_) {
     const Calibration& c = last_refinement_->calibration;
-    auto sigma = [&](const std::string& name) {
+    // A parameter the refinement did not report keeps its prior sd (in its raw unit).
+    auto sigma = [&](const std::string& name, double prior_in_unit) {
       for (const calibration::RefinedParameter& p : last_refinement_->parameters) {
         if (p.name == name) return p.posterior_sigma;
       }
-      return 0.0;
+      return prior_in_unit;
     };
     for (int k = 0; k < 2; ++k) {
       const Mat2& s = c.accelerometers[k]->sensitivity_per_g;
       const std::string a = k == 0 ? "a1." : "a2.";
-      bias[k] = g * std::max(sigma(a + "bias_x") / std::abs(s(0, 0)),
-                             sigma(a + "bias_y") / std::abs(s(1, 1)));
-      const double diag = 0.5 * (std::abs(s(0, 0)) + std::abs(s(1, 1)));
-      sens[k] = std::max({sigma(a + "sensitivity_xx"), sigma(a + "sensitivity_xy"),
-                          sigma(a + "sensitivity_yy")}) /
+      const double sx = std::abs(s(0, 0)), sy = std::abs(s(1, 1)), diag = 0.5 * (sx + sy);
+      bias[k] = g * std::max(sigma(a + "bias_x", bias[k] / g * sx) / sx,
+                             sigma(a + "bias_y", bias[k] / g * sy) / sy);
+      const double prior_sens = sens[k] * diag;
+      sens[k] = std::max({sigma(a + "sensitivity_xx", prior_sens),
+                          sigma(a + "sensitivity_xy", prior_sens),
+                          sigma(a + "sensitivity_yy", prior_sens)}) /
                 diag;
     }
-    delta = sigma("a2.delta_rad");
-    scale = sigma("gyro.sensitivity_per_rad_s") / c.gyro->sensitivity_per_rad_s;
+    delta = sigma("a2.delta_rad", delta);
+    const double s_gyro = c.gyro->sensitivity_per_rad_s;
+    scale = sigma("gyro.sensitivity_per_rad_s", scale * s_gyro) / s_gyro;
   }
   // m = (f1 + f2)/2, d = f2 − f1 (EngineRunOptions::calibration_noise).
   out.m_per_chord2 = 0.25 * (bias[0] * bias[0] + bias[1] * bias[1]) +

@@ -357,7 +357,7 @@ class EngineRunner {
   std::array<double, 5> hold_ref_{}, hold_prev_{};
   Vec2 d_correction_ = Vec2::Zero(), m_correction_ = Vec2::Zero();  // m/s², a1 axes
   // The gravity angle those corrections were taken at (the last re-anchoring), and the
-  // calibration's uncertainty as the EKFs' measurement noise away from it
+  // calibration's uncertainty as the seed EKF's measurement noise away from it
   // (EngineRunOptions::calibration_noise; CalibrationNoiseOf in engine_runner.cc).
   double anchor_psi_rad_ = 0.0;
   struct CalibrationNoise {
