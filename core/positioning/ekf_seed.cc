@@ -280,10 +280,10 @@ EkfStepInfo EkfSeed::Push(const EngineSample& s) {
 }
 
 void EkfSeed::UpdateSampleNoise() {
-  if (!SampleMeasurementNoise(r_, calibration_variance_, &r_sample_, &whitening_sample_)) {
-    r_sample_ = r_;
-    whitening_sample_ = whitening_;
-  }
+  // The calibration variance on the d and s channels' diagonal; with none, R's own whitening.
+  r_sample_ = r_;
+  r_sample_.diagonal().head<4>() += calibration_variance_;
+  whitening_sample_ = calibration_variance_.maxCoeff() > 0.0 ? WhiteningOf(r_sample_) : whitening_;
 }
 
 EngineEstimate EkfSeed::Estimate() const {

@@ -28,13 +28,4 @@ Mat5 WhiteningOf(const Mat5& r) {
   return w;
 }
 
-bool SampleMeasurementNoise(const Mat5& r, const Vec4& calibration_variance, Mat5* r_sample,
-                            Mat5* whitening) {
-  if (!(calibration_variance.maxCoeff() > 0.0)) return false;
-  *r_sample = r;
-  r_sample->diagonal().head<4>() += calibration_variance;
-  *whitening = WhiteningOf(*r_sample);
-  return true;
-}
-
 }  // namespace accelpos::positioning

@@ -15,10 +15,5 @@ Mat5 RegularisedMeasurementNoise(const Mat5& r, double r_floor);
 // uncorrelated noise, so the EKFs can take the five measurements one scalar at a time
 // (SequentialJosephUpdate, ekf_seed.h). Lower triangular.
 Mat5 WhiteningOf(const Mat5& r);
-// One sample's R: the filter's R plus the sample's calibration variance on the d and s channels
-// (EngineSample::calibration_variance, (m/s²)²), and its whitening. False, with the outputs
-// untouched, when the sample carries none: the filter keeps its own R and cached whitening.
-bool SampleMeasurementNoise(const Mat5& r, const Vec4& calibration_variance, Mat5* r_sample,
-                            Mat5* whitening);
 
 }  // namespace accelpos::positioning
