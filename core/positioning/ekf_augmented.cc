@@ -46,6 +46,7 @@ Mat8 EkfAugmented::InitialCovariance(const EkfAugmentedOptions& o, double gyro_v
 void EkfAugmented::Reset() {
   warm_ = EkfWarmStart(options_.warm_start);
   warm_done_ = !options_.warm_start.enabled;
+  distances_started_ = warm_done_ || !options_.warm_start.hold_distances_until_ready;
   q_jerk_ = options_.q_jerk;
   jerk_ = JerkTracker(options_.q_adaptation, options_.warm_start.alpha_noise_variance);
   x_.setZero();
@@ -177,6 +178,7 @@ EkfStepInfo EkfAugmented::PushImpl(const EngineSample& s, EkfAugmentedPrior* pri
       if (warm_.ready()) {
         ApplyWarmStart<8>(warm_, &x_, &p_);
         warm_done_ = true;
+        distances_started_ = true;
         if (prior) prior->warm_start_applied = true;
       }
     }
@@ -210,7 +212,7 @@ EkfStepInfo EkfAugmented::PushImpl(const EngineSample& s, EkfAugmentedPrior* pri
   // ±0.2 points, and the mean channel's let psi, a state here that the white-jerk model lets
   // follow an angle error, drift with the gyro (static_heavy seed 9, perturbed: 0.7 → 290 %).
   SequentialJosephUpdate<8>(h, y - Measurement(x_, g), r_, whitening_, &x_, &p_, &info,
-                            s.is_static);
+                            s.is_static || !distances_started_);
   if (warm) {
     x_[6] = s.psi_rad;  // the zeroed column leaves psi uncorrected; keep the input exactly
   }
@@ -224,7 +226,7 @@ bool EkfAugmented::warming_up() const {
 
 EngineEstimate EkfAugmented::Estimate() const {
   EngineEstimate e;
-  e.valid = samples_ > 0;
+  e.valid = samples_ > 0 && distances_started_;
   e.samples = samples_;
   e.r_in_a1 = x_.segment<2>(2);
   e.l_in_a1 = x_.segment<2>(4);
@@ -233,7 +235,7 @@ EngineEstimate EkfAugmented::Estimate() const {
 }
 
 void EkfAugmented::Save(ArchiveWriter* w) const {
-  w->Tag(0x454b4103);  // "EKA" v3: + warm start motion time, adapted q_jerk
+  w->Tag(0x454b4104);  // "EKA" v4: + distances started (v3: warm start motion time, q_jerk)
   w->Matrix(x_);
   w->Matrix(p_);
   w->Matrix(r_);
@@ -241,12 +243,13 @@ void EkfAugmented::Save(ArchiveWriter* w) const {
   w->I64(samples_);
   warm_.Save(w);
   w->Bool(warm_done_);
+  w->Bool(distances_started_);
   w->F64(q_jerk_);
   jerk_.Save(w);
 }
 
 Status EkfAugmented::Load(ArchiveReader* r) {
-  ACCELPOS_RETURN_IF_ERROR(r->Tag(0x454b4103, "EkfAugmented"));
+  ACCELPOS_RETURN_IF_ERROR(r->Tag(0x454b4104, "EkfAugmented"));
   ACCELPOS_RETURN_IF_ERROR(r->Matrix(&x_, "EkfAugmented x"));
   ACCELPOS_RETURN_IF_ERROR(r->Matrix(&p_, "EkfAugmented P"));
   ACCELPOS_RETURN_IF_ERROR(r->Matrix(&r_, "EkfAugmented R"));
@@ -260,6 +263,7 @@ Status EkfAugmented::Load(ArchiveReader* r) {
   // re-opened warm start (ReopenDistances) needs it.
   options_.warm_start.alpha_noise_variance = warm_.options().alpha_noise_variance;
   ACCELPOS_RETURN_IF_ERROR(r->Bool(&warm_done_, "EkfAugmented warm start done"));
+  ACCELPOS_RETURN_IF_ERROR(r->Bool(&distances_started_, "EkfAugmented distances started"));
   ACCELPOS_RETURN_IF_ERROR(r->F64(&q_jerk_, "EkfAugmented q_jerk"));
   return jerk_.Load(r);
 }

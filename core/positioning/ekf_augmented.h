@@ -127,6 +127,7 @@ class EkfAugmented {
   long long samples_ = 0;
   EkfWarmStart warm_;
   bool warm_done_ = false;
+  bool distances_started_ = false;
   JerkTracker jerk_;
   double q_jerk_ = 0.0;  // options_.q_jerk until the warm start, then jerk_'s (ekf_seed.h)
 };

@@ -152,6 +152,7 @@ Result<EkfSeed> EkfSeed::Create(const EkfSeedOptions& options) {
 void EkfSeed::Reset() {
   warm_ = EkfWarmStart(options_.warm_start);
   warm_done_ = !options_.warm_start.enabled;
+  distances_started_ = warm_done_ || !options_.warm_start.hold_distances_until_ready;
   q_jerk_ = options_.q_jerk;
   jerk_ = JerkTracker(options_.q_adaptation, options_.warm_start.alpha_noise_variance);
   x_.setZero();
@@ -254,6 +255,7 @@ EkfStepInfo EkfSeed::Push(const EngineSample& s) {
       if (warm_.ready()) {
         ApplyWarmStart<6>(warm_, &x_, &p_);
         warm_done_ = true;
+        distances_started_ = true;
       }
     }
     jerk_.Push(s);
@@ -275,7 +277,7 @@ EkfStepInfo EkfSeed::Push(const EngineSample& s) {
     UpdateSampleNoise();
   }
   SequentialJosephUpdate<6>(h, y - Measurement(x_), r_sample_, whitening_sample_, &x_, &p_, &info,
-                            s.is_static);
+                            s.is_static || !distances_started_);
   return info;
 }
 
@@ -288,7 +290,7 @@ void EkfSeed::UpdateSampleNoise() {
 
 EngineEstimate EkfSeed::Estimate() const {
   EngineEstimate e;
-  e.valid = samples_ > 0;
+  e.valid = samples_ > 0 && distances_started_;
   e.samples = samples_;
   e.r_in_a1 = x_.segment<2>(2);
   e.l_in_a1 = x_.segment<2>(4);
@@ -297,7 +299,7 @@ EngineEstimate EkfSeed::Estimate() const {
 }
 
 void EkfSeed::Save(ArchiveWriter* w) const {
-  w->Tag(0x454b4604);  // "EKF" v4: + the calibration variance in use (v3: adapted q_jerk)
+  w->Tag(0x454b4605);  // "EKF" v5: + distances started (v4: the calibration variance in use)
   w->Matrix(x_);
   w->Matrix(p_);
   w->Matrix(r_);
@@ -305,13 +307,14 @@ void EkfSeed::Save(ArchiveWriter* w) const {
   w->I64(samples_);
   warm_.Save(w);
   w->Bool(warm_done_);
+  w->Bool(distances_started_);
   w->F64(q_jerk_);
   jerk_.Save(w);
   w->Matrix(calibration_variance_);
 }
 
 Status EkfSeed::Load(ArchiveReader* r) {
-  ACCELPOS_RETURN_IF_ERROR(r->Tag(0x454b4604, "EkfSeed"));
+  ACCELPOS_RETURN_IF_ERROR(r->Tag(0x454b4605, "EkfSeed"));
   ACCELPOS_RETURN_IF_ERROR(r->Matrix(&x_, "EkfSeed x"));
   ACCELPOS_RETURN_IF_ERROR(r->Matrix(&p_, "EkfSeed P"));
   ACCELPOS_RETURN_IF_ERROR(r->Matrix(&r_, "EkfSeed R"));
@@ -325,6 +328,7 @@ Status EkfSeed::Load(ArchiveReader* r) {
   // re-opened warm start (ReopenDistances) needs it.
   options_.warm_start.alpha_noise_variance = warm_.options().alpha_noise_variance;
   ACCELPOS_RETURN_IF_ERROR(r->Bool(&warm_done_, "EkfSeed warm start done"));
+  ACCELPOS_RETURN_IF_ERROR(r->Bool(&distances_started_, "EkfSeed distances started"));
   ACCELPOS_RETURN_IF_ERROR(r->F64(&q_jerk_, "EkfSeed q_jerk"));
   ACCELPOS_RETURN_IF_ERROR(jerk_.Load(r));
   ACCELPOS_RETURN_IF_ERROR(r->Matrix(&calibration_variance_, "EkfSeed calibration variance"));

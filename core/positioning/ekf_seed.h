@@ -53,6 +53,17 @@ struct EkfWarmStartOptions {
   double sigma_m = 0.01;               // sd given to the warm-started distances (LS bias ≲ 1 %)
   double sigma_fraction = 0.02;        // ... or this fraction of each distance state, if larger
   double alpha_noise_variance = 0.0;   // (rad/s²)², set by the driver from the static period
+  // Until the warm start is applied the distance states are held (SequentialJosephUpdate's
+  // hold_distances) and the filter reports no estimate: linearised at the prior's l = 0 they
+  // shrank by the errors-in-variables ratio above with a sd that fell to ~0.1 % within a
+  // second, and a link that moved only in short bursts kept that. Measured on static_heavy
+  // seed 9 (a 2 s burst, the warm start in the next one at 16.7 s): the seed EKF −27 % and
+  // ekf-aug −96 % on |A1A2| (ekf-aug +50 % on |O A1| with the perturbed calibration: its psi,
+  // free once the collapsed sd passed its warm-up bound, absorbed the mismatch and kept it past
+  // the warm start) with sds of 0.03–0.2 %, until 40 s. A re-opened filter (ReopenDistances)
+  // linearises at its old distances and is not held. rts sets it false: its later passes
+  // relinearise at the smoothed trajectory, and the forward pass only seeds them.
+  bool hold_distances_until_ready = true;
   Status Validate() const;
 };
 
@@ -232,6 +243,7 @@ class EkfSeed {
   long long samples_ = 0;
   EkfWarmStart warm_;
   bool warm_done_ = false;
+  bool distances_started_ = false;
   JerkTracker jerk_;
   double q_jerk_ = 0.0;  // options_.q_jerk until the warm start, then jerk_'s
 };
@@ -279,8 +291,8 @@ void ApplyWarmStart(const EkfWarmStart& w, Eigen::Matrix<double, N, 1>* x,
 // form's dense N×N products and 5×5 factorisation, which were most of the filters' time.
 // Each scalar update is the Joseph form, expanded: with a = P hᵀ, s = h a + 1,
 //   P ← (I − k h) P (I − k h)ᵀ + k kᵀ = P − k aᵀ − a kᵀ + s k kᵀ,
-// whose error is second order in the gain's (the Joseph form's point) and which keeps P exactly
-// symmetric (each element's expression is symmetric in its two indices, bit for bit). `h` and
+// whose error is second order in the gain's (the Joseph form's point); (r, c) and (c, r) then
+// differ by rounding, and P is made exactly symmetric after the five updates. `h` and
 // `innovation` are the unwhitened ones (rows [dx, dy, sx, sy, omega_gyro]); info gets the
 // innovation, the NIS νᵀ S⁻¹ ν (Σ ν̃ᵢ² / sᵢ) and score_l / information_l (from the prior P).
 //
@@ -327,19 +339,26 @@ void SequentialJosephUpdate(const Eigen::Matrix<double, 5, N>& h, const Vec5& in
     VecN a;  // P hᵀ, as Pᵀ hᵀ (P is exactly symmetric): contiguous column dot products
     for (int rr = 0; rr < N; ++rr) a[rr] = p->col(rr).dot(hi);
     const double s = hi.dot(a) + 1.0;
-    VecN k = a / s;
+    const double inv_s = 1.0 / s;  // one division, not N
+    VecN k = a * inv_s;
     if (hold_distances) k.template segment<4>(2).setZero();
     const double v = nu[i];
-    nis += v * v / s;
+    nis += v * v * inv_s;
     x->noalias() += v * k;
     // The later measurements' innovations at the updated x (H fixed at the prior).
     for (int j = i + 1; j < 5; ++j) nu[j] -= hw.col(j).dot(k) * v;
-    // Every element, column by column (vectorised); (r, c) and (c, r) get bit-identical
-    // values: each product is commutative and the two cross terms are summed before use.
+    // s k kᵀ − k aᵀ − a kᵀ = k bᵀ − a kᵀ with b = s k − a: two products an element instead of
+    // four (this loop was most of both filters' time, perf), column by column (vectorised).
+    const VecN b = s * k - a;
     for (int c = 0; c < N; ++c) {
-      for (int rr = 0; rr < N; ++rr) {
-        (*p)(rr, c) += (k[rr] * k[c]) * s - (k[rr] * a[c] + a[rr] * k[c]);
-      }
+      const double kc = k[c], bc = b[c];
+      for (int rr = 0; rr < N; ++rr) (*p)(rr, c) += k[rr] * bc - a[rr] * kc;
+    }
+  }
+  // (r, c) and (c, r) differ by rounding now: P made exactly symmetric again, once.
+  for (int c = 0; c < N; ++c) {
+    for (int rr = c + 1; rr < N; ++rr) {
+      (*p)(rr, c) = (*p)(c, rr) = 0.5 * ((*p)(rr, c) + (*p)(c, rr));
     }
   }
   info->nis = nis;

@@ -940,6 +940,13 @@ std::string PairCounts(const AnalyticEngineSummary& a) {
                      a.pairs_accepted, a.pairs_tried, a.skipped_small_omega,
                      a.skipped_small_omega2_difference, a.skipped_small_u, a.skipped_solver);
 }
+
+// Why an EKF has no estimate yet: its distances wait for the warm start (ekf_seed.h).
+std::string WarmStartNeeds(const EkfWarmStartOptions& w) {
+  return fmt::format(
+      "the EKF's warm start needs E >= {:.3g}, or {:.3g} s of motion with E >= {:.3g}",
+      w.excitation, w.min_motion_s, w.min_motion_excitation);
+}
 }  // namespace
 
 Result<EngineRunResult> EngineRunner::Finish(size_t engine) {
@@ -958,10 +965,12 @@ Result<EngineRunResult> EngineRunner::Finish(size_t engine) {
   }
   const EngineEstimate e = slot.Estimate();
   if (!e.valid) {
-    return FailedPrecondition(
-        fmt::format("{}: no estimate (insufficient excitation: E = {:.3g}{})", EngineKindName(kind),
-                    monitor.excitation(),
-                    slot.analytic ? "; " + PairCounts(slot.analytic->summary()) : std::string()));
+    std::string why;
+    if (slot.analytic) why = "; " + PairCounts(slot.analytic->summary());
+    if (slot.ekf) why = "; " + WarmStartNeeds(options_.ekf.warm_start);
+    if (slot.ekf_aug) why = "; " + WarmStartNeeds(options_.ekf_aug.warm_start);
+    return FailedPrecondition(fmt::format("{}: no estimate (insufficient excitation: E = {:.3g}{})",
+                                          EngineKindName(kind), monitor.excitation(), why));
   }
   EngineRunResult out;
   PositioningResult& r = out.result;

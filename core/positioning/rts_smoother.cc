@@ -188,8 +188,12 @@ Result<RtsSmootherResult> SmoothEngineSamples(const std::vector<EngineSample>& s
   RtsSmootherResult out;
   std::vector<RtsStep> steps(samples.size());
 
-  // Pass 1: the augmented EKF itself.
-  ACCELPOS_ASSIGN_OR_RETURN(EkfAugmented filter, EkfAugmented::Create(ekf));
+  // Pass 1: the augmented EKF itself, its distances free from the first sample (the later
+  // passes relinearise at the smoothed trajectory:
+  // EkfWarmStartOptions::hold_distances_until_ready).
+  EkfAugmentedOptions forward_options = ekf;
+  forward_options.warm_start.hold_distances_until_ready = false;
+  ACCELPOS_ASSIGN_OR_RETURN(EkfAugmented filter, EkfAugmented::Create(forward_options));
   size_t anchor = 0;
   bool warm_started = false;
   double nis_sum = 0.0;
@@ -282,6 +286,7 @@ Result<RtsSolveResult> SolveRts(const Recording& recording, const Calibration& c
   // mid-run (the caller refines from the whole recording first, solve_methods.cc).
   EngineRunOptions engine = options.engine;
   engine.refine_calibration = false;
+  engine.ekf_aug.warm_start.hold_distances_until_ready = false;  // as SmoothEngineSamples' pass 1
   RtsSmootherOptions smoother = options.smoother;
   if (options.correct_covariance && smoother.residual_max_lag == 0) {
     smoother.residual_max_lag =

@@ -109,6 +109,45 @@ TEST(EngineRunner, CalibrationNoiseKeepsTheSeedEkfThroughASlowMoveWithBiasedAcce
   EXPECT_GT(worst[0], 0.03);
 }
 
+// Until its warm start, neither EKF moves its distances (EkfWarmStartOptions::
+// hold_distances_until_ready). static_heavy seed 9 moves in short bursts: the first (≈ 2 s) is
+// too short for the warm start, which comes in the next one (16.7 s); the run ends at 36 s,
+// before the first calibration update (38.9 s), with the perturbed calibration. Measured: the
+// augmented EKF, linearised at l = 0 through the first burst, collapsed there (|A1A2| −96 %,
+// sd 0.03 %), its free psi absorbed the mismatch, and it ended +50 % off on |O A1|; held, 1.3 %.
+// Bounds: 3 % (the seed's EKF target; the perturbed calibration is not yet refined) and 20 %.
+TEST(EngineRunner, EkfDistancesWaitForTheWarmStartThroughAShortBurst) {
+  const auto sim = testing::SimulateScenario("static_heavy", 9, /*ideal=*/false, 36.0);
+  double worst[2] = {0.0, 0.0};
+  for (const bool hold : {false, true}) {
+    EngineRunOptions options;
+    options.ekf_aug.warm_start.hold_distances_until_ready = hold;
+    auto run = RunEngineOnRecording(sim.recording, sim.perturbed_calibration,
+                                    EngineKind::kEkfAugmented, options);
+    ASSERT_TRUE(run.ok()) << run.status().ToString();
+    worst[hold] = WorstRelativeError(run->result, sim.truth);
+    std::printf("ekf-aug, distances held until the warm start %d: worst %.4f; %s\n", hold,
+                worst[hold], run->summary.message.c_str());
+  }
+  EXPECT_LT(worst[1], 0.03);
+  EXPECT_GT(worst[0], 0.2);
+}
+
+// A recording that ends before the warm start: no EKF estimate, and the message says what the
+// warm start needs (thesis seed 1 cut at 16 s: E = 17.5, under 10 s of motion). Before the
+// distances waited for it, both EKFs reported l with the wrong sign, 27–35 % short.
+TEST(EngineRunner, EkfWithoutWarmStartHasNoEstimate) {
+  const auto sim = testing::SimulateScenario("thesis", 1, /*ideal=*/false, 16.0);
+  for (EngineKind kind : {EngineKind::kEkf, EngineKind::kEkfAugmented}) {
+    SCOPED_TRACE(EngineKindName(kind));
+    auto run = RunEngineOnRecording(sim.recording, sim.true_calibration, kind, EngineRunOptions{});
+    ASSERT_FALSE(run.ok());
+    EXPECT_EQ(run.status().code(), StatusCode::kFailedPrecondition);
+    EXPECT_NE(run.status().message().find("warm start needs E >= 20"), std::string::npos)
+        << run.status().message();
+  }
+}
+
 // The rls path gets the static holds' corrections too (its own gravity angle re-anchored at each
 // hold, the pooled gyro offset residue, the accelerometers' static residue): tilted seed 7 with
 // the perturbed calibration, full sensor model. Measured worst error 0.13 % with the in-session

@@ -369,6 +369,44 @@ TEST(EkfAugmented, ConvergesOnExactInputs) {
   EXPECT_LT(RelativeError(e.r_in_a1, in.r_true), kExactRelativeTolerance);
 }
 
+// Until the warm start both filters hold their distances at the prior and report no estimate
+// (EkfWarmStartOptions::hold_distances_until_ready); from the warm start on they estimate. The
+// prior is l = r = 0 with sd 1 m, so "held" is exact: the states stay 0.
+template <typename Filter, typename Options>
+void ExpectDistancesHeldUntilTheWarmStart() {
+  ExactInputOptions o;
+  o.duration_s = 20.0;
+  const auto in = MakeExactInputs(o);
+  Options eo;
+  eo.r = testing::WhiteNoiseR(1e-4, 1e-5);
+  auto ekf = Filter::Create(eo);
+  ASSERT_TRUE(ekf.ok());
+  long long held_dynamic = 0;
+  bool started = false;
+  for (const EngineSample& s : in.samples) {
+    ekf->Push(s);
+    const EngineEstimate e = ekf->Estimate();
+    if (!e.valid) {
+      ASSERT_FALSE(started) << "t " << s.t_s << ": the estimate went invalid again";
+      ASSERT_TRUE((ekf->state().template segment<4>(2).array() == 0.0).all()) << "t " << s.t_s;
+      held_dynamic += s.is_static ? 0 : 1;
+    } else {
+      started = true;
+    }
+  }
+  EXPECT_GT(held_dynamic, 0);  // the warm start needs some motion: there were samples to hold
+  ASSERT_TRUE(started);
+  EXPECT_LT(RelativeError(ekf->Estimate().l_in_a1, in.l_true), kExactRelativeTolerance);
+}
+
+TEST(EkfSeed, HoldsItsDistancesUntilTheWarmStart) {
+  ExpectDistancesHeldUntilTheWarmStart<EkfSeed, EkfSeedOptions>();
+}
+
+TEST(EkfAugmented, HoldsItsDistancesUntilTheWarmStart) {
+  ExpectDistancesHeldUntilTheWarmStart<EkfAugmented, EkfAugmentedOptions>();
+}
+
 // The warm start's least squares on exact kinematics: nothing but rounding, so 1e-9.
 constexpr double kWarmStartExactTolerance = 1e-9;
 
