@@ -336,7 +336,7 @@ void SequentialJosephUpdate(const Eigen::Matrix<double, 5, N>& h, const Vec5& in
   double nis = 0.0;
   for (int i = 0; i < 5; ++i) {
     const VecN hi = hw.col(i);
-    VecN a;  // P hᵀ, as Pᵀ hᵀ (P is exactly symmetric): contiguous column dot products
+    VecN a;  // P hᵀ, as Pᵀ hᵀ (P symmetric, up to this loop's rounding): contiguous columns
     for (int rr = 0; rr < N; ++rr) a[rr] = p->col(rr).dot(hi);
     const double s = hi.dot(a) + 1.0;
     const double inv_s = 1.0 / s;  // one division, not N
