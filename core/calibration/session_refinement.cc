@@ -14,9 +14,6 @@ namespace accelpos::calibration {
 
 namespace {
 
-// The seed's nominal sensitivities: the prior widths are stated in volts at these values.
-constexpr double kNominalAccelVPerG = 0.145;
-constexpr double kNominalGyroVPerRadS = 1.4324;
 // Scaling of the nuisance angles (no prior): about one hold's direction noise.
 constexpr double kPsiScaleRad = 0.01;
 

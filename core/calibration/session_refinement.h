@@ -102,6 +102,10 @@ struct SessionRefinementInput {
   std::vector<GyroStep> steps;  // steps[j] between holds[j] and holds[j+1]; empty: no gyro steps
 };
 
+// The seed's nominal sensitivities, the unit of SessionRefinementOptions' prior widths in volts.
+inline constexpr double kNominalAccelVPerG = 0.145;
+inline constexpr double kNominalGyroVPerRadS = 1.4324;
+
 struct SessionRefinementOptions {
   // Prior widths (§11). Bias and gyro offset are stated in volts at the seed's nominal
   // sensitivities (0.145 V/g, 1.4324 V/(rad/s)) and converted through the stored ones, so the

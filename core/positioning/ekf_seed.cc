@@ -144,8 +144,7 @@ Result<EkfSeed> EkfSeed::Create(const EkfSeedOptions& options) {
   e.options_ = options;
   e.r_ = RegularisedMeasurementNoise(options.r, options.r_floor);
   e.whitening_ = WhiteningOf(e.r_);
-  e.UpdateSampleNoise();
-  e.Reset();
+  e.Reset();  // also forms the sample noise from R (UpdateSampleNoise)
   return e;
 }
 

@@ -510,9 +510,8 @@ EngineRunner::CalibrationNoise EngineRunner::CalibrationNoiseOf() const {
   // Per accelerometer: bias sd (m/s²) and relative sensitivity sd; delta's and the gyro
   // scale's sd (rad, relative). The prior's before any refinement: its bias width is stated in
   // volts at the nominal sensitivity (session_refinement.h), i.e. in g.
-  constexpr double kNominalAccelVPerG = 0.145;  // as session_refinement.cc
   const calibration::SessionRefinementOptions& ro = options_.refinement;
-  const double prior_bias_mps2 = ro.bias_prior_sigma_v / kNominalAccelVPerG * g;
+  const double prior_bias_mps2 = ro.bias_prior_sigma_v / calibration::kNominalAccelVPerG * g;
   double bias[2] = {prior_bias_mps2, prior_bias_mps2};
   double sens[2] = {ro.sensitivity_prior_relative, ro.sensitivity_prior_relative};
   double delta = ro.delta_prior_sigma_rad, scale = ro.gyro_scale_prior_relative;
