@@ -3,16 +3,23 @@
 // estimation error squared of the distance states [rx, ry, lx, ly] must lie in the
 // two-sided 95 % χ² interval for kRuns·4 degrees of freedom, divided by kRuns.
 //
-// STATUS: FAILS, so the test is disabled (run it with --gtest_also_run_disabled_tests).
-// Measured (RelWithDebInfo, seeds 100–149, thesis, 30 s, t = 29 s): average NEES ≈ 6.6e3
-// with white sensor noise only (every other imperfection off) and ≈ 1.2e6 with the full
-// sensor model, against the interval [3.25, 4.82]. It is not coloured noise (that would
-// inflate the NEES by the noise's correlation factor, a few units): the errors are biases of
-// 1–4 cm, nearly all negative (the geometry too short), with a reported sd < 1 mm, and they
-// decay over the recording (run 100: −5.7 cm at 10 s, −2.1 cm at 29 s) instead of being
-// covered by the covariance: the errors-in-variables / linearisation bias of the bilinear
-// measurement d = (alpha J − omega² I) l with alpha a state, which the EKF's first-order P
-// does not represent (ekf_seed.h, warm start). See ekf_augmented.h.
+// STATUS (25 Dec 2026, session 18; RelWithDebInfo, seeds 100–149, thesis, 30 s): with white
+// sensor noise only the filter is consistent (average NEES 3.48 at 20 s, 3.61 at 29 s, in
+// [3.25, 4.82]; the test runs); with the full sensor model it is not (19.8, 16.3), so that test
+// stays disabled (run it with --gtest_also_run_disabled_tests). Earlier sessions measured 6.6e3
+// and 1.2e6 (biases of 1–4 cm with sds < 1 mm); the warm start, the holds' Schmidt updates and R
+// with the ADC step came since, and which of them made the difference was not measured.
+// What is left, white noise plus one imperfection at a time: the sensors' one-pole low-passes
+// 12.3 / 12.0; the ADC (3.7 / 3.5), drift, the gyro's periodic error, saturation, out-of-plane
+// sensitivity stay in the interval (3.3–3.7). The low-passes correlate neighbouring samples
+// (the 50 Hz pole at 1 kHz: lag-one correlation e^(−2π·50/1000) ≈ 0.73, so a long-run variance
+// (1 + ρ)/(1 − ρ) ≈ 6× the sample variance), and R, the static period's sample covariance, counts
+// each sample as independent. Tried and not kept: R scaled to the static period's long-run variance
+// (batch means of 50 ms, the channels whose ratio was significant): NEES 5.3 / 6.0 with the
+// low-passes, 9.4 / 9.0 with the full model, but on the accuracy bench (seeds 1–15) the seed
+// EKF got worse (median up in 13 of the 16 scenario × calibration rows, by up to 0.5 points;
+// slow worst 5.7 → 7.1 %) and rts' convergence on slow fell from 8 to 3 of 15
+// (docs/accuracy.md, session 18).
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -105,7 +112,7 @@ TEST(EkfAugmentedNees, ChiSquareBoundsAreTheTwoSidedInterval) {
 }
 
 // The filter's own noise model (white noise on every channel, nothing else).
-TEST(EkfAugmentedNees, DISABLED_DistanceStatesConsistentWithWhiteSensorNoise) {
+TEST(EkfAugmentedNees, DistanceStatesConsistentWithWhiteSensorNoise) {
   ExpectConsistent(/*white_noise_only=*/true);
 }
 
