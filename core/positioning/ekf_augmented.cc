@@ -212,7 +212,7 @@ EkfStepInfo EkfAugmented::PushImpl(const EngineSample& s, EkfAugmentedPrior* pri
   // ±0.2 points, and the mean channel's let psi, a state here that the white-jerk model lets
   // follow an angle error, drift with the gyro (static_heavy seed 9, perturbed: 0.7 → 290 %).
   SequentialJosephUpdate<8>(h, y - Measurement(x_, g), r_, whitening_, &x_, &p_, &info,
-                            s.is_static || !distances_started_);
+                            s.is_static || !distances_started_, options_.jump_score);
   if (warm) {
     x_[6] = s.psi_rad;  // the zeroed column leaves psi uncorrected; keep the input exactly
   }

@@ -53,6 +53,7 @@ struct EkfAugmentedOptions {
   double gravity_mps2 = 9.80665;
   double r_floor = 1e-10;
   Mat5 r = Mat5::Identity() * 1e-4;     // as EkfSeedOptions::r (channels dx, dy, sx, sy, gyro)
+  bool jump_score = true;               // as EkfSeedOptions::jump_score
   EkfWarmStartOptions warm_start;       // ekf_seed.h
   QJerkAdaptationOptions q_adaptation;  // ekf_seed.h
   Status Validate() const;

@@ -276,7 +276,7 @@ EkfStepInfo EkfSeed::Push(const EngineSample& s) {
     UpdateSampleNoise();
   }
   SequentialJosephUpdate<6>(h, y - Measurement(x_), r_sample_, whitening_sample_, &x_, &p_, &info,
-                            s.is_static || !distances_started_);
+                            s.is_static || !distances_started_, options_.jump_score);
   return info;
 }
 

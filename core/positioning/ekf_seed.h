@@ -156,6 +156,10 @@ struct EkfSeedOptions {
   // from the gyro alone and the filter is linear in r, l given them (see the report: with a
   // noisy gyro the full EKF locked onto ≈ −0.5× the geometry on the thesis).
   bool accel_updates_kinematics = true;
+  // Fill EkfStepInfo::score_l / information_l, which only the jump test reads; the engine
+  // runner turns it off without the test (their P H_dᵀ and S_dd products every sample: the seed
+  // configuration ran at 0.82–0.84 M samples/s with them, 0.88–0.90 M without, 25 Dec 2026).
+  bool jump_score = true;
   EkfWarmStartOptions warm_start;
   // Adapted as the augmented EKF's (the seed's fixed Q: enabled = false). The seed's q_jerk =
   // 2000 leaves alpha too free for most motions, so it absorbs the open-loop angle's and the
@@ -181,7 +185,8 @@ struct EkfStepInfo {
   // the d block of S. Summed over a window they give the generalised likelihood ratio test
   // of a jump of l (any one sensor that slips moves l = A2 − A1; convergence.h): a jump Δ adds
   // H_dl Δ to every ν_d, coherently over the window. Only d: it holds no gravity, so the
-  // gravity angle's errors (the seed EKF's integrated psi between holds) do not enter.
+  // gravity angle's errors (the seed EKF's integrated psi between holds) do not enter. Zero
+  // when the filter's jump_score option is off.
   Vec2 score_l = Vec2::Zero();
   Mat2 information_l = Mat2::Zero();
 };
@@ -294,7 +299,8 @@ void ApplyWarmStart(const EkfWarmStart& w, Eigen::Matrix<double, N, 1>* x,
 // whose error is second order in the gain's (the Joseph form's point); (r, c) and (c, r) then
 // differ by rounding, and P is made exactly symmetric after the five updates. `h` and
 // `innovation` are the unwhitened ones (rows [dx, dy, sx, sy, omega_gyro]); info gets the
-// innovation, the NIS νᵀ S⁻¹ ν (Σ ν̃ᵢ² / sᵢ) and score_l / information_l (from the prior P).
+// innovation, the NIS νᵀ S⁻¹ ν (Σ ν̃ᵢ² / sᵢ) and, with `jump_score`, score_l / information_l
+// (from the prior P).
 //
 // `hold_distances`: the distance states (2..5) are considered, not estimated (a Schmidt
 // update): their gain rows are zero, so x and P of r, l stay as they are, while the other
@@ -310,10 +316,10 @@ template <int N>
 void SequentialJosephUpdate(const Eigen::Matrix<double, 5, N>& h, const Vec5& innovation,
                             const Mat5& r, const Mat5& whitening, Eigen::Matrix<double, N, 1>* x,
                             Eigen::Matrix<double, N, N>* p, EkfStepInfo* info,
-                            bool hold_distances = false) {
+                            bool hold_distances = false, bool jump_score = true) {
   using VecN = Eigen::Matrix<double, N, 1>;
   info->innovation = innovation;
-  {  // EkfStepInfo::score_l: the d rows' own S block, S_dd = H_d P H_dᵀ + R_dd.
+  if (jump_score) {  // EkfStepInfo::score_l: the d rows' own S block, S_dd = H_d P H_dᵀ + R_dd.
     const Eigen::Matrix<double, N, 2> p_hdt = p->lazyProduct(h.template topRows<2>().transpose());
     Mat2 s_dd = h.template topRows<2>().lazyProduct(p_hdt) + r.template block<2, 2>(0, 0);
     s_dd(0, 1) = s_dd(1, 0) = 0.5 * (s_dd(0, 1) + s_dd(1, 0));

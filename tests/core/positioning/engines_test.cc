@@ -287,6 +287,32 @@ TEST(SequentialJosephUpdate, EqualsTheJointJosephUpdate) {
   }
 }
 
+// jump_score off (the engine runner's choice without the jump test): the same update bit for
+// bit (the score is an output only), and the score left at zero.
+TEST(SequentialJosephUpdate, WithoutTheJumpScoreTheUpdateIsTheSame) {
+  std::srand(13);
+  const Mat8 a = Mat8::Random();
+  const Mat8 p = a * a.transpose() + 0.1 * Mat8::Identity();
+  const Mat5 b = Mat5::Random();
+  const Mat5 r = 0.01 * (b * b.transpose() + 0.05 * Mat5::Identity());
+  const Eigen::Matrix<double, 5, 8> h = Eigen::Matrix<double, 5, 8>::Random();
+  const Vec5 nu = Vec5::Random();
+  for (const bool hold : {false, true}) {
+    Vec8 x_with = Vec8::Random(), x_without = x_with;
+    Mat8 p_with = p, p_without = p;
+    EkfStepInfo with, without;
+    SequentialJosephUpdate<8>(h, nu, r, WhiteningOf(r), &x_with, &p_with, &with, hold, true);
+    SequentialJosephUpdate<8>(h, nu, r, WhiteningOf(r), &x_without, &p_without, &without, hold,
+                              false);
+    EXPECT_EQ(x_with, x_without) << hold;
+    EXPECT_EQ(p_with, p_without) << hold;
+    EXPECT_EQ(with.nis, without.nis) << hold;
+    EXPECT_GT(with.information_l.norm(), 0.0) << hold;
+    EXPECT_EQ(without.score_l, Vec2::Zero()) << hold;
+    EXPECT_EQ(without.information_l, Mat2::Zero()) << hold;
+  }
+}
+
 // hold_distances (the static samples' update): the distance states are left exactly as they
 // were, and P stays the covariance of the estimate's error — Joseph's form holds for any gain,
 // so the masked gain must not be paired with the optimal-gain shortcut P − K S Kᵀ. Checked by
