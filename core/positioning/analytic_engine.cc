@@ -319,11 +319,21 @@ double AnalyticEngine::KdeMode(const float* values, int n, int grid, float* scra
   const double median = q[1];
   const double q25 = q[0];
   const double iqr = static_cast<double>(q[2]) - q25;
-  double mean = 0.0;
-  for (int i = 0; i < n; ++i) mean += values[i];
-  mean /= n;
-  double var = 0.0;
-  for (int i = 0; i < n; ++i) var += (values[i] - mean) * (values[i] - mean);
+  // Four partial sums each (one chain of additions was latency-bound: a third of this
+  // function's time went to these two loops and the Newton sums below).
+  double lane[4] = {0.0, 0.0, 0.0, 0.0};
+  int i4 = 0;
+  for (; i4 + 4 <= n; i4 += 4) {
+    for (int j = 0; j < 4; ++j) lane[j] += values[i4 + j];
+  }
+  for (; i4 < n; ++i4) lane[0] += values[i4];
+  const double mean = ((lane[0] + lane[1]) + (lane[2] + lane[3])) / n;
+  std::fill(lane, lane + 4, 0.0);
+  for (i4 = 0; i4 + 4 <= n; i4 += 4) {
+    for (int j = 0; j < 4; ++j) lane[j] += (values[i4 + j] - mean) * (values[i4 + j] - mean);
+  }
+  for (; i4 < n; ++i4) lane[0] += (values[i4] - mean) * (values[i4] - mean);
+  const double var = (lane[0] + lane[1]) + (lane[2] + lane[3]);
   const double sd = std::sqrt(var / std::max(1, n - 1));
   // Silverman's rule of thumb: h = 0.9 · min(sd, IQR/1.34) · n^(−1/5).
   double spread = iqr > 0.0 ? std::min(sd, iqr / 1.34) : sd;
@@ -340,9 +350,10 @@ double AnalyticEngine::KdeMode(const float* values, int n, int grid, float* scra
   // instead of O(n·grid) exponentials, which made Estimate() cost ≈ 9 ms for 4096 pairs. Its
   // node only seeds the exact mean-shift below, so the returned mode is unchanged in kind.
   const double step = (hi - lo) / (grid - 1);
+  const double inv_step = 1.0 / step;  // a product per value, not a division
   std::vector<double> counts(static_cast<size_t>(grid), 0.0);
   for (int i = 0; i < n; ++i) {
-    const double u = (values[i] - lo) / step;
+    const double u = (values[i] - lo) * inv_step;
     if (!(u >= 0.0) || u > grid - 1) continue;  // beyond ±3 spreads: the tails
     const int g = std::min(static_cast<int>(u), grid - 2);
     const double frac = u - g;
@@ -387,8 +398,10 @@ double AnalyticEngine::KdeMode(const float* values, int n, int grid, float* scra
   // but linear: it took tens of steps, each ~n/2 exponentials, and was 40 % of the seed
   // configuration's pipeline). Both stop at the same stationary point.
   // The sums run over the values within ±(4 h + margin) of the centre they were gathered at,
-  // in their original order, so they are the sums over all n values (bit for bit) while x
-  // stays within `margin` of that centre; they are gathered again when it leaves.
+  // in their original order, so they hold every value within 4 h of x while x stays within
+  // `margin` of that centre (they are gathered again when it leaves); the order of the
+  // additions (two interleaved sums over the gathered values) depends on that centre, the
+  // result on it only by rounding.
   const double margin = 2.0 * h;
   double centre = best_x;
   int m = 0;
@@ -408,15 +421,23 @@ double AnalyticEngine::KdeMode(const float* values, int n, int grid, float* scra
       centre = x;
       gather();
     }
-    double s0 = 0.0, s1 = 0.0, s2 = 0.0;
-    for (int i = 0; i < m; ++i) {
+    // Two interleaved sets of sums (as the moments above: one chain of additions each).
+    double s0a = 0.0, s1a = 0.0, s2a = 0.0, s0b = 0.0, s1b = 0.0, s2b = 0.0;
+    auto add = [&](int i, double* s0, double* s1, double* s2) {
       const double z = scratch[i] - x;
-      if (std::abs(z) > 4.0 * h) continue;
+      if (std::abs(z) > 4.0 * h) return;
       const double k = std::exp(static_cast<float>(-z * z * inv2h2));
-      s0 += k;
-      s1 += k * z;
-      s2 += k * z * z;
+      *s0 += k;
+      *s1 += k * z;
+      *s2 += k * z * z;
+    };
+    int i2 = 0;
+    for (; i2 + 2 <= m; i2 += 2) {
+      add(i2, &s0a, &s1a, &s2a);
+      add(i2 + 1, &s0b, &s1b, &s2b);
     }
+    if (i2 < m) add(i2, &s0a, &s1a, &s2a);
+    const double s0 = s0a + s0b, s1 = s1a + s1b, s2 = s2a + s2b;
     if (!(s0 > 0.0)) break;
     const double curvature = s0 - s2 * inv_h2;  // −f'' (up to the positive factor)
     double dx = s1 / s0;                        // mean-shift
