@@ -77,22 +77,30 @@ void EkfAugmented::Reanchor(const EngineSample& s) {
 }
 
 Vec5 EkfAugmented::Measurement(const Vec8& x, double g) {
+  return Measurement(x, g, std::sin(x[6]), std::cos(x[6]));
+}
+
+Vec5 EkfAugmented::Measurement(const Vec8& x, double g, double sin_psi, double cos_psi) {
   const double w2 = x[0] * x[0], a = x[1];
   Vec5 h;
-  h << -a * x[5] - w2 * x[4], a * x[4] - w2 * x[5], -a * x[3] - w2 * x[2] + g * std::sin(x[6]),
-      a * x[2] - w2 * x[3] + g * std::cos(x[6]), x[0] + x[7];
+  h << -a * x[5] - w2 * x[4], a * x[4] - w2 * x[5], -a * x[3] - w2 * x[2] + g * sin_psi,
+      a * x[2] - w2 * x[3] + g * cos_psi, x[0] + x[7];
   return h;
 }
 
 Mat58 EkfAugmented::MeasurementJacobian(const Vec8& x, double g) {
+  return MeasurementJacobian(x, g, std::sin(x[6]), std::cos(x[6]));
+}
+
+Mat58 EkfAugmented::MeasurementJacobian(const Vec8& x, double g, double sin_psi, double cos_psi) {
   const double w = x[0], w2 = w * w, a = x[1];
-  const double rx = x[2], ry = x[3], lx = x[4], ly = x[5], psi = x[6];
+  const double rx = x[2], ry = x[3], lx = x[4], ly = x[5];
   Mat58 h;
-  //     omega      alpha  rx   ry   lx   ly   psi                 b
-  h << -2 * w * lx, -ly, 0, 0, -w2, -a, 0, 0,                 //
-      -2 * w * ly, lx, 0, 0, a, -w2, 0, 0,                    //
-      -2 * w * rx, -ry, -w2, -a, 0, 0, g * std::cos(psi), 0,  //
-      -2 * w * ry, rx, a, -w2, 0, 0, -g * std::sin(psi), 0,   //
+  //     omega      alpha  rx   ry   lx   ly   psi           b
+  h << -2 * w * lx, -ly, 0, 0, -w2, -a, 0, 0,           //
+      -2 * w * ly, lx, 0, 0, a, -w2, 0, 0,              //
+      -2 * w * rx, -ry, -w2, -a, 0, 0, g * cos_psi, 0,  //
+      -2 * w * ry, rx, a, -w2, 0, 0, -g * sin_psi, 0,   //
       1, 0, 0, 0, 0, 0, 0, 1;
   return h;
 }
@@ -204,15 +212,16 @@ EkfStepInfo EkfAugmented::PushImpl(const EngineSample& s, EkfAugmentedPrior* pri
     prior->p = p_;
     prior->psi_input = warm;
   }
-  Mat58 h = MeasurementJacobian(x_, g);
+  const double sin_psi = std::sin(x_[6]), cos_psi = std::cos(x_[6]);
+  Mat58 h = MeasurementJacobian(x_, g, sin_psi, cos_psi);
   if (warm) h.col(6).setZero();
   EkfStepInfo info;
   // Not EngineSample::calibration_variance (the seed EKF's): measured on the accuracy bench
   // (seeds 6–15, docs/accuracy.md), the difference channel's part changed nothing beyond
   // ±0.2 points, and the mean channel's let psi, a state here that the white-jerk model lets
   // follow an angle error, drift with the gyro (static_heavy seed 9, perturbed: 0.7 → 290 %).
-  SequentialJosephUpdate<8>(h, y - Measurement(x_, g), r_, whitening_, &x_, &p_, &info,
-                            s.is_static || !distances_started_, options_.jump_score);
+  SequentialJosephUpdate<8>(h, y - Measurement(x_, g, sin_psi, cos_psi), r_, whitening_, &x_, &p_,
+                            &info, s.is_static || !distances_started_, options_.jump_score);
   if (warm) {
     x_[6] = s.psi_rad;  // the zeroed column leaves psi uncorrected; keep the input exactly
   }

@@ -113,6 +113,10 @@ class EkfAugmented {
   static Mat8 InitialCovariance(const EkfAugmentedOptions& options, double gyro_variance);
   static Vec5 Measurement(const Vec8& x, double gravity_mps2);
   static Mat58 MeasurementJacobian(const Vec8& x, double gravity_mps2);
+  // The same two with psi's sine and cosine given (Push: one sincos for both).
+  static Vec5 Measurement(const Vec8& x, double gravity_mps2, double sin_psi, double cos_psi);
+  static Mat58 MeasurementJacobian(const Vec8& x, double gravity_mps2, double sin_psi,
+                                   double cos_psi);
   static Vec5 Observe(const EngineSample& s);
   bool warming_up() const;
 

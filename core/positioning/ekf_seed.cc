@@ -205,9 +205,9 @@ Mat56 EkfSeed::MeasurementJacobian(const Vec6& x) {
 Vec5 EkfSeed::Observe(const EngineSample& s, double g) {
   const Vec2 d = s.f2_in_a1 - s.f1_in_a1;
   const Vec2 m = 0.5 * (s.f1_in_a1 + s.f2_in_a1);
+  const double sin_psi = std::sin(s.psi_rad), cos_psi = std::cos(s.psi_rad);  // one sincos
   Vec5 y;
-  y << d.x(), d.y(), m.x() - g * std::sin(s.psi_rad), m.y() - g * std::cos(s.psi_rad),
-      s.omega_gyro_rad_s;
+  y << d.x(), d.y(), m.x() - g * sin_psi, m.y() - g * cos_psi, s.omega_gyro_rad_s;
   return y;
 }
 
