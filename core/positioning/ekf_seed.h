@@ -342,8 +342,10 @@ void SequentialJosephUpdate(const Eigen::Matrix<double, 5, N>& h, const Vec5& in
   double nis = 0.0;
   for (int i = 0; i < 5; ++i) {
     const VecN hi = hw.col(i);
-    VecN a;  // P hᵀ, as Pᵀ hᵀ (P symmetric, up to this loop's rounding): contiguous columns
-    for (int rr = 0; rr < N; ++rr) a[rr] = p->col(rr).dot(hi);
+    // P hᵀ as a sum of P's columns: N dot products of rows, each ending in a horizontal sum,
+    // made the seed configuration 4 % slower (0.95 against 0.99 M samples/s, 25 Dec 2026).
+    VecN a = VecN::Zero();
+    for (int c = 0; c < N; ++c) a += p->col(c) * hi[c];
     const double s = hi.dot(a) + 1.0;
     const double inv_s = 1.0 / s;  // one division, not N
     VecN k = a * inv_s;
