@@ -319,21 +319,19 @@ double AnalyticEngine::KdeMode(const float* values, int n, int grid, float* scra
   const double median = q[1];
   const double q25 = q[0];
   const double iqr = static_cast<double>(q[2]) - q25;
-  // Four partial sums each (one chain of additions was latency-bound: a third of this
-  // function's time went to these two loops and the Newton sums below).
-  double lane[4] = {0.0, 0.0, 0.0, 0.0};
-  int i4 = 0;
-  for (; i4 + 4 <= n; i4 += 4) {
-    for (int j = 0; j < 4; ++j) lane[j] += values[i4 + j];
-  }
-  for (; i4 < n; ++i4) lane[0] += values[i4];
-  const double mean = ((lane[0] + lane[1]) + (lane[2] + lane[3])) / n;
-  std::fill(lane, lane + 4, 0.0);
-  for (i4 = 0; i4 + 4 <= n; i4 += 4) {
-    for (int j = 0; j < 4; ++j) lane[j] += (values[i4 + j] - mean) * (values[i4 + j] - mean);
-  }
-  for (; i4 < n; ++i4) lane[0] += (values[i4] - mean) * (values[i4] - mean);
-  const double var = (lane[0] + lane[1]) + (lane[2] + lane[3]);
+  // Σ term(values[i]) in four partial sums (one chain of additions was latency-bound: these
+  // two sums and the Newton sums below took two fifths of this function's time, perf).
+  auto sum4 = [values, n](auto term) {
+    double lane[4] = {0.0, 0.0, 0.0, 0.0};
+    int i = 0;
+    for (; i + 4 <= n; i += 4) {
+      for (int j = 0; j < 4; ++j) lane[j] += term(values[i + j]);
+    }
+    for (; i < n; ++i) lane[0] += term(values[i]);
+    return (lane[0] + lane[1]) + (lane[2] + lane[3]);
+  };
+  const double mean = sum4([](double v) { return v; }) / n;
+  const double var = sum4([mean](double v) { return (v - mean) * (v - mean); });
   const double sd = std::sqrt(var / std::max(1, n - 1));
   // Silverman's rule of thumb: h = 0.9 · min(sd, IQR/1.34) · n^(−1/5).
   double spread = iqr > 0.0 ? std::min(sd, iqr / 1.34) : sd;
