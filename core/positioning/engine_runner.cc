@@ -20,10 +20,9 @@ std::string RefinementToCbor(const calibration::SessionRefinementResult& x);
 // start's errors-in-variables correction. The two filters' options share these fields.
 template <typename Filter, typename FilterOptions>
 Result<Filter> CreateFilter(FilterOptions o, const Mat5& r, double gravity_mps2,
-                            double alpha_noise_variance, bool jump_score) {
+                            double alpha_noise_variance) {
   o.r = r;
   o.gravity_mps2 = gravity_mps2;
-  o.jump_score = jump_score;
   o.warm_start.alpha_noise_variance = alpha_noise_variance;
   return Filter::Create(o);
 }
@@ -138,6 +137,9 @@ Result<std::unique_ptr<EngineRunner>> EngineRunner::Create(const Calibration& ca
                             SensorConverter::Create(calibration, units, need));
   std::unique_ptr<EngineRunner> r(new EngineRunner());
   r->options_ = options;
+  // The EKFs' jump-test score (EkfSeedOptions::jump_score): only the jump test reads it.
+  r->options_.ekf.jump_score = r->options_.ekf_aug.jump_score =
+      options.detect_slips && options.convergence.jump_test;
   r->dt_s_ = dt_s;
   r->hold_threshold_rad_s_ = options.hold_strict_rad_s;
   r->gravity_mps2_ = conv.gravity_mps2();
@@ -875,11 +877,10 @@ void EngineRunner::ProcessAligned(const EngineSample& s) {
                                      5.0 * std::sqrt(std::max(0.0, static_omega_scatter_ / n)));
     for (Slot& slot : slots_) {
       if (slot.kind == EngineKind::kEkf) {
-        auto e = CreateFilter<EkfSeed>(options_.ekf, r_, gravity_mps2_, alpha_var, JumpScore());
+        auto e = CreateFilter<EkfSeed>(options_.ekf, r_, gravity_mps2_, alpha_var);
         if (e.ok()) slot.ekf = std::move(e).value();
       } else if (slot.kind == EngineKind::kEkfAugmented) {
-        auto e =
-            CreateFilter<EkfAugmented>(options_.ekf_aug, r_, gravity_mps2_, alpha_var, JumpScore());
+        auto e = CreateFilter<EkfAugmented>(options_.ekf_aug, r_, gravity_mps2_, alpha_var);
         if (e.ok()) slot.ekf_aug = std::move(e).value();
       }
     }
@@ -1279,10 +1280,9 @@ Status EngineRunner::LoadSlot(ArchiveReader* r, Slot* slot) const {
   if (has) {
     if (slot->kind != EngineKind::kEkf) return DataLoss("checkpoint: ekf engine mismatch");
     // The warm start's alpha variance is part of the saved filter state.
-    ACCELPOS_ASSIGN_OR_RETURN(
-        EkfSeed f,
-        CreateFilter<EkfSeed>(options_.ekf, r_, gravity_mps2_,
-                              options_.ekf.warm_start.alpha_noise_variance, JumpScore()));
+    ACCELPOS_ASSIGN_OR_RETURN(EkfSeed f,
+                              CreateFilter<EkfSeed>(options_.ekf, r_, gravity_mps2_,
+                                                    options_.ekf.warm_start.alpha_noise_variance));
     ACCELPOS_RETURN_IF_ERROR(f.Load(r));
     slot->ekf = std::move(f);
   }
@@ -1295,7 +1295,7 @@ Status EngineRunner::LoadSlot(ArchiveReader* r, Slot* slot) const {
     ACCELPOS_ASSIGN_OR_RETURN(
         EkfAugmented f,
         CreateFilter<EkfAugmented>(options_.ekf_aug, r_, gravity_mps2_,
-                                   options_.ekf_aug.warm_start.alpha_noise_variance, JumpScore()));
+                                   options_.ekf_aug.warm_start.alpha_noise_variance));
     ACCELPOS_RETURN_IF_ERROR(f.Load(r));
     slot->ekf_aug = std::move(f);
   }

@@ -287,9 +287,6 @@ class EngineRunner {
     bool has_engine() const { return analytic || ekf || ekf_aug || rls; }
   };
   Status LoadSlot(ArchiveReader* r, Slot* slot) const;
-  // Whether the EKFs fill their steps' jump-test score (EkfSeedOptions::jump_score): only the
-  // jump test reads it.
-  bool JumpScore() const { return options_.detect_slips && options_.convergence.jump_test; }
   // Every engine's monitor to the phase the front end is in.
   void SetPhase(ConvergenceState phase);
 

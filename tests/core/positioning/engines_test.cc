@@ -249,14 +249,27 @@ TEST(EkfAugmented, JacobianMatchesCentralDifferences) {
 // P⁺ = (I − K H) P (I − K H)ᵀ + K R Kᵀ: the same x, P and NIS in exact arithmetic, so equal to
 // rounding (1e-10 relative: 8×8 products of O(1) entries, S conditioned to ≈ 1e3 here) on
 // random draws with a correlated R, the filters' real case (the static covariance).
+// A random update problem: P = A Aᵀ + 0.1 I, R = r_scale (B Bᵀ + 0.05 I) (correlated, as the
+// static covariance), H uniform in [−1, 1]; drawn in that order from std::rand.
+struct RandomUpdate {
+  Mat8 p;
+  Mat5 r;
+  Eigen::Matrix<double, 5, 8> h;
+};
+RandomUpdate DrawRandomUpdate(double r_scale) {
+  RandomUpdate u;
+  const Mat8 a = Mat8::Random();
+  u.p = a * a.transpose() + 0.1 * Mat8::Identity();
+  const Mat5 b = Mat5::Random();
+  u.r = r_scale * (b * b.transpose() + 0.05 * Mat5::Identity());
+  u.h = Eigen::Matrix<double, 5, 8>::Random();
+  return u;
+}
+
 TEST(SequentialJosephUpdate, EqualsTheJointJosephUpdate) {
   std::srand(7);
   for (int trial = 0; trial < 20; ++trial) {
-    const Mat8 a = Mat8::Random();
-    const Mat8 p = a * a.transpose() + 0.1 * Mat8::Identity();
-    const Mat5 b = Mat5::Random();
-    const Mat5 r = 0.01 * (b * b.transpose() + 0.05 * Mat5::Identity());
-    const Eigen::Matrix<double, 5, 8> h = Eigen::Matrix<double, 5, 8>::Random();
+    const auto [p, r, h] = DrawRandomUpdate(0.01);
     const Vec5 nu = Vec5::Random();
     const Vec8 x0 = Vec8::Random();
 
@@ -291,11 +304,7 @@ TEST(SequentialJosephUpdate, EqualsTheJointJosephUpdate) {
 // bit (the score is an output only), and the score left at zero.
 TEST(SequentialJosephUpdate, WithoutTheJumpScoreTheUpdateIsTheSame) {
   std::srand(13);
-  const Mat8 a = Mat8::Random();
-  const Mat8 p = a * a.transpose() + 0.1 * Mat8::Identity();
-  const Mat5 b = Mat5::Random();
-  const Mat5 r = 0.01 * (b * b.transpose() + 0.05 * Mat5::Identity());
-  const Eigen::Matrix<double, 5, 8> h = Eigen::Matrix<double, 5, 8>::Random();
+  const auto [p, r, h] = DrawRandomUpdate(0.01);
   const Vec5 nu = Vec5::Random();
   for (const bool hold : {false, true}) {
     Vec8 x_with = Vec8::Random(), x_without = x_with;
@@ -323,11 +332,7 @@ TEST(SequentialJosephUpdate, WithoutTheJumpScoreTheUpdateIsTheSame) {
 // P − s k kᵀ with the masked gain misses by 24–52 % of it on such draws (numpy, 3 draws).
 TEST(SequentialJosephUpdate, HoldDistancesKeepsThemAndTheCovarianceOfTheRest) {
   std::srand(11);
-  const Mat8 a = Mat8::Random();
-  const Mat8 p = a * a.transpose() + 0.1 * Mat8::Identity();
-  const Mat5 b = Mat5::Random();
-  const Mat5 r = 0.3 * (b * b.transpose() + 0.05 * Mat5::Identity());
-  const Eigen::Matrix<double, 5, 8> h = Eigen::Matrix<double, 5, 8>::Random();
+  const auto [p, r, h] = DrawRandomUpdate(0.3);
   const Vec8 x0 = Vec8::Random();
   const Mat5 w = WhiteningOf(r);
 
