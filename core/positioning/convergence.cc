@@ -135,7 +135,7 @@ bool ConvergenceMonitor::PushSample(const EngineSample& s, double dt_s, double n
   const Vec2 jump = ldlt.solve(b);
   last_jump_statistic_ = b.dot(jump);
   last_jump_m_ = jump.norm();
-  if (state_ != ConvergenceState::kConverged || !(last_jump_statistic_ > jump_threshold_)) {
+  if (!sigmas_within_bound_ || !(last_jump_statistic_ > jump_threshold_)) {
     jump_run_ = 0;
     return false;
   }
@@ -193,6 +193,7 @@ ConvergenceState ConvergenceMonitor::Update(double t_s, const EngineEstimate& e)
   if (!e.valid || excitation_ < options_.min_excitation) {
     state_ = ConvergenceState::kInsufficientExcitation;
     converged_since_s_ = -1.0;
+    sigmas_within_bound_ = false;
     return state_;
   }
   const DistanceTriple d = DistancesOf(e);
@@ -222,6 +223,7 @@ ConvergenceState ConvergenceMonitor::Update(double t_s, const EngineEstimate& e)
     bound[k] = std::max(options_.relative_sigma * values[k], options_.absolute_sigma_m);
     ok = ok && std::isfinite(sigmas[k]) && sigmas[k] <= bound[k];
   }
+  sigmas_within_bound_ = ok;
   // Stability over the last window of motion time: needs that much motion in the history.
   // The newest entry holds the current values.
   const HistoryEntry& newest = history_[(history_write_ - 1 + cap) % cap];
@@ -253,7 +255,9 @@ ConvergenceState ConvergenceMonitor::Update(double t_s, const EngineEstimate& e)
 }
 
 void ConvergenceMonitor::Save(ArchiveWriter* w) const {
-  w->Tag(0x434f4e04);  // "CON" v4: + the NIS test's persistence count (v3: bucketed history)
+  // "CON" v5: + whether the sds were within bound (v4: the NIS test's persistence count; v3:
+  // bucketed history).
+  w->Tag(0x434f4e05);
   w->I64(static_cast<std::int64_t>(state_));
   w->F64(excitation_);
   w->F64(motion_time_s_);
@@ -294,6 +298,7 @@ void ConvergenceMonitor::Save(ArchiveWriter* w) const {
   w->I64(slips_);
   w->Bool(diverged_pending_);
   w->F64(converged_since_s_);
+  w->Bool(sigmas_within_bound_);
   // The jump test's blocks in use, oldest first.
   const int blocks = static_cast<int>(ring_score_.size());
   w->I64(ring_count_);
@@ -312,7 +317,7 @@ void ConvergenceMonitor::Save(ArchiveWriter* w) const {
 }
 
 Status ConvergenceMonitor::Load(ArchiveReader* r) {
-  ACCELPOS_RETURN_IF_ERROR(r->Tag(0x434f4e04, "convergence"));
+  ACCELPOS_RETURN_IF_ERROR(r->Tag(0x434f4e05, "convergence"));
   std::int64_t state = 0, hc = 0, nc = 0, holdoff = 0, slips = 0;
   ACCELPOS_RETURN_IF_ERROR(r->I64(&state, "convergence state"));
   if (state < 0 || state > static_cast<std::int64_t>(ConvergenceState::kDiverged)) {
@@ -353,6 +358,7 @@ Status ConvergenceMonitor::Load(ArchiveReader* r) {
   slips_ = static_cast<int>(slips);
   ACCELPOS_RETURN_IF_ERROR(r->Bool(&diverged_pending_, "convergence pending"));
   ACCELPOS_RETURN_IF_ERROR(r->F64(&converged_since_s_, "convergence since"));
+  ACCELPOS_RETURN_IF_ERROR(r->Bool(&sigmas_within_bound_, "convergence sigmas within bound"));
   std::int64_t rc = 0, bn = 0;
   ACCELPOS_RETURN_IF_ERROR(r->I64(&rc, "convergence jump blocks"));
   const int blocks = static_cast<int>(ring_score_.size());

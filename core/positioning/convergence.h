@@ -70,11 +70,20 @@ struct ConvergenceOptions {
   // at the start of the recording's last move, 4.5 % at the end; 48 % with the calibration
   // noise; 2.4 % with this persistence). A real slip's NIS stays up: it is detected 2 s later.
   int nis_persist_samples = 2000;
-  // OFF by default: with the PERTURBED calibration it raised false alarms late in
-  // recordings (measured, ekf-aug, seeds 23/37/41 × thesis/tilted/noisy/short_arm: 6 of 12
-  // perturbed runs, 0 of 12 with the true calibration), and a re-opening with too little
-  // motion left ruins the result (thesis 37: |A1A2| 0.24 m instead of 0.44 m). Enable it where
-  // the calibration is good (slip_detection_test.cc) until the re-opening keeps a fallback.
+  // OFF by default (`solve --slip-test` turns it on for both EKFs). It runs only while the
+  // latest estimate's sds are within the §12 bound (a filter whose P is that small cannot
+  // absorb a jump by itself; one still converging, or re-opened by a calibration update,
+  // adapts to a slip on its own), and the engine runner arms it only once the session has
+  // refined its calibration (the stored calibration's errors follow the motion as a moved
+  // sensor's do). Measured with both (25 Dec 2026, every scenario × seeds 1-10 × true and
+  // perturbed calibration, --slip-test): false alarms ekf-aug 27 → 2 of 160 runs (the final
+  // results as without the test but for 0.02 points), seed EKF 6 → 7, two of them ruinous
+  // (perturbed calibration: slow seed 3 ended at 1615 %, long_arm seed 8 at 29 %; its sds are
+  // 5-40× too small, docs/accuracy.md); a (0.03, −0.04) m slip of a2 on the thesis seeds the
+  // threshold was measured on: detected 5 of 5 by both (4 before, slip_detection_test.cc).
+  // Still not on by default even for the augmented EKF: with sensors quieter than the ADC
+  // step (thesis seed 24, noise off, EngineRunnerTest) its innovations are quantisation, far
+  // from the Gaussian the threshold assumes, and it fired three times (worst 0.88 % → 9.1 %).
   bool jump_test = false;
   int jump_block_samples = 100;  // the window is nis_window / this many whole blocks
   // Innovations are not white: the accelerometers' low-pass and the filter's own kinematic
@@ -174,6 +183,8 @@ class ConvergenceMonitor {
   int slips_ = 0;
   bool diverged_pending_ = false;
   double converged_since_s_ = -1.0;
+  // The latest estimate's sds were all within §12's bound (Update): the jump test's gate.
+  bool sigmas_within_bound_ = false;
 };
 
 // The χ²(k) value exceeded with probability p (any 0 < p < 1; core/noise/chi2.h's exact

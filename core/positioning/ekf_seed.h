@@ -319,7 +319,10 @@ void SequentialJosephUpdate(const Eigen::Matrix<double, 5, N>& h, const Vec5& in
                             bool hold_distances = false, bool jump_score = true) {
   using VecN = Eigen::Matrix<double, N, 1>;
   info->innovation = innovation;
-  if (jump_score) {  // EkfStepInfo::score_l: the d rows' own S block, S_dd = H_d P H_dᵀ + R_dd.
+  // EkfStepInfo::score_l from the scalar updates below, see there; while the distances' gains
+  // are held the second update's P is not P − a₀a₀ᵀ/s₀, so then from S_dd directly.
+  const bool score_from_updates = jump_score && !hold_distances;
+  if (jump_score && hold_distances) {  // the d rows' own S block, S_dd = H_d P H_dᵀ + R_dd
     const Eigen::Matrix<double, N, 2> p_hdt = p->lazyProduct(h.template topRows<2>().transpose());
     Mat2 s_dd = h.template topRows<2>().lazyProduct(p_hdt) + r.template block<2, 2>(0, 0);
     s_dd(0, 1) = s_dd(1, 0) = 0.5 * (s_dd(0, 1) + s_dd(1, 0));
@@ -339,6 +342,8 @@ void SequentialJosephUpdate(const Eigen::Matrix<double, 5, N>& h, const Vec5& in
       nu[i] += whitening(i, j) * innovation[j];
     }
   }
+  const Vec2 nu_d = nu.template head<2>();  // the whitened d innovations at the prior
+  double s0 = 1.0, s1 = 1.0, c01 = 0.0;
   double nis = 0.0;
   for (int i = 0; i < 5; ++i) {
     const VecN hi = hw.col(i);
@@ -347,6 +352,12 @@ void SequentialJosephUpdate(const Eigen::Matrix<double, 5, N>& h, const Vec5& in
     VecN a = VecN::Zero();
     for (int c = 0; c < N; ++c) a += p->col(c) * hi[c];
     const double s = hi.dot(a) + 1.0;
+    if (score_from_updates && i == 0) {
+      s0 = s;
+      c01 = hw.col(1).dot(a);  // h_w1 P h_w0ᵀ
+    } else if (score_from_updates && i == 1) {
+      s1 = s;
+    }
     const double inv_s = 1.0 / s;  // one division, not N
     VecN k = a * inv_s;
     if (hold_distances) k.template segment<4>(2).setZero();
@@ -370,6 +381,22 @@ void SequentialJosephUpdate(const Eigen::Matrix<double, 5, N>& h, const Vec5& in
     }
   }
   info->nis = nis;
+  if (score_from_updates) {
+    // W is lower triangular, so the first two whitened rows combine the d rows alone, with
+    // W_dd = L_dd⁻¹: S_w = H_w P H_wᵀ + I = W_dd S_dd W_ddᵀ, and score_l = H_wlᵀ S_w⁻¹ ν_w =
+    // H_dlᵀ S_dd⁻¹ ν_d, information_l = H_wlᵀ S_w⁻¹ H_wl (H_wl: the whitened rows' l columns).
+    // S_w from the first two scalar updates: s₀ = S_w(0,0), c₀₁ = h_w1 a₀ = S_w(0,1), and the
+    // second update's s₁ = h_w1 P₁ h_w1ᵀ + 1 with P₁ = P − a₀a₀ᵀ/s₀ (what the Joseph form gives
+    // in exact arithmetic), so S_w(1,1) = s₁ + c₀₁²/s₀. Three scalars instead of the O(N²)
+    // P H_dᵀ, which was 6 % of the seed configuration (25 Dec 2026).
+    Mat2 s_w;
+    s_w << s0, c01, c01, s1 + c01 * c01 / s0;
+    Mat2 h_wl;  // row i: whitened measurement i's l columns
+    h_wl << hw(4, 0), hw(5, 0), hw(4, 1), hw(5, 1);
+    const Mat2 s_inv_h = s_w.inverse() * h_wl;  // 2×2, positive definite
+    info->score_l.noalias() = s_inv_h.transpose() * nu_d;
+    info->information_l.noalias() = h_wl.transpose() * s_inv_h;
+  }
 }
 
 }  // namespace accelpos::positioning

@@ -906,6 +906,13 @@ void EngineRunner::ProcessAligned(const EngineSample& s) {
   if (dt > options_.gap_factor * dt_s_) dt = dt_s_;
   ++engine_samples_;
   const bool estimate_now = engine_samples_ % options_.estimate_every == 0;
+  // The jump test (convergence.h) waits for the session's first refined calibration: until
+  // then the stored calibration's errors leave residuals that follow the motion as a moved
+  // sensor's do, and the test cannot tell them apart (measured, thesis seeds 1-6, perturbed
+  // calibration, ekf-aug: all four false alarms came 0.4-4 s before the first calibration
+  // update, none after one). Without refinement (refine_calibration false: the calibration is
+  // trusted) it runs from the start. Where the holds never allow a refinement, it never runs.
+  const bool jump_armed = !options_.refine_calibration || calibration_updates_ > 0;
   for (Slot& slot : slots_) {
     EkfStepInfo step;
     step.nis = -1.0;
@@ -920,9 +927,10 @@ void EngineRunner::ProcessAligned(const EngineSample& s) {
       has_score = true;
     }
     const bool use = options_.detect_slips && has_score;
+    const bool jump = use && jump_armed;
     const bool fired =
-        slot.monitor->PushSample(s, dt, use ? step.nis : -1.0, use ? &step.score_l : nullptr,
-                                 use ? &step.information_l : nullptr);
+        slot.monitor->PushSample(s, dt, use ? step.nis : -1.0, jump ? &step.score_l : nullptr,
+                                 jump ? &step.information_l : nullptr);
     if (fired && options_.detect_slips) {
       if (slot.ekf) slot.ekf->ReopenDistances(options_.reopen_sigma_m);
       if (slot.ekf_aug) slot.ekf_aug->ReopenDistances(options_.reopen_sigma_m);

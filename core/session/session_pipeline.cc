@@ -224,8 +224,8 @@ Result<std::string> Decompress(const std::string& blob) {
 // 6: deflated (zlib). 7: one runner, one front end for every engine. 8: zstd (kCompressedMagic).
 // 9: rls's residual correlation by batch means (rls_engine.h). 10: the analytic engine's
 // prefilter ring (analytic_engine.h). 11: the analytic engine's window sum (its differenced
-// moments).
-constexpr std::uint32_t kCheckpointVersion = 11;
+// moments). 12: the convergence monitor's sds-within-bound flag (the jump test's gate).
+constexpr std::uint32_t kCheckpointVersion = 12;
 }  // namespace
 
 std::string SessionPipeline::Checkpoint() const {

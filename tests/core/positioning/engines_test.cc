@@ -297,6 +297,16 @@ TEST(SequentialJosephUpdate, EqualsTheJointJosephUpdate) {
     EXPECT_LE((info.score_l - h_dl.transpose() * s_dd_inv * nu.head<2>()).norm(),
               1e-10 * info.score_l.norm())
         << trial;
+    // The same score with the distances' gains held (then from S_dd directly, not from the
+    // scalar updates, whose second P is no longer P − a₀a₀ᵀ/s₀).
+    Vec8 x_held = x0;
+    Mat8 p_held = p;
+    EkfStepInfo held;
+    SequentialJosephUpdate<8>(h, nu, r, WhiteningOf(r), &x_held, &p_held, &held,
+                              /*hold_distances=*/true);
+    EXPECT_LE((held.score_l - info.score_l).norm(), 1e-10 * info.score_l.norm()) << trial;
+    EXPECT_LE((held.information_l - info.information_l).norm(), 1e-10 * info.information_l.norm())
+        << trial;
   }
 }
 

@@ -33,7 +33,7 @@ struct SlipRun {
   double slip_at_s = 0.0;
 };
 
-SlipRun Run(std::uint64_t seed, bool slip, EngineKind kind) {
+SlipRun Run(std::uint64_t seed, bool slip, EngineKind kind, bool perturbed) {
   SlipRun out;
   sim::ScenarioOptions o;
   o.name = "thesis";
@@ -49,8 +49,9 @@ SlipRun Run(std::uint64_t seed, bool slip, EngineKind kind) {
   out.truth = slip ? sim->truth.at("slip") : sim->truth;
   EngineRunOptions options;
   options.convergence.jump_test = true;  // off by default (convergence.h)
-  auto runner = EngineRunner::Create(sim->true_calibration, sim->recording.header.units,
-                                     sim->recording.header.channels, 1e-3, kind, options);
+  auto runner = EngineRunner::Create(perturbed ? sim->perturbed_calibration : sim->true_calibration,
+                                     sim->recording.header.units, sim->recording.header.channels,
+                                     1e-3, kind, options);
   EXPECT_TRUE(runner.ok()) << runner.status().ToString();
   for (const Sample& s : sim->recording.samples) {
     EXPECT_TRUE((*runner)->PushSamples(&s, 1).ok());
@@ -62,40 +63,54 @@ SlipRun Run(std::uint64_t seed, bool slip, EngineKind kind) {
   EXPECT_TRUE(r.ok()) << r.status().ToString();
   out.result = std::move(r).value();
   std::printf(
-      "%s seed %llu slip %d: diverged at %.2f s (slip at %.2f s); |A1A2| %.4f (truth %.4f); "
-      "%s\n",
-      EngineKindName(kind), static_cast<unsigned long long>(seed), slip, out.first_diverged_s,
-      out.slip_at_s, out.result.result.distance_a1_a2_m,
+      "%s seed %llu slip %d perturbed %d: diverged at %.2f s (slip at %.2f s); |A1A2| %.4f "
+      "(truth %.4f); %s\n",
+      EngineKindName(kind), static_cast<unsigned long long>(seed), slip, perturbed,
+      out.first_diverged_s, out.slip_at_s, out.result.result.distance_a1_a2_m,
       out.truth.at("distance_a1_a2_m").get<double>(), out.result.summary.message.c_str());
   return out;
 }
 
 // Over the thesis seeds the jump threshold was measured on (convergence.h; none of the accuracy
-// bench's), true calibration, each seed with and without a slip: at least kMinDetected of the
-// five slips detected within kMaxDetectionDelay_s and re-converged to the post-slip geometry,
-// at most kMaxFalseAlarms alarms on the five plain recordings. The detector is marginal by
-// design (a detected 5 cm slip peaks at 1.05–2× the threshold, held over the 1 s persistence;
-// without a slip the statistic peaks at up to 0.65× (ekf-aug) and 1.1× (seed EKF) of it), so the
-// test states rates rather than one seed's outcome: measured 4/5 detected for both EKFs (seed
-// 41 missed: 0.6–0.7× the threshold), 0 (ekf-aug) and 1 (seed EKF, seed 17) false alarms.
+// bench's), each seed with and without a slip, with the true and with the perturbed
+// calibration: at least kMinDetected of the five slips detected within kMaxDetectionDelay_s and
+// re-converged to the post-slip geometry, at most kMaxFalseAlarms alarms on the five plain
+// recordings. The detector is marginal by design (a detected 5 cm slip peaks at 1.05–2× the
+// threshold, held over the 1 s persistence; without a slip the statistic peaks at up to 0.65×
+// (ekf-aug) and 1.1× (seed EKF) of it), so the test states rates rather than one seed's
+// outcome. Measured when the test ran only while `converged` and from the start: 4/5 detected
+// with the true calibration (seed 41 missed), 0 (ekf-aug) and 1 (seed EKF, seed 17) false
+// alarms; with the perturbed calibration ekf-aug's slips mostly went undetected (a calibration
+// update had re-opened it, or the slip itself left `converged` before the 1 s persistence) and
+// its alarms came before the first refinement. Gated on the sds and armed by the first refined
+// calibration (convergence.h): 5/5 detected by both EKFs with the true calibration and by the
+// seed EKF with the perturbed one, 2/5 by ekf-aug with the perturbed one (seed 29 at 10.2 s,
+// past kMaxDetectionDelay_s; seeds 17 and 41: a calibration update shortly before the slip had
+// re-opened it, and it followed the slip by itself), no false alarm; every run, detected or
+// not, ends within the tolerance of the post-slip geometry (ekf-aug perturbed: |A1A2| within
+// 0.4 %). (On the CLI with a slip at 45 s, thesis seeds 1-5, 17, 23, 29, 37, 41:
+// 39 of 40 runs detected, within 1.4-5.1 s.)
 constexpr std::uint64_t kSeeds[] = {17, 23, 29, 37, 41};
 constexpr int kMinDetected = 4;
 constexpr int kMaxFalseAlarms = 1;
 
-void ExpectSlipsDetectedAndReconverged(EngineKind kind) {
+void ExpectSlipsDetectedAndReconverged(EngineKind kind, bool perturbed,
+                                       int min_detected = kMinDetected) {
   SCOPED_TRACE(EngineKindName(kind));
+  SCOPED_TRACE(perturbed ? "perturbed calibration" : "true calibration");
   int detected = 0, false_alarms = 0;
   for (std::uint64_t seed : kSeeds) {
     SCOPED_TRACE(seed);
-    const SlipRun plain = Run(seed, /*slip=*/false, kind);
+    const SlipRun plain = Run(seed, /*slip=*/false, kind, perturbed);
     false_alarms += plain.first_diverged_s >= 0.0 ? 1 : 0;
-    const SlipRun slipped = Run(seed, /*slip=*/true, kind);
-    if (!(slipped.first_diverged_s > slipped.slip_at_s &&
-          slipped.first_diverged_s < slipped.slip_at_s + kMaxDetectionDelay_s)) {
-      continue;
+    const SlipRun slipped = Run(seed, /*slip=*/true, kind, perturbed);
+    if (slipped.first_diverged_s > slipped.slip_at_s &&
+        slipped.first_diverged_s < slipped.slip_at_s + kMaxDetectionDelay_s) {
+      ++detected;
+      EXPECT_GE(slipped.result.summary.slips_detected, 1);
     }
-    ++detected;
-    EXPECT_GE(slipped.result.summary.slips_detected, 1);
+    // Detected or not, the estimate ends on the post-slip geometry (an undetected slip is one
+    // the filter absorbed by itself: its sds were above the test's bound).
     const PositioningResult& r = slipped.result.result;
     for (const auto& [key, estimate] : {std::pair{"distance_a1_a2_m", r.distance_a1_a2_m},
                                         std::pair{"distance_joint_a1_m", r.distance_joint_a1_m},
@@ -107,16 +122,25 @@ void ExpectSlipsDetectedAndReconverged(EngineKind kind) {
                        slipped.truth.at("l")[1].get<double>());
     EXPECT_LT((r.l_in_a1 - l_truth).norm(), kPostSlipRelativeTolerance * l_truth.norm());
   }
-  EXPECT_GE(detected, kMinDetected);
+  EXPECT_GE(detected, min_detected);
   EXPECT_LE(false_alarms, kMaxFalseAlarms);
 }
 
 TEST(SlipDetection, AugmentedEkfDetectsASlipOfA2AndReconverges) {
-  ExpectSlipsDetectedAndReconverged(EngineKind::kEkfAugmented);
+  ExpectSlipsDetectedAndReconverged(EngineKind::kEkfAugmented, /*perturbed=*/false);
 }
 
 TEST(SlipDetection, SeedEkfDetectsASlipOfA2AndReconverges) {
-  ExpectSlipsDetectedAndReconverged(EngineKind::kEkf);
+  ExpectSlipsDetectedAndReconverged(EngineKind::kEkf, /*perturbed=*/false);
+}
+
+TEST(SlipDetection, AugmentedEkfDetectsASlipWithThePerturbedCalibration) {
+  ExpectSlipsDetectedAndReconverged(EngineKind::kEkfAugmented, /*perturbed=*/true,
+                                    /*min_detected=*/2);
+}
+
+TEST(SlipDetection, SeedEkfDetectsASlipWithThePerturbedCalibration) {
+  ExpectSlipsDetectedAndReconverged(EngineKind::kEkf, /*perturbed=*/true);
 }
 
 }  // namespace

@@ -453,6 +453,73 @@ TEST(SessionPipeline, RestoredCheckpointContinuesBitIdentically) {
   }
 }
 
+// The EKFs' jump test (convergence.h, `solve --slip-test`) across a checkpoint: a slip of a2 on
+// the thesis (seed 23, (0.03, −0.04) m at mid-recording, detected 1.7 s later by both EKFs,
+// slip_detection_test.cc), cut after the slip and inside the test's 1 s persistence run. What
+// the test carries (its blocks, its run, its gate on the sds) restores bit-identically: the
+// detection comes at the same sample and every later event is the same.
+TEST(SessionPipeline, ACheckpointWhileASlipIsBeingDetectedContinuesBitIdentically) {
+  sim::ScenarioOptions o;
+  o.name = "thesis";
+  o.seed = 23;
+  auto spec = sim::BuildScenario(o);
+  ASSERT_TRUE(spec.ok()) << spec.status().ToString();
+  const double slip_at_s = 0.5 * spec->duration_s;
+  o.slip =
+      sim::SensorSlip{1, slip_at_s, spec->placements[1].p_from_joint_in_a1 + Vec2(0.03, -0.04)};
+  auto sim = sim::Simulate(o);
+  ASSERT_TRUE(sim.ok()) << sim.status().ToString();
+  const auto& samples = sim->recording.samples;
+  SessionOptions options;
+  options.engines = {EngineKind::kEkfAugmented, EngineKind::kEkf};
+  options.engine.convergence.jump_test = true;
+  // An estimate (which re-evaluates the sds' gate) every second: the test's blocks in between
+  // see only the restored gate.
+  options.estimate_every_samples = 1000;
+  auto make = [&] {
+    auto p = SessionPipeline::Create(sim->true_calibration, sim->recording.header.units,
+                                     sim->recording.header.channels, 1000.0, options);
+    EXPECT_TRUE(p.ok()) << p.status().ToString();
+    return std::move(p).value();
+  };
+  Recorder whole;
+  auto reference = make();
+  ASSERT_TRUE(reference->Push(samples.data(), samples.size(), &whole).ok());
+  const auto diverged = [](const Recorder& r) {
+    return std::count_if(r.changes.begin(), r.changes.end(), [](const ConvergenceEvent& c) {
+      return c.to == positioning::ConvergenceState::kDiverged;
+    });
+  };
+  ASSERT_EQ(diverged(whole), 2);  // the case must exercise the test: both EKFs detect it
+  const auto final_reference = reference->Results();
+  for (double after_slip_s : {0.5, 1.2}) {
+    SCOPED_TRACE(after_slip_s);
+    const size_t cut = IndexAt(samples, slip_at_s + after_slip_s);
+    Recorder before, after;
+    auto first = make();
+    ASSERT_TRUE(first->Push(samples.data(), cut, &before).ok());
+    ASSERT_EQ(diverged(before), 0);
+    auto second = make();
+    ASSERT_TRUE(second->Restore(first->Checkpoint()).ok());
+    ASSERT_TRUE(second->Push(samples.data() + cut, samples.size() - cut, &after).ok());
+    ExpectRestoredEstimatesMatch(whole, before, after);
+    ASSERT_FALSE(::testing::Test::HasFatalFailure());
+    ASSERT_EQ(before.changes.size() + after.changes.size(), whole.changes.size());
+    for (size_t i = 0; i < after.changes.size(); ++i) {
+      const ConvergenceEvent& a = after.changes[i];
+      const ConvergenceEvent& w = whole.changes[before.changes.size() + i];
+      EXPECT_EQ(a.engine, w.engine);
+      EXPECT_EQ(a.sample_count, w.sample_count);
+      EXPECT_EQ(a.to, w.to);
+    }
+    const auto final_restored = second->Results();
+    ASSERT_EQ(final_restored.size(), final_reference.size());
+    for (size_t e = 0; e < final_reference.size(); ++e) {
+      EXPECT_EQ(final_restored[e].run.result, final_reference[e].run.result);
+    }
+  }
+}
+
 // In-session refinement (EngineRunOptions::refine_calibration) with the perturbed calibration:
 // the pipeline reports each calibration put in force once (not once per engine), every engine
 // ends on the same calibration, and a checkpoint taken just after an update (the runners'
