@@ -52,6 +52,9 @@ Status ConvergenceOptions::Validate() const {
   if (jump_block_samples < 1) return InvalidArgument("convergence: jump_block_samples >= 1");
   if (!(jump_noise_factor >= 1.0)) return InvalidArgument("convergence: jump_noise_factor >= 1");
   if (jump_persist_blocks < 1) return InvalidArgument("convergence: jump_persist_blocks >= 1");
+  if (jump_scale_tests < 1 || jump_scale_min_tests < 0) {
+    return InvalidArgument("convergence: jump_scale_tests >= 1, jump_scale_min_tests >= 0");
+  }
   return Status::Ok();
 }
 
@@ -73,6 +76,7 @@ Result<ConvergenceMonitor> ConvergenceMonitor::Create(const ConvergenceOptions& 
   const int blocks = std::max(1, options.nis_window / options.jump_block_samples);
   m.ring_score_.assign(blocks, Vec2::Zero());
   m.ring_information_.assign(blocks, Mat2::Zero());
+  m.jump_delay_.assign(blocks, 0.0);
   // χ²(2) is the exponential distribution with mean 2: its upper p quantile is −2 ln p.
   m.jump_threshold_ = options.jump_noise_factor * -2.0 * std::log(options.nis_false_alarm);
   return m;
@@ -133,9 +137,20 @@ bool ConvergenceMonitor::PushSample(const EngineSample& s, double dt_s, double n
     return false;
   }
   const Vec2 jump = ldlt.solve(b);
-  last_jump_statistic_ = b.dot(jump);
+  const double raw_t = b.dot(jump);
+  last_jump_statistic_ = raw_t / std::max(1.0, jump_scale_);
   last_jump_m_ = jump.norm();
-  if (!sigmas_within_bound_ || !(last_jump_statistic_ > jump_threshold_)) {
+  // The scale learns from windows that ended a whole window ago: a slip's own windows reach it
+  // only after the test has had the persistence run to fire.
+  if (jump_delay_count_ == blocks) {
+    jump_scale_count_ = std::min(jump_scale_count_ + 1, options_.jump_scale_tests);
+    jump_scale_ += (0.5 * jump_delay_[jump_delay_write_] - jump_scale_) / jump_scale_count_;
+  }
+  jump_delay_[jump_delay_write_] = raw_t;
+  jump_delay_write_ = (jump_delay_write_ + 1) % blocks;
+  jump_delay_count_ = std::min(jump_delay_count_ + 1, blocks);
+  if (!sigmas_within_bound_ || jump_scale_count_ < options_.jump_scale_min_tests ||
+      !(last_jump_statistic_ > jump_threshold_)) {
     jump_run_ = 0;
     return false;
   }
@@ -255,9 +270,9 @@ ConvergenceState ConvergenceMonitor::Update(double t_s, const EngineEstimate& e)
 }
 
 void ConvergenceMonitor::Save(ArchiveWriter* w) const {
-  // "CON" v5: + whether the sds were within bound (v4: the NIS test's persistence count; v3:
-  // bucketed history).
-  w->Tag(0x434f4e05);
+  // "CON" v6: + the jump test's scale (v5: whether the sds were within bound; v4: the NIS
+  // test's persistence count; v3: bucketed history).
+  w->Tag(0x434f4e06);
   w->I64(static_cast<std::int64_t>(state_));
   w->F64(excitation_);
   w->F64(motion_time_s_);
@@ -314,10 +329,17 @@ void ConvergenceMonitor::Save(ArchiveWriter* w) const {
   w->F64(last_jump_statistic_);
   w->F64(last_jump_m_);
   w->I64(jump_run_);
+  w->F64(jump_scale_);
+  w->I64(jump_scale_count_);
+  // The delayed statistics in use, oldest first.
+  w->I64(jump_delay_count_);
+  for (int i = 0; i < jump_delay_count_; ++i) {
+    w->F64(jump_delay_[(jump_delay_write_ - jump_delay_count_ + i + blocks) % blocks]);
+  }
 }
 
 Status ConvergenceMonitor::Load(ArchiveReader* r) {
-  ACCELPOS_RETURN_IF_ERROR(r->Tag(0x434f4e05, "convergence"));
+  ACCELPOS_RETURN_IF_ERROR(r->Tag(0x434f4e06, "convergence"));
   std::int64_t state = 0, hc = 0, nc = 0, holdoff = 0, slips = 0;
   ACCELPOS_RETURN_IF_ERROR(r->I64(&state, "convergence state"));
   if (state < 0 || state > static_cast<std::int64_t>(ConvergenceState::kDiverged)) {
@@ -382,6 +404,22 @@ Status ConvergenceMonitor::Load(ArchiveReader* r) {
   std::int64_t run = 0;
   ACCELPOS_RETURN_IF_ERROR(r->I64(&run, "convergence jump run"));
   jump_run_ = static_cast<int>(run);
+  std::int64_t scale_count = 0, delay_count = 0;
+  ACCELPOS_RETURN_IF_ERROR(r->F64(&jump_scale_, "convergence jump scale"));
+  ACCELPOS_RETURN_IF_ERROR(r->I64(&scale_count, "convergence jump scale count"));
+  if (scale_count < 0 || scale_count > options_.jump_scale_tests) {
+    return DataLoss("checkpoint: convergence jump scale count out of range");
+  }
+  jump_scale_count_ = static_cast<int>(scale_count);
+  ACCELPOS_RETURN_IF_ERROR(r->I64(&delay_count, "convergence jump delay count"));
+  if (delay_count < 0 || delay_count > blocks) {
+    return DataLoss("checkpoint: convergence jump delay line too long");
+  }
+  jump_delay_count_ = static_cast<int>(delay_count);
+  jump_delay_write_ = jump_delay_count_ % blocks;
+  for (int i = 0; i < jump_delay_count_; ++i) {
+    ACCELPOS_RETURN_IF_ERROR(r->F64(&jump_delay_[i], "convergence jump delay"));
+  }
   return Status::Ok();
 }
 

@@ -28,8 +28,9 @@
 //   b = Σ H_dlᵀ S_dd⁻¹ ν_d and F = Σ H_dlᵀ S_dd⁻¹ H_dl (ekf_seed.h), grows as Δᵀ F Δ; it is
 //   χ²(2) for white innovations and no jump. The sums are kept per block of
 //   jump_block_samples (a ring of blocks, no drift from subtraction); the test runs at the end
-//   of each block. Threshold: jump_noise_factor × the χ²(2) (1 − nis_false_alarm) quantile
-//   (exactly −2 ln p); see the option for the factor's reason.
+//   of each block, on T divided by its own running scale. Threshold: jump_noise_factor × the
+//   χ²(2) (1 − nis_false_alarm) quantile (exactly −2 ln p); see the options for the scale and
+//   the factor.
 // Memory: a fixed ring of estimates (preallocated) and a ring of NIS values.
 
 #include <string>
@@ -75,28 +76,33 @@ struct ConvergenceOptions {
   // absorb a jump by itself; one still converging, or re-opened by a calibration update,
   // adapts to a slip on its own), and the engine runner arms it only once the session has
   // refined its calibration (the stored calibration's errors follow the motion as a moved
-  // sensor's do). Measured with both (25 Dec 2026, every scenario × seeds 1-10 × true and
-  // perturbed calibration, --slip-test): false alarms ekf-aug 27 → 2 of 160 runs (the final
-  // results as without the test but for 0.02 points), seed EKF 6 → 7, two of them ruinous
-  // (perturbed calibration: slow seed 3 ended at 1615 %, long_arm seed 8 at 29 %; its sds are
-  // 5-40× too small, docs/accuracy.md); a (0.03, −0.04) m slip of a2 on the thesis seeds the
-  // threshold was measured on: detected 5 of 5 by both (4 before, slip_detection_test.cc).
-  // Still not on by default even for the augmented EKF: with sensors quieter than the ADC
-  // step (thesis seed 24, noise off, EngineRunnerTest) its innovations are quantisation, far
-  // from the Gaussian the threshold assumes, and it fired three times (worst 0.88 % → 9.1 %).
+  // sensor's do). With both, and T scaled by its own level (below; 25 Dec 2026, every
+  // scenario × seeds 1-10 × true and perturbed calibration, scripts/bench/slip_sweep): false
+  // alarms ekf-aug 27 → 2 of 160 runs, seed EKF 6 → 2, none of them moving a worst error; a
+  // (0.03, −0.04) m slip of a2 at 45 s on ten thesis seeds detected in 39 of 40 runs (21
+  // before). Still off: on by default it changes the streaming engines' results everywhere the
+  // 4 alarms of 320 runs fall (the service's default engines too), not yet benched as such.
   bool jump_test = false;
   int jump_block_samples = 100;  // the window is nis_window / this many whole blocks
-  // Innovations are not white: the accelerometers' low-pass and the filter's own kinematic
-  // errors correlate neighbouring samples, which inflates T's scale by the sum of the
-  // autocorrelation, and the calibration residue adds a slowly varying mismatch that a 2 s
-  // window sees as a small jump. MEASURED, not derived: without a slip T reached 130–380
-  // on the thesis (seeds 17, 29, 41, 23, 37; true and perturbed calibration) while a 5 cm
-  // slip of a2 gave 900–5000; 20 × 27.6 = 553 lies between. Re-measured on 24 Dec 2026 (R with
-  // the ADC step, the seed EKF's adapted Q; true calibration, same seeds), as the lowest value
-  // held over 10 consecutive blocks: no slip 50–360 (ekf-aug), 55–600 (seed EKF, one false
-  // alarm); a slip 570–1100, and 355–375 on seed 41 (missed). slip_detection_test.cc keeps the
-  // rates.
-  double jump_noise_factor = 20.0;
+  // Innovations are not white: the accelerometers' low-pass, the ADC step and the filter's own
+  // kinematic errors correlate neighbouring samples, which inflates T's scale by the sum of
+  // the autocorrelation (how much depends on the sensors: without noise, the ADC step alone
+  // made it ≈ 10× the thesis's), and the calibration residue adds a slowly varying mismatch that
+  // a 2 s window sees as a small jump. So T is divided by its own scale, the running mean of
+  // T/2 over the last jump_scale_tests windows that ended a window or more ago (a constant
+  // false-alarm-rate detector: T/2's mean is 1 for white innovations, and the scale is at least
+  // that), and compared with jump_noise_factor × the χ²(2) quantile. The factor is MEASURED:
+  // on the thesis seeds 17, 23, 29, 37, 41 (true and perturbed calibration, both EKFs) the
+  // lowest scaled T held over 10 consecutive blocks peaked at 5–77 without a slip and at 89–1077
+  // within 10 s of a (0.03, −0.04) m slip of a2; 3 × 27.6 = 83 lies between. (Unscaled, with a
+  // factor of 20: no slip 50–360, a slip 570–1100, and the false alarms of
+  // scripts/bench/slip_sweep, which the scale removes: 160 runs, ekf 7 → 2, docs/accuracy.md.)
+  // slip_detection_test.cc keeps the rates.
+  double jump_noise_factor = 3.0;
+  // The scale's memory (tests, one per block: 20 s of moving samples) and the tests it needs
+  // before the first decision (2 s beyond the window).
+  int jump_scale_tests = 200;
+  int jump_scale_min_tests = 20;
   // A slip persists (every later window holds the jump until the filter adapts), a model
   // mismatch of one stretch of motion does not: the test fires only after this many
   // consecutive block tests above the threshold (10 blocks of 100 samples = 1 s at 1 kHz,
@@ -185,6 +191,12 @@ class ConvergenceMonitor {
   double converged_since_s_ = -1.0;
   // The latest estimate's sds were all within §12's bound (Update): the jump test's gate.
   bool sigmas_within_bound_ = false;
+  // The jump test's scale (ConvergenceOptions::jump_scale_tests): the running mean of T/2 over
+  // the windows that ended a window ago, fed through a delay line of one window of tests.
+  double jump_scale_ = 0.0;
+  int jump_scale_count_ = 0;
+  std::vector<double> jump_delay_;
+  int jump_delay_write_ = 0, jump_delay_count_ = 0;
 };
 
 // The χ²(k) value exceeded with probability p (any 0 < p < 1; core/noise/chi2.h's exact

@@ -342,8 +342,7 @@ void SequentialJosephUpdate(const Eigen::Matrix<double, 5, N>& h, const Vec5& in
       nu[i] += whitening(i, j) * innovation[j];
     }
   }
-  const Vec2 nu_d = nu.template head<2>();  // the whitened d innovations at the prior
-  double s0 = 1.0, s1 = 1.0, c01 = 0.0;
+  double s0 = 1.0, s1 = 1.0, c01 = 0.0, e0 = 0.0, e1 = 0.0;
   double nis = 0.0;
   for (int i = 0; i < 5; ++i) {
     const VecN hi = hw.col(i);
@@ -352,16 +351,18 @@ void SequentialJosephUpdate(const Eigen::Matrix<double, 5, N>& h, const Vec5& in
     VecN a = VecN::Zero();
     for (int c = 0; c < N; ++c) a += p->col(c) * hi[c];
     const double s = hi.dot(a) + 1.0;
-    if (score_from_updates && i == 0) {
-      s0 = s;
-      c01 = hw.col(1).dot(a);  // h_w1 P h_w0ᵀ
-    } else if (score_from_updates && i == 1) {
-      s1 = s;
-    }
     const double inv_s = 1.0 / s;  // one division, not N
     VecN k = a * inv_s;
     if (hold_distances) k.template segment<4>(2).setZero();
     const double v = nu[i];
+    if (score_from_updates && i == 0) {
+      s0 = s;
+      e0 = v;
+      c01 = hw.col(1).dot(a);  // h_w1 P h_w0ᵀ
+    } else if (score_from_updates && i == 1) {
+      s1 = s;
+      e1 = v;  // ν_w1 − (c₀₁/s₀) ν_w0: the first update's correction of it, below
+    }
     nis += v * v * inv_s;
     x->noalias() += v * k;
     // The later measurements' innovations at the updated x (H fixed at the prior).
@@ -385,17 +386,17 @@ void SequentialJosephUpdate(const Eigen::Matrix<double, 5, N>& h, const Vec5& in
     // W is lower triangular, so the first two whitened rows combine the d rows alone, with
     // W_dd = L_dd⁻¹: S_w = H_w P H_wᵀ + I = W_dd S_dd W_ddᵀ, and score_l = H_wlᵀ S_w⁻¹ ν_w =
     // H_dlᵀ S_dd⁻¹ ν_d, information_l = H_wlᵀ S_w⁻¹ H_wl (H_wl: the whitened rows' l columns).
-    // S_w from the first two scalar updates: s₀ = S_w(0,0), c₀₁ = h_w1 a₀ = S_w(0,1), and the
-    // second update's s₁ = h_w1 P₁ h_w1ᵀ + 1 with P₁ = P − a₀a₀ᵀ/s₀ (what the Joseph form gives
-    // in exact arithmetic), so S_w(1,1) = s₁ + c₀₁²/s₀. Three scalars instead of the O(N²)
-    // P H_dᵀ, which was 6 % of the seed configuration (25 Dec 2026).
-    Mat2 s_w;
-    s_w << s0, c01, c01, s1 + c01 * c01 / s0;
-    Mat2 h_wl;  // row i: whitened measurement i's l columns
-    h_wl << hw(4, 0), hw(5, 0), hw(4, 1), hw(5, 1);
-    const Mat2 s_inv_h = s_w.inverse() * h_wl;  // 2×2, positive definite
-    info->score_l.noalias() = s_inv_h.transpose() * nu_d;
-    info->information_l.noalias() = h_wl.transpose() * s_inv_h;
+    // The first two scalar updates decorrelate that pair: e₀ = ν_w0 with variance s₀, and
+    // e₁ = ν_w1 − (c₀₁/s₀) e₀ with variance s₁ (c₀₁ = h_w1 a₀ = S_w(0,1); s₁ = h_w1 P₁ h_w1ᵀ + 1
+    // with P₁ = P − a₀a₀ᵀ/s₀, what the Joseph form gives in exact arithmetic), whose l rows
+    // are g₀ = H_wl row 0 and g₁ = H_wl row 1 − (c₀₁/s₀) g₀: score_l = Σ gᵢ eᵢ/sᵢ and
+    // information_l = Σ gᵢgᵢᵀ/sᵢ, without the O(N²) P H_dᵀ (6 % of the seed configuration,
+    // 25 Dec 2026) or a 2×2 inverse.
+    const Vec2 g0(hw(4, 0), hw(5, 0));
+    const Vec2 g1 = Vec2(hw(4, 1), hw(5, 1)) - (c01 / s0) * g0;
+    const double w0 = 1.0 / s0, w1 = 1.0 / s1;
+    info->score_l = (e0 * w0) * g0 + (e1 * w1) * g1;
+    info->information_l = w0 * g0 * g0.transpose() + w1 * g1 * g1.transpose();
   }
 }
 

@@ -224,8 +224,9 @@ Result<std::string> Decompress(const std::string& blob) {
 // 6: deflated (zlib). 7: one runner, one front end for every engine. 8: zstd (kCompressedMagic).
 // 9: rls's residual correlation by batch means (rls_engine.h). 10: the analytic engine's
 // prefilter ring (analytic_engine.h). 11: the analytic engine's window sum (its differenced
-// moments). 12: the convergence monitor's sds-within-bound flag (the jump test's gate).
-constexpr std::uint32_t kCheckpointVersion = 12;
+// moments). 12: the convergence monitor's sds-within-bound flag (the jump test's gate). 13: the
+// jump test's scale and its delay line.
+constexpr std::uint32_t kCheckpointVersion = 13;
 }  // namespace
 
 std::string SessionPipeline::Checkpoint() const {

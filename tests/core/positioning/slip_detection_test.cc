@@ -82,14 +82,14 @@ SlipRun Run(std::uint64_t seed, bool slip, EngineKind kind, bool perturbed) {
 // with the true calibration (seed 41 missed), 0 (ekf-aug) and 1 (seed EKF, seed 17) false
 // alarms; with the perturbed calibration ekf-aug's slips mostly went undetected (a calibration
 // update had re-opened it, or the slip itself left `converged` before the 1 s persistence) and
-// its alarms came before the first refinement. Gated on the sds and armed by the first refined
-// calibration (convergence.h): 5/5 detected by both EKFs with the true calibration and by the
-// seed EKF with the perturbed one, 2/5 by ekf-aug with the perturbed one (seed 29 at 10.2 s,
-// past kMaxDetectionDelay_s; seeds 17 and 41: a calibration update shortly before the slip had
-// re-opened it, and it followed the slip by itself), no false alarm; every run, detected or
-// not, ends within the tolerance of the post-slip geometry (ekf-aug perturbed: |A1A2| within
-// 0.4 %). (On the CLI with a slip at 45 s, thesis seeds 1-5, 17, 23, 29, 37, 41:
-// 39 of 40 runs detected, within 1.4-5.1 s.)
+// its alarms came before the first refinement. Gated on the sds, armed by the first refined
+// calibration and scaled by its own running level (convergence.h): 5/5 detected by both EKFs
+// with the true calibration, 4/5 by the seed EKF with the perturbed one (seed 29 missed), 3/5
+// by ekf-aug with the perturbed one (seeds 17 and 41: a calibration update shortly before the
+// slip had re-opened it, and it followed the slip by itself), no false alarm; every run,
+// detected or not, ends within the tolerance of the post-slip geometry (|A1A2| within 0.9 %).
+// (On the CLI with a slip at 45 s, thesis seeds 1-5, 17, 23, 29, 37, 41: 39 of 40 runs
+// detected, 1.3-5.1 s after it, scripts/bench/slip_sweep.)
 constexpr std::uint64_t kSeeds[] = {17, 23, 29, 37, 41};
 constexpr int kMinDetected = 4;
 constexpr int kMaxFalseAlarms = 1;
@@ -136,7 +136,7 @@ TEST(SlipDetection, SeedEkfDetectsASlipOfA2AndReconverges) {
 
 TEST(SlipDetection, AugmentedEkfDetectsASlipWithThePerturbedCalibration) {
   ExpectSlipsDetectedAndReconverged(EngineKind::kEkfAugmented, /*perturbed=*/true,
-                                    /*min_detected=*/2);
+                                    /*min_detected=*/3);
 }
 
 TEST(SlipDetection, SeedEkfDetectsASlipWithThePerturbedCalibration) {
