@@ -30,7 +30,7 @@ struct SolveOptions {
   std::string truth;   // a simulator truth.json: print relative errors against it
   bool json = false;
   bool no_refine = false;  // use the stored calibration as it is (every engine)
-  bool slip_test = false;
+  bool slip_test = true;
   // Streaming engines: s of data between the convergence history's estimates (0: no history).
   double history_every_s = 1.0;
 };
@@ -228,9 +228,9 @@ ACCELPOS_REGISTER_COMMAND(solve, [](CLI::App& app) -> std::function<int()> {
       "do not refine the calibration from the recording's static holds (batch-ls, norm, rts: "
       "before solving; the streaming engines: in-session, hold by hold)");
   cmd->add_flag(
-      "--slip-test", options->slip_test,
-      "ekf, ekf-aug: detect a sensor that slips on the link (a jump of l) and re-converge; "
-      "off by default: with a poorly calibrated sensor set it raises false alarms");
+      "--slip-test,!--no-slip-test", options->slip_test,
+      "ekf, ekf-aug: detect a sensor that slips on the link (a jump of l) and re-converge "
+      "(on by default; --no-slip-test turns it off)");
   return [options] { return RunSolve(*options); };
 });
 

@@ -71,7 +71,7 @@ struct ConvergenceOptions {
   // at the start of the recording's last move, 4.5 % at the end; 48 % with the calibration
   // noise; 2.4 % with this persistence). A real slip's NIS stays up: it is detected 2 s later.
   int nis_persist_samples = 2000;
-  // OFF by default (`solve --slip-test` turns it on for both EKFs). It runs only while the
+  // On by default for both EKFs (`solve --no-slip-test` turns it off). It runs only while the
   // latest estimate's sds are within the §12 bound (a filter whose P is that small cannot
   // absorb a jump by itself; one still converging, or re-opened by a calibration update,
   // adapts to a slip on its own), and the engine runner arms it only once the session has
@@ -80,9 +80,10 @@ struct ConvergenceOptions {
   // scenario × seeds 1-10 × true and perturbed calibration, scripts/bench/slip_sweep): false
   // alarms ekf-aug 27 → 2 of 160 runs, seed EKF 6 → 2, none of them moving a worst error; a
   // (0.03, −0.04) m slip of a2 at 45 s on ten thesis seeds detected in 39 of 40 runs (21
-  // before). Still off: on by default it changes the streaming engines' results everywhere the
-  // 4 alarms of 320 runs fall (the service's default engines too), not yet benched as such.
-  bool jump_test = false;
+  // before). On by default since session 20: the accuracy bench (seeds 1-15, 1671 engine runs)
+  // changed in 3 runs by ≤ 0.4 points, no worst error moved; it costs the seed configuration
+  // 1.5-3.1 % of its samples/s (docs/accuracy.md, last section).
+  bool jump_test = true;
   int jump_block_samples = 100;  // the window is nis_window / this many whole blocks
   // Innovations are not white: the accelerometers' low-pass, the ADC step and the filter's own
   // kinematic errors correlate neighbouring samples, which inflates T's scale by the sum of

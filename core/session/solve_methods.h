@@ -24,9 +24,9 @@ struct SolveMethodOptions {
   // batch-ls, norm, rts: refine the calibration from the recording's holds; the streaming
   // engines: refine it in-session as the holds come (EngineRunOptions::refine_calibration)
   bool refine = true;
-  // ekf, ekf-aug: also run the jump test for a slipped sensor (ConvergenceOptions::jump_test;
-  // off by default, convergence.h says why).
-  bool slip_test = false;
+  // ekf, ekf-aug: also run the jump test for a slipped sensor (ConvergenceOptions::jump_test,
+  // on by default as there; `solve --no-slip-test` clears it).
+  bool slip_test = true;
   // Streaming engines: keep the convergence history (estimate_history.h) thinned to one
   // estimate per this many seconds of data; 0: none. Batch engines have no history.
   double history_every_s = 0.0;

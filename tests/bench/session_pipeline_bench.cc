@@ -32,7 +32,7 @@ const sim::SimulationOutput& Thesis() {
   return out;
 }
 
-void RunPipeline(benchmark::State& state, std::vector<EngineKind> engines) {
+void RunPipeline(benchmark::State& state, std::vector<EngineKind> engines, bool slip_test = true) {
   const auto& sim = Thesis();
   const auto& samples = sim.recording.samples;
   if (samples.empty()) {
@@ -41,6 +41,7 @@ void RunPipeline(benchmark::State& state, std::vector<EngineKind> engines) {
   }
   SessionOptions options;
   options.engines = std::move(engines);
+  options.engine.convergence.jump_test = slip_test;
   size_t checkpoint_bytes = 0;
   double heap_after_create = 0.0, heap_at_end = 0.0;
   auto heap_in_use = [] { return static_cast<double>(mallinfo2().uordblks); };
@@ -84,6 +85,15 @@ void BM_SessionDefault(benchmark::State& s) {
 void BM_SessionSeedConfiguration(benchmark::State& s) {
   RunPipeline(s, {EngineKind::kAnalytic, EngineKind::kEkf, EngineKind::kEkfAugmented});
 }
+// The same two without the slip test (convergence.h, ConvergenceOptions::jump_test, on by
+// default): what its score (a few flops a sample per EKF, from the sequential update) and the
+// monitor's block sums cost, as the ratio to the two above in one run.
+void BM_SessionDefaultNoSlipTest(benchmark::State& s) {
+  RunPipeline(s, {EngineKind::kRls, EngineKind::kEkfAugmented}, false);
+}
+void BM_SessionSeedConfigurationNoSlipTest(benchmark::State& s) {
+  RunPipeline(s, {EngineKind::kAnalytic, EngineKind::kEkf, EngineKind::kEkfAugmented}, false);
+}
 // What a server's checkpoint costs the session's worker (every 5 s of data, service.md):
 // Checkpoint() at the end of the recording, serialisation and compression (the store's write is
 // on its own thread and not timed here).
@@ -117,6 +127,8 @@ BENCHMARK(BM_CheckpointDefault)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_SessionRls)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_SessionDefault)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_SessionSeedConfiguration)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_SessionDefaultNoSlipTest)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_SessionSeedConfigurationNoSlipTest)->Unit(benchmark::kMillisecond);
 
 }  // namespace
 }  // namespace accelpos::session

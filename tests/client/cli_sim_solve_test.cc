@@ -11,6 +11,7 @@
 #include <fstream>
 #include <sstream>
 #include <string>
+#include <vector>
 
 #include <sys/wait.h>
 #include <unistd.h>
@@ -115,6 +116,60 @@ TEST_F(CliSimSolve, SolvePrintsTheStreamingEnginesConvergenceHistory) {
   CliRun none = RunCli(args + " --json --history-every 0");
   ASSERT_EQ(none.exit_code, 0) << none.out;
   EXPECT_EQ(none.out.find("\"event\""), std::string::npos) << none.out;
+}
+
+// The slip test is on by default (ConvergenceOptions::jump_test): a 5 cm slip of a2 mid-way
+// through the thesis motion raises `diverged` within seconds and the estimate ends on the
+// post-slip geometry; `--no-slip-test` keeps the old behaviour: no alarm, and the distances,
+// never re-opened, follow the slip only through their small random walk (on this seed they
+// end within 0.6 % of it too, but not converged). The true calibration: its detection rate in
+// slip_detection_test.cc is 5 of 5 seeds.
+TEST_F(CliSimSolve, SolveDetectsASlippedSensorUnlessToldNotTo) {
+  const fs::path out = dir_ / "slipped";
+  ASSERT_EQ(RunCli("sim --scenario thesis --seed 3 --slip a2:45:0.03:-0.04 --out " + out.string())
+                .exit_code,
+            0);
+  const auto truth = nlohmann::json::parse(ReadFile(out / "truth.json")).at("slip");
+  const std::string args = "solve " + (out / "recording.csv").string() + " --calibration " +
+                           (out / "calibration.json").string() + " --method ekf-aug --json";
+  auto diverged_times = [](const std::string& stdout_text) {
+    std::vector<double> t_s;
+    std::istringstream lines(stdout_text);
+    for (std::string line; std::getline(lines, line);) {
+      if (line.empty() || line[0] != '{') continue;
+      const auto j = nlohmann::json::parse(line);
+      if (j.value("event", "") == "convergence" && j.value("to", "") == "diverged") {
+        t_s.push_back(j.at("t_s").get<double>());
+      }
+    }
+    return t_s;
+  };
+  auto worst_error = [&truth](const nlohmann::json& result) {
+    double worst = 0.0;
+    for (const char* k : {"distance_a1_a2_m", "distance_joint_a1_m", "distance_joint_a2_m"}) {
+      worst = std::max(worst, std::abs(result.at(k).get<double>() / truth.at(k).get<double>() - 1));
+    }
+    return worst;
+  };
+  CliRun on = RunCli(args);
+  ASSERT_EQ(on.exit_code, 0) << on.out;
+  const auto detections = diverged_times(on.out);
+  ASSERT_EQ(detections.size(), 1U) << on.out;
+  // After the slip, within the 10 s slip_detection_test.cc allows (window 2 s, persistence 1 s).
+  EXPECT_GT(detections[0], 45.0);
+  EXPECT_LT(detections[0], 55.0);
+  // Re-converged on the post-slip geometry: slip_detection_test.cc's 2.5 % (≈ 40 s of data
+  // after the re-opening inform the distances).
+  EXPECT_LT(worst_error(nlohmann::json::parse(LastLine(on.out))), 0.025) << LastLine(on.out);
+
+  CliRun off = RunCli(args + " --no-slip-test");
+  ASSERT_EQ(off.exit_code, 0) << off.out;
+  EXPECT_TRUE(diverged_times(off.out).empty()) << off.out;
+  EXPECT_NE(LastLine(off.out), LastLine(on.out));
+  // The flag's old spelling still parses (and is the default now).
+  CliRun explicit_on = RunCli(args + " --slip-test");
+  ASSERT_EQ(explicit_on.exit_code, 0) << explicit_on.out;
+  EXPECT_EQ(LastLine(explicit_on.out), LastLine(on.out));
 }
 
 TEST_F(CliSimSolve, SimWritesIdenticalBytesForTheSameSeed) {

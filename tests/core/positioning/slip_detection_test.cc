@@ -48,7 +48,7 @@ SlipRun Run(std::uint64_t seed, bool slip, EngineKind kind, bool perturbed) {
   EXPECT_TRUE(sim.ok()) << sim.status().ToString();
   out.truth = slip ? sim->truth.at("slip") : sim->truth;
   EngineRunOptions options;
-  options.convergence.jump_test = true;  // off by default (convergence.h)
+  options.convergence.jump_test = true;  // the default, stated: these tests are about it
   auto runner = EngineRunner::Create(perturbed ? sim->perturbed_calibration : sim->true_calibration,
                                      sim->recording.header.units, sim->recording.header.channels,
                                      1e-3, kind, options);
