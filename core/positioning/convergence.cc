@@ -63,20 +63,19 @@ Result<ConvergenceMonitor> ConvergenceMonitor::Create(const ConvergenceOptions& 
   ConvergenceMonitor m;
   m.options_ = options;
   // Entries start ≥ one bucket apart, so cap − 1 of them span more than the window.
-  m.history_.resize(
-      static_cast<std::size_t>(std::ceil(options.stability_window_s / options.history_bucket_s)) +
-      2);
+  m.history_ = FixedRing<HistoryEntry>(
+      static_cast<int>(std::ceil(options.stability_window_s / options.history_bucket_s)) + 2);
   // The NIS ring (nis_window doubles, 16 kB by default) is allocated at the first innovation:
   // the analytic and rls engines have none.
+  m.nis_ = FixedRing<double>(options.nis_window, /*lazy=*/true);
   const double draws = options.nis_window / options.nis_correlation_samples;
   // Mean of `draws` χ²(5) values, upper quantile, scaled back to a per-sample mean.
   m.nis_threshold_ = options.nis_model_factor *
                      ChiSquareUpperQuantile(5.0 * draws, options.nis_false_alarm) / draws;
   // The window in whole blocks (at least one).
   const int blocks = std::max(1, options.nis_window / options.jump_block_samples);
-  m.ring_score_.assign(blocks, Vec2::Zero());
-  m.ring_information_.assign(blocks, Mat2::Zero());
-  m.jump_delay_.assign(blocks, 0.0);
+  m.blocks_ = FixedRing<JumpBlock>(blocks);
+  m.jump_delay_ = FixedRing<double>(blocks);
   // χ²(2) is the exponential distribution with mean 2: its upper p quantile is −2 ln p.
   m.jump_threshold_ = options.jump_noise_factor * -2.0 * std::log(options.nis_false_alarm);
   return m;
@@ -88,11 +87,12 @@ void ConvergenceMonitor::RestartInnovations() {
 }
 
 void ConvergenceMonitor::ClearInnovationWindows() {
-  nis_count_ = nis_write_ = nis_over_ = 0;
+  nis_.clear();
+  nis_over_ = 0;
   nis_sum_ = 0.0;
-  block_score_.setZero();
-  block_information_.setZero();
-  block_n_ = ring_write_ = ring_count_ = jump_run_ = 0;
+  block_ = JumpBlock{};
+  blocks_.clear();
+  block_n_ = jump_run_ = 0;
 }
 
 bool ConvergenceMonitor::Fire() {
@@ -100,7 +100,7 @@ bool ConvergenceMonitor::Fire() {
   diverged_pending_ = true;
   holdoff_ = options_.nis_holdoff_samples;
   ClearInnovationWindows();
-  history_count_ = history_write_ = 0;
+  history_.clear();
   state_ = ConvergenceState::kDiverged;
   converged_since_s_ = -1.0;
   return true;
@@ -112,23 +112,19 @@ bool ConvergenceMonitor::PushSample(const EngineSample& s, double dt_s, double n
                           holdoff_ == 0;  // holdoff_ is counted down by PushSample below
   if (PushSample(s, dt_s, nis)) return true;
   if (!have_score) return false;
-  block_score_ += *score_l;
-  block_information_ += *information_l;
+  block_.score += *score_l;
+  block_.information += *information_l;
   if (++block_n_ < options_.jump_block_samples) return false;
-  const int blocks = static_cast<int>(ring_score_.size());
-  ring_score_[ring_write_] = block_score_;
-  ring_information_[ring_write_] = block_information_;
-  ring_write_ = (ring_write_ + 1) % blocks;
-  ring_count_ = std::min(ring_count_ + 1, blocks);
-  block_score_.setZero();
-  block_information_.setZero();
+  blocks_.Push(block_);
+  block_ = JumpBlock{};
   block_n_ = 0;
-  if (ring_count_ < blocks) return false;
+  if (!blocks_.full()) return false;
+  // Summed oldest first (not in storage order), so a restored checkpoint sums in the same order.
   Vec2 b = Vec2::Zero();
   Mat2 f = Mat2::Zero();
-  for (int i = 0; i < blocks; ++i) {
-    b += ring_score_[i];
-    f += ring_information_[i];
+  for (int i = 0; i < blocks_.size(); ++i) {
+    b += blocks_.oldest(i).score;
+    f += blocks_.oldest(i).information;
   }
   // F is singular without motion (H_dl ∝ omega², alpha): no information, no test.
   const Eigen::LDLT<Mat2> ldlt(f);
@@ -142,13 +138,11 @@ bool ConvergenceMonitor::PushSample(const EngineSample& s, double dt_s, double n
   last_jump_m_ = jump.norm();
   // The scale learns from windows that ended a whole window ago: a slip's own windows reach it
   // only after the test has had the persistence run to fire.
-  if (jump_delay_count_ == blocks) {
+  if (jump_delay_.full()) {
     jump_scale_count_ = std::min(jump_scale_count_ + 1, options_.jump_scale_tests);
-    jump_scale_ += (0.5 * jump_delay_[jump_delay_write_] - jump_scale_) / jump_scale_count_;
+    jump_scale_ += (0.5 * jump_delay_.oldest() - jump_scale_) / jump_scale_count_;
   }
-  jump_delay_[jump_delay_write_] = raw_t;
-  jump_delay_write_ = (jump_delay_write_ + 1) % blocks;
-  jump_delay_count_ = std::min(jump_delay_count_ + 1, blocks);
+  jump_delay_.Push(raw_t);
   if (!sigmas_within_bound_ || jump_scale_count_ < options_.jump_scale_min_tests ||
       !(last_jump_statistic_ > jump_threshold_)) {
     jump_run_ = 0;
@@ -178,15 +172,11 @@ bool ConvergenceMonitor::PushSample(const EngineSample& s, double dt_s, double n
     --holdoff_;
     return false;
   }
-  const int w = options_.nis_window;
-  if (nis_.empty()) nis_.resize(static_cast<size_t>(w));  // once, at the first innovation
-  if (nis_count_ == w) nis_sum_ -= nis_[nis_write_];
-  nis_[nis_write_] = nis;
+  if (nis_.full()) nis_sum_ -= nis_.oldest();
+  nis_.Push(nis);
   nis_sum_ += nis;
-  nis_write_ = (nis_write_ + 1) % w;
-  nis_count_ = std::min(nis_count_ + 1, w);
-  if (nis_count_ < w) return false;
-  last_nis_mean_ = nis_sum_ / w;
+  if (!nis_.full()) return false;
+  last_nis_mean_ = nis_sum_ / nis_.capacity();
   // Only once the engine has settled: a filter that is still converging has large
   // innovations by construction.
   if (state_ != ConvergenceState::kConverged || last_nis_mean_ <= nis_threshold_) {
@@ -214,22 +204,19 @@ ConvergenceState ConvergenceMonitor::Update(double t_s, const EngineEstimate& e)
   const DistanceTriple d = DistancesOf(e);
   const double values[3] = {d.a1_a2, d.joint_a1, d.joint_a2};
   const double sigmas[3] = {d.sigma_a1_a2, d.sigma_joint_a1, d.sigma_joint_a2};
-  const int cap = static_cast<int>(history_.size());
-  if (history_count_ > 0 &&
-      motion_time_s_ - history_[(history_write_ - 1 + cap) % cap].motion_time_s <
-          options_.history_bucket_s) {
-    HistoryEntry& h = history_[(history_write_ - 1 + cap) % cap];
+  if (!history_.empty() &&
+      motion_time_s_ - history_.newest().motion_time_s < options_.history_bucket_s) {
+    HistoryEntry& h = history_.newest();
     for (int k = 0; k < 3; ++k) {
       h.lo[k] = std::min(h.lo[k], values[k]);
       h.hi[k] = std::max(h.hi[k], values[k]);
     }
   } else {
-    HistoryEntry& h = history_[history_write_];
+    HistoryEntry h;
     h.motion_time_s = motion_time_s_;
     std::copy(values, values + 3, h.lo);
     std::copy(values, values + 3, h.hi);
-    history_write_ = (history_write_ + 1) % cap;
-    history_count_ = std::min(history_count_ + 1, cap);
+    history_.Push(h);
   }
 
   bool ok = true;
@@ -241,13 +228,13 @@ ConvergenceState ConvergenceMonitor::Update(double t_s, const EngineEstimate& e)
   sigmas_within_bound_ = ok;
   // Stability over the last window of motion time: needs that much motion in the history.
   // The newest entry holds the current values.
-  const HistoryEntry& newest = history_[(history_write_ - 1 + cap) % cap];
+  const HistoryEntry& newest = history_.newest();
   double lo[3], hi[3];
   std::copy(newest.lo, newest.lo + 3, lo);
   std::copy(newest.hi, newest.hi + 3, hi);
   bool window_covered = false;
-  for (int i = 1; i < history_count_; ++i) {
-    const HistoryEntry& old = history_[(history_write_ - 1 - i + 2 * cap) % cap];
+  for (int i = 1; i < history_.size(); ++i) {
+    const HistoryEntry& old = history_.newest(i);
     for (int k = 0; k < 3; ++k) {
       lo[k] = std::min(lo[k], old.lo[k]);
       hi[k] = std::max(hi[k], old.hi[k]);
@@ -280,31 +267,24 @@ void ConvergenceMonitor::Save(ArchiveWriter* w) const {
   // the first entry a stability window of motion older than the newest, and motion time only
   // grows, so entries before that one are never read again (bounded checkpoint: ~10 s of
   // estimates instead of the whole ring).
-  const int cap = static_cast<int>(history_.size());
-  int keep = history_count_;
-  if (history_count_ > 0) {
-    const double newest = history_[(history_write_ - 1 + cap) % cap].motion_time_s;
-    for (int i = 1; i < history_count_; ++i) {
-      const HistoryEntry& old = history_[(history_write_ - 1 - i + 2 * cap) % cap];
-      if (newest - old.motion_time_s >= options_.stability_window_s) {
-        keep = i + 1;
-        break;
-      }
+  int keep = history_.size();
+  for (int i = 1; i < history_.size(); ++i) {
+    if (history_.newest().motion_time_s - history_.newest(i).motion_time_s >=
+        options_.stability_window_s) {
+      keep = i + 1;
+      break;
     }
   }
-  w->I64(keep);
-  for (int i = 0; i < keep; ++i) {
-    const HistoryEntry& h = history_[(history_write_ - keep + i + cap) % cap];
-    w->F64(h.motion_time_s);
-    w->Doubles(h.lo, 3);
-    w->Doubles(h.hi, 3);
-  }
+  history_.Save(
+      w,
+      [](ArchiveWriter* out, const HistoryEntry& h) {
+        out->F64(h.motion_time_s);
+        out->Doubles(h.lo, 3);
+        out->Doubles(h.hi, 3);
+      },
+      keep);
   // The NIS values in use, oldest first (engines without innovations leave the ring empty).
-  const int nis_cap = options_.nis_window;
-  w->I64(nis_count_);
-  for (int i = 0; i < nis_count_; ++i) {
-    w->F64(nis_[(nis_write_ - nis_count_ + i + nis_cap) % nis_cap]);
-  }
+  nis_.Save(w, [](ArchiveWriter* out, double v) { out->F64(v); });
   w->F64(nis_sum_);
   w->F64(nis_threshold_);
   w->F64(last_nis_mean_);
@@ -315,16 +295,13 @@ void ConvergenceMonitor::Save(ArchiveWriter* w) const {
   w->F64(converged_since_s_);
   w->Bool(sigmas_within_bound_);
   // The jump test's blocks in use, oldest first.
-  const int blocks = static_cast<int>(ring_score_.size());
-  w->I64(ring_count_);
-  for (int i = 0; i < ring_count_; ++i) {
-    const int j = (ring_write_ - ring_count_ + i + blocks) % blocks;
-    w->Matrix(ring_score_[j]);
-    w->Matrix(ring_information_[j]);
-  }
+  const auto save_block = [](ArchiveWriter* out, const JumpBlock& b) {
+    out->Matrix(b.score);
+    out->Matrix(b.information);
+  };
+  blocks_.Save(w, save_block);
   w->I64(block_n_);
-  w->Matrix(block_score_);
-  w->Matrix(block_information_);
+  save_block(w, block_);
   w->F64(jump_threshold_);
   w->F64(last_jump_statistic_);
   w->F64(last_jump_m_);
@@ -332,15 +309,12 @@ void ConvergenceMonitor::Save(ArchiveWriter* w) const {
   w->F64(jump_scale_);
   w->I64(jump_scale_count_);
   // The delayed statistics in use, oldest first.
-  w->I64(jump_delay_count_);
-  for (int i = 0; i < jump_delay_count_; ++i) {
-    w->F64(jump_delay_[(jump_delay_write_ - jump_delay_count_ + i + blocks) % blocks]);
-  }
+  jump_delay_.Save(w, [](ArchiveWriter* out, double v) { out->F64(v); });
 }
 
 Status ConvergenceMonitor::Load(ArchiveReader* r) {
   ACCELPOS_RETURN_IF_ERROR(r->Tag(0x434f4e06, "convergence"));
-  std::int64_t state = 0, hc = 0, nc = 0, holdoff = 0, slips = 0;
+  std::int64_t state = 0, holdoff = 0, slips = 0;
   ACCELPOS_RETURN_IF_ERROR(r->I64(&state, "convergence state"));
   if (state < 0 || state > static_cast<std::int64_t>(ConvergenceState::kDiverged)) {
     return DataLoss("checkpoint: bad convergence state");
@@ -348,26 +322,16 @@ Status ConvergenceMonitor::Load(ArchiveReader* r) {
   state_ = static_cast<ConvergenceState>(state);
   ACCELPOS_RETURN_IF_ERROR(r->F64(&excitation_, "convergence excitation"));
   ACCELPOS_RETURN_IF_ERROR(r->F64(&motion_time_s_, "convergence motion time"));
-  ACCELPOS_RETURN_IF_ERROR(r->I64(&hc, "convergence history count"));
-  const int cap = static_cast<int>(history_.size());
-  if (hc < 0 || hc > cap) return DataLoss("checkpoint: convergence history too long");
-  history_count_ = static_cast<int>(hc);
-  history_write_ = history_count_ % cap;
-  for (int i = 0; i < history_count_; ++i) {
-    HistoryEntry& h = history_[i];
-    ACCELPOS_RETURN_IF_ERROR(r->F64(&h.motion_time_s, "convergence history"));
-    ACCELPOS_RETURN_IF_ERROR(r->Doubles(h.lo, 3, "convergence history"));
-    ACCELPOS_RETURN_IF_ERROR(r->Doubles(h.hi, 3, "convergence history"));
-  }
-  ACCELPOS_RETURN_IF_ERROR(r->I64(&nc, "convergence nis count"));
-  const int nis_cap = options_.nis_window;
-  if (nc < 0 || nc > nis_cap) return DataLoss("checkpoint: convergence NIS ring too long");
-  if (nc > 0 && nis_.empty()) nis_.resize(static_cast<size_t>(nis_cap));
-  nis_count_ = static_cast<int>(nc);
-  nis_write_ = nis_count_ % nis_cap;
-  for (int i = 0; i < nis_count_; ++i) {
-    ACCELPOS_RETURN_IF_ERROR(r->F64(&nis_[i], "convergence nis"));
-  }
+  ACCELPOS_RETURN_IF_ERROR(
+      history_.Load(r, "convergence history", [](ArchiveReader* in, HistoryEntry* h) {
+        ACCELPOS_RETURN_IF_ERROR(in->F64(&h->motion_time_s, "convergence history"));
+        ACCELPOS_RETURN_IF_ERROR(in->Doubles(h->lo, 3, "convergence history"));
+        return in->Doubles(h->hi, 3, "convergence history");
+      }));
+  const auto load_f64 = [](const char* what) {
+    return [what](ArchiveReader* in, double* v) { return in->F64(v, what); };
+  };
+  ACCELPOS_RETURN_IF_ERROR(nis_.Load(r, "convergence NIS ring", load_f64("convergence nis")));
   ACCELPOS_RETURN_IF_ERROR(r->F64(&nis_sum_, "convergence nis sum"));
   ACCELPOS_RETURN_IF_ERROR(r->F64(&nis_threshold_, "convergence nis threshold"));
   ACCELPOS_RETURN_IF_ERROR(r->F64(&last_nis_mean_, "convergence nis mean"));
@@ -381,46 +345,32 @@ Status ConvergenceMonitor::Load(ArchiveReader* r) {
   ACCELPOS_RETURN_IF_ERROR(r->Bool(&diverged_pending_, "convergence pending"));
   ACCELPOS_RETURN_IF_ERROR(r->F64(&converged_since_s_, "convergence since"));
   ACCELPOS_RETURN_IF_ERROR(r->Bool(&sigmas_within_bound_, "convergence sigmas within bound"));
-  std::int64_t rc = 0, bn = 0;
-  ACCELPOS_RETURN_IF_ERROR(r->I64(&rc, "convergence jump blocks"));
-  const int blocks = static_cast<int>(ring_score_.size());
-  if (rc < 0 || rc > blocks) return DataLoss("checkpoint: convergence jump ring too long");
-  ring_count_ = static_cast<int>(rc);
-  ring_write_ = ring_count_ % blocks;
-  for (int i = 0; i < ring_count_; ++i) {
-    ACCELPOS_RETURN_IF_ERROR(r->Matrix(&ring_score_[i], "convergence jump score"));
-    ACCELPOS_RETURN_IF_ERROR(r->Matrix(&ring_information_[i], "convergence jump information"));
-  }
+  const auto load_block = [](ArchiveReader* in, JumpBlock* b) {
+    ACCELPOS_RETURN_IF_ERROR(in->Matrix(&b->score, "convergence jump score"));
+    return in->Matrix(&b->information, "convergence jump information");
+  };
+  ACCELPOS_RETURN_IF_ERROR(blocks_.Load(r, "convergence jump ring", load_block));
+  std::int64_t bn = 0;
   ACCELPOS_RETURN_IF_ERROR(r->I64(&bn, "convergence jump block"));
   if (bn < 0 || bn >= options_.jump_block_samples) {
     return DataLoss("checkpoint: convergence jump block too long");
   }
   block_n_ = static_cast<int>(bn);
-  ACCELPOS_RETURN_IF_ERROR(r->Matrix(&block_score_, "convergence jump block"));
-  ACCELPOS_RETURN_IF_ERROR(r->Matrix(&block_information_, "convergence jump block"));
+  ACCELPOS_RETURN_IF_ERROR(load_block(r, &block_));
   ACCELPOS_RETURN_IF_ERROR(r->F64(&jump_threshold_, "convergence jump threshold"));
   ACCELPOS_RETURN_IF_ERROR(r->F64(&last_jump_statistic_, "convergence jump statistic"));
   ACCELPOS_RETURN_IF_ERROR(r->F64(&last_jump_m_, "convergence jump size"));
   std::int64_t run = 0;
   ACCELPOS_RETURN_IF_ERROR(r->I64(&run, "convergence jump run"));
   jump_run_ = static_cast<int>(run);
-  std::int64_t scale_count = 0, delay_count = 0;
+  std::int64_t scale_count = 0;
   ACCELPOS_RETURN_IF_ERROR(r->F64(&jump_scale_, "convergence jump scale"));
   ACCELPOS_RETURN_IF_ERROR(r->I64(&scale_count, "convergence jump scale count"));
   if (scale_count < 0 || scale_count > options_.jump_scale_tests) {
     return DataLoss("checkpoint: convergence jump scale count out of range");
   }
   jump_scale_count_ = static_cast<int>(scale_count);
-  ACCELPOS_RETURN_IF_ERROR(r->I64(&delay_count, "convergence jump delay count"));
-  if (delay_count < 0 || delay_count > blocks) {
-    return DataLoss("checkpoint: convergence jump delay line too long");
-  }
-  jump_delay_count_ = static_cast<int>(delay_count);
-  jump_delay_write_ = jump_delay_count_ % blocks;
-  for (int i = 0; i < jump_delay_count_; ++i) {
-    ACCELPOS_RETURN_IF_ERROR(r->F64(&jump_delay_[i], "convergence jump delay"));
-  }
-  return Status::Ok();
+  return jump_delay_.Load(r, "convergence jump delay line", load_f64("convergence jump delay"));
 }
 
 }  // namespace accelpos::positioning

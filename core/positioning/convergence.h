@@ -31,12 +31,15 @@
 //   of each block, on T divided by its own running scale. Threshold: jump_noise_factor × the
 //   χ²(2) (1 − nis_false_alarm) quantile (exactly −2 ln p); see the options for the scale and
 //   the factor.
-// Memory: a fixed ring of estimates (preallocated) and a ring of NIS values.
+// Memory: fixed rings (core/common/fixed_ring.h) of estimate buckets (preallocated), of NIS
+// values (allocated at the first innovation: nis_window doubles) and of the jump test's blocks
+// and delayed statistics (nis_window / jump_block_samples each).
 
 #include <string>
 #include <vector>
 
 #include "core/common/archive.h"
+#include "core/common/fixed_ring.h"
 #include "core/common/status.h"
 #include "core/positioning/engine_sample.h"
 
@@ -165,20 +168,19 @@ class ConvergenceMonitor {
   ConvergenceState state_ = ConvergenceState::kWaitingForStatic;
   double excitation_ = 0.0;
   double motion_time_s_ = 0.0;
-  std::vector<HistoryEntry> history_;
-  int history_write_ = 0, history_count_ = 0;
-  std::vector<double> nis_;
-  int nis_write_ = 0, nis_count_ = 0;
+  FixedRing<HistoryEntry> history_;
+  FixedRing<double> nis_;
   double nis_sum_ = 0.0;
   double nis_threshold_ = 0.0;
   double last_nis_mean_ = 0.0;
   // Jump test: the running block's sums, then a ring of finished blocks.
-  Vec2 block_score_ = Vec2::Zero();
-  Mat2 block_information_ = Mat2::Zero();
+  struct JumpBlock {
+    Vec2 score = Vec2::Zero();
+    Mat2 information = Mat2::Zero();
+  };
+  JumpBlock block_;
   int block_n_ = 0;
-  std::vector<Vec2> ring_score_;
-  std::vector<Mat2> ring_information_;
-  int ring_write_ = 0, ring_count_ = 0;
+  FixedRing<JumpBlock> blocks_;
   double jump_threshold_ = 0.0;
   double last_jump_statistic_ = 0.0;
   double last_jump_m_ = 0.0;
@@ -196,8 +198,7 @@ class ConvergenceMonitor {
   // the windows that ended a window ago, fed through a delay line of one window of tests.
   double jump_scale_ = 0.0;
   int jump_scale_count_ = 0;
-  std::vector<double> jump_delay_;
-  int jump_delay_write_ = 0, jump_delay_count_ = 0;
+  FixedRing<double> jump_delay_;
 };
 
 // The χ²(k) value exceeded with probability p (any 0 < p < 1; core/noise/chi2.h's exact

@@ -77,7 +77,7 @@ TEST_F(CliWatch, FollowsTheSessionThroughAServerRestart) {
   const std::string watch_log = (dir_ / "watch.txt").string();
   using accelpos::cli_testing::SpawnShell;
   const pid_t gateway =
-      SpawnShell(cli + " stream " + sim + "/recording.csv --sensor-set restarted --speed 5 " +
+      SpawnShell(cli + " stream " + sim + "/recording.csv --sensor-set restarted --speed 3 " +
                  "--create-sensor-set --json --calibration " + sim + "/calibration.json --server " +
                  address_ + " > " + stream_log + " 2>&1");
   ASSERT_GT(gateway, 0);
@@ -87,12 +87,18 @@ TEST_F(CliWatch, FollowsTheSessionThroughAServerRestart) {
                  " watch --sensor-set restarted --json --server " + address_ + " > " + watch_log +
                  " 2>&1; c=$?; [ $c -ne 4 ] && exit $c; i=$((i+1)); " + "sleep 0.1; done; exit 4");
   ASSERT_GT(watcher, 0);
-  // Restart once the watcher has attached (its first line is the "opened" event).
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(5);
+  // Restart once the watcher has attached (its first line is the "opened" event), which must
+  // happen while the gateway still streams (30 s of data at 3× speed: 10 s). It failed once
+  // under a loaded ctest -j2 in session 20 at 5× speed and a 5 s wait (the message was lost;
+  // not reproduced with both cores busy): an attach later than the wait, or than the stream's
+  // end, restarts the server before the watcher is on it, which this now reports as such.
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(8);
   while (accelpos::cli_testing::ReadFileBytes(watch_log).find("opened") == std::string::npos &&
          std::chrono::steady_clock::now() < deadline) {
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
   }
+  ASSERT_NE(accelpos::cli_testing::ReadFileBytes(watch_log).find("opened"), std::string::npos)
+      << "the watcher did not attach within 8 s";
   std::this_thread::sleep_for(std::chrono::milliseconds(500));
   const std::string address = address_;
   StopServer();

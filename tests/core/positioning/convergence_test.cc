@@ -4,6 +4,8 @@
 
 #include <random>
 
+#include "core/common/archive.h"
+
 namespace accelpos::positioning {
 namespace {
 
@@ -218,6 +220,54 @@ TEST(ConvergenceMonitor, JumpTestFiresOnACoherentJumpOfLNotOnWhiteInnovations) {
   EXPECT_LE(samples, 2000 + 1000);  // the window, then the persistence
   EXPECT_EQ(m->state(), ConvergenceState::kDiverged);
   EXPECT_EQ(m->slips_detected(), 1);
+}
+
+// A checkpoint of the monitor in mid-stream, with the jump test's rings wrapped (their storage
+// rotated): restored into a fresh monitor, the same further innovations give bit-identical
+// statistics and the same checkpoint bytes. (The window's sum once ran in storage order, which
+// a restore rebuilds oldest-first: the sums then differed in their last bits.)
+TEST(ConvergenceMonitor, ARestoredMonitorContinuesBitIdentically) {
+  ConvergenceOptions o;
+  o.jump_test = true;
+  auto a = ConvergenceMonitor::Create(o);
+  ASSERT_TRUE(a.ok());
+  EngineSample s;
+  s.omega_rad_s = 1.0;
+  std::mt19937_64 rng(11);
+  auto push = [&](ConvergenceMonitor* m, std::mt19937_64* g) {
+    std::normal_distribution<double> n(0.0, 1.0);
+    const Vec2 score(n(*g), n(*g));
+    Mat2 info;
+    info << 1.0 + 0.1 * std::abs(n(*g)), 0.01 * n(*g), 0.0, 1.0 + 0.1 * std::abs(n(*g));
+    info(1, 0) = info(0, 1);
+    return m->PushSample(s, 1e-3, 5.0 + n(*g), &score, &info);
+  };
+  double t = 0.0;
+  // 23.37 s: the 20-block ring and the delay line have wrapped, the cut is inside a block.
+  for (int i = 0; i < 23370; ++i) {
+    push(&*a, &rng);
+    if (i % 1000 == 999) a->Update(t += 1.0, Estimate(1.0, 1e-4));
+  }
+  ArchiveWriter w;
+  a->Save(&w);
+  auto b = ConvergenceMonitor::Create(o);
+  ASSERT_TRUE(b.ok());
+  ArchiveReader r(w.bytes());
+  ASSERT_TRUE(b->Load(&r).ok());
+  std::mt19937_64 rng_b = rng;
+  for (int i = 0; i < 5000; ++i) {
+    EXPECT_EQ(push(&*a, &rng), push(&*b, &rng_b)) << i;
+    ASSERT_EQ(a->last_jump_statistic(), b->last_jump_statistic()) << i;  // bitwise
+    if (i % 1000 == 999) {
+      t += 1.0;
+      EXPECT_EQ(a->Update(t, Estimate(1.0, 1e-4)), b->Update(t, Estimate(1.0, 1e-4)));
+    }
+  }
+  EXPECT_GT(a->last_jump_statistic(), 0.0);
+  ArchiveWriter wa, wb;
+  a->Save(&wa);
+  b->Save(&wb);
+  EXPECT_EQ(wa.bytes(), wb.bytes());
 }
 
 }  // namespace
