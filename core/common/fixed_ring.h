@@ -3,6 +3,9 @@
 // storage allocated once (no allocation per sample). Indexing is by age, never by storage
 // slot, so whatever reads it in order (a sum, a scan) gives the same result after a
 // checkpoint has rebuilt it oldest-first (Save/Load below) as without one.
+// Not for rings read in storage order (the streaming Savitzky–Golay filter's dot products from
+// its write slot, the analytic engine's prefilter, pairing window and reservoir): those save
+// their raw slots with the write index, and moving them here would break their restores.
 #include <algorithm>
 #include <cstdint>
 #include <string>

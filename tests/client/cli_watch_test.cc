@@ -100,6 +100,11 @@ TEST_F(CliWatch, FollowsTheSessionThroughAServerRestart) {
   ASSERT_NE(accelpos::cli_testing::ReadFileBytes(watch_log).find("opened"), std::string::npos)
       << "the watcher did not attach within 8 s";
   std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  // The restart must fall inside the stream: a gateway already done leaves nothing to resume.
+  int early_status = 0;
+  ASSERT_EQ(waitpid(gateway, &early_status, WNOHANG), 0)
+      << "the gateway finished before the restart:\n"
+      << accelpos::cli_testing::ReadFileBytes(stream_log);
   const std::string address = address_;
   StopServer();
   ASSERT_NO_FATAL_FAILURE(StartServer({"--checkpoint-every", "1"}, address));

@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <iterator>
 #include <random>
+#include <string>
 #include <utility>
 #include <vector>
 
@@ -80,6 +81,53 @@ void ExpectRlsAndEkfAugAccurate(const std::vector<EngineOutcome>& out, double tr
     std::printf("%s %s: |A1A2| %+.4f %%\n", o.run.result.method.c_str(), what,
                 100.0 * (o.run.result.distance_a1_a2_m / truth - 1.0));
     EXPECT_NEAR(o.run.result.distance_a1_a2_m, truth, tolerance * truth) << o.run.result.method;
+  }
+}
+
+// The estimates of a run cut at a checkpoint (`before` it, `after` the restore) against the
+// uninterrupted run's: the same number, and every one after the cut bit-identical.
+void ExpectRestoredEstimatesMatch(const Recorder& whole, const Recorder& before,
+                                  const Recorder& after) {
+  ASSERT_EQ(before.estimates.size() + after.estimates.size(), whole.estimates.size());
+  for (size_t i = 0; i < after.estimates.size(); ++i) {
+    const auto& a = after.estimates[i];
+    const auto& w = whole.estimates[before.estimates.size() + i];
+    ASSERT_EQ(a.engine, w.engine);
+    ASSERT_EQ(a.sample_count, w.sample_count);
+    ASSERT_EQ(a.estimate.l_in_a1, w.estimate.l_in_a1);
+    ASSERT_EQ(a.estimate.r_in_a1, w.estimate.r_in_a1);
+    ASSERT_EQ(a.estimate.cov_rl, w.estimate.cov_rl);
+  }
+}
+
+// The restore-and-continue half of every bit-identity test here: samples [0, cut) into one
+// pipeline, its checkpoint restored into a fresh one, the rest pushed there.
+struct CutRun {
+  Recorder before, after;
+  std::string checkpoint;
+  std::vector<EngineOutcome> results;  // the restored pipeline's, at the end
+};
+template <typename MakePipelineFn>
+CutRun RunCutAt(const MakePipelineFn& make, const std::vector<Sample>& samples, size_t cut) {
+  CutRun out;
+  auto first = make();
+  EXPECT_TRUE(first->Push(samples.data(), cut, &out.before).ok());
+  out.checkpoint = first->Checkpoint();
+  auto second = make();
+  EXPECT_TRUE(second->Restore(out.checkpoint).ok());
+  EXPECT_TRUE(second->Checkpoint() == out.checkpoint) << "round trip";
+  EXPECT_TRUE(second->Push(samples.data() + cut, samples.size() - cut, &out.after).ok());
+  out.results = second->Results();
+  return out;
+}
+
+// Every engine's final result against the uninterrupted run's, bit for bit.
+void ExpectSameResults(const std::vector<EngineOutcome>& reference,
+                       const std::vector<EngineOutcome>& restored) {
+  ASSERT_EQ(restored.size(), reference.size());
+  for (size_t e = 0; e < reference.size(); ++e) {
+    EXPECT_EQ(restored[e].run.result, reference[e].run.result)
+        << positioning::EngineKindName(reference[e].engine);
   }
 }
 
@@ -235,17 +283,7 @@ TEST(SessionPipeline, LongGapsWaitForTheNextHoldThenGoOn) {
   auto make = [&] { return MakePipeline(sim); };
   auto whole = make();
   ASSERT_TRUE(whole->Push(cut.samples.data(), cut.samples.size(), nullptr).ok());
-  auto before = make();
-  ASSERT_TRUE(before->Push(cut.samples.data(), cut_at, nullptr).ok());
-  auto second = make();
-  const std::string blob = before->Checkpoint();
-  ASSERT_TRUE(second->Restore(blob).ok());
-  EXPECT_TRUE(second->Checkpoint() == blob) << "round trip";
-  ASSERT_TRUE(second->Push(cut.samples.data() + cut_at, cut.samples.size() - cut_at, nullptr).ok());
-  const auto a = whole->Results();
-  const auto b = second->Results();
-  ASSERT_EQ(a.size(), b.size());
-  for (size_t e = 0; e < a.size(); ++e) EXPECT_EQ(a[e].run.result, b[e].run.result);
+  ExpectSameResults(whole->Results(), RunCutAt(make, cut.samples, cut_at).results);
 }
 
 // A long gap before the engines started (inside the thesis's initial 2.5–4 s hold, after the
@@ -286,21 +324,9 @@ TEST(SessionPipeline, CheckpointJustAfterAGapContinuesBitIdentically) {
   const auto final_reference = reference->Results();
   for (const size_t cut : {gap_index + 1, gap_index + 100}) {
     SCOPED_TRACE(cut);
-    Recorder before, after;
-    auto first = MakePipeline(sim);
-    ASSERT_TRUE(first->Push(samples.data(), cut, &before).ok());
-    auto second = MakePipeline(sim);
-    ASSERT_TRUE(second->Restore(first->Checkpoint()).ok());
-    ASSERT_TRUE(second->Push(samples.data() + cut, samples.size() - cut, &after).ok());
-    ASSERT_EQ(before.estimates.size() + after.estimates.size(), whole.estimates.size());
-    for (size_t i = 0; i < after.estimates.size(); ++i) {
-      ASSERT_EQ(after.estimates[i].estimate.l_in_a1,
-                whole.estimates[before.estimates.size() + i].estimate.l_in_a1);
-    }
-    const auto final_restored = second->Results();
-    for (size_t e = 0; e < final_reference.size(); ++e) {
-      EXPECT_EQ(final_restored[e].run.result, final_reference[e].run.result);
-    }
+    const CutRun run = RunCutAt([&] { return MakePipeline(sim); }, samples, cut);
+    ExpectRestoredEstimatesMatch(whole, run.before, run.after);
+    ExpectSameResults(final_reference, run.results);
   }
 }
 
@@ -394,22 +420,6 @@ TEST(SessionPipeline, EachEngineOfASessionGivesWhatItGivesAlone) {
 namespace accelpos::session {
 namespace {
 
-// The estimates of a run cut at a checkpoint (`before` it, `after` the restore) against the
-// uninterrupted run's: the same number, and every one after the cut bit-identical.
-void ExpectRestoredEstimatesMatch(const Recorder& whole, const Recorder& before,
-                                  const Recorder& after) {
-  ASSERT_EQ(before.estimates.size() + after.estimates.size(), whole.estimates.size());
-  for (size_t i = 0; i < after.estimates.size(); ++i) {
-    const auto& a = after.estimates[i];
-    const auto& w = whole.estimates[before.estimates.size() + i];
-    ASSERT_EQ(a.engine, w.engine);
-    ASSERT_EQ(a.sample_count, w.sample_count);
-    ASSERT_EQ(a.estimate.l_in_a1, w.estimate.l_in_a1);
-    ASSERT_EQ(a.estimate.r_in_a1, w.estimate.r_in_a1);
-    ASSERT_EQ(a.estimate.cov_rl, w.estimate.cov_rl);
-  }
-}
-
 // Checkpoint at several points, restore into a fresh pipeline, continue: every later event and
 // the final result are bit-identical to the uninterrupted run (positioning issue). Covers every
 // engine kind, before the alignment, during it and in motion.
@@ -432,23 +442,12 @@ TEST(SessionPipeline, RestoredCheckpointContinuesBitIdentically) {
   const auto final_reference = reference->Results();
   for (size_t cut : {size_t{500}, size_t{2800}, samples.size() / 2}) {
     SCOPED_TRACE(cut);
-    Recorder before, after;
-    auto first = make();
-    ASSERT_TRUE(first->Push(samples.data(), cut, &before).ok());
-    const std::string blob = first->Checkpoint();
-    auto second = make();
-    ASSERT_TRUE(second->Restore(blob).ok());
-    ASSERT_TRUE(second->Push(samples.data() + cut, samples.size() - cut, &after).ok());
-    ExpectRestoredEstimatesMatch(whole, before, after);
+    const CutRun run = RunCutAt(make, samples, cut);
+    ExpectRestoredEstimatesMatch(whole, run.before, run.after);
     ASSERT_FALSE(::testing::Test::HasFatalFailure());
-    const auto final_restored = second->Results();
-    ASSERT_EQ(final_restored.size(), final_reference.size());
-    for (size_t e = 0; e < final_reference.size(); ++e) {
-      EXPECT_EQ(final_restored[e].run.result, final_reference[e].run.result)
-          << positioning::EngineKindName(final_reference[e].engine);
-    }
+    ExpectSameResults(final_reference, run.results);
     if (cut == samples.size() / 2) {
-      std::printf("checkpoint of 4 engines in motion: %zu bytes\n", blob.size());
+      std::printf("checkpoint of 4 engines in motion: %zu bytes\n", run.checkpoint.size());
     }
   }
 }
@@ -495,28 +494,19 @@ TEST(SessionPipeline, ACheckpointWhileASlipIsBeingDetectedContinuesBitIdenticall
   for (double after_slip_s : {0.5, 1.2}) {
     SCOPED_TRACE(after_slip_s);
     const size_t cut = IndexAt(samples, slip_at_s + after_slip_s);
-    Recorder before, after;
-    auto first = make();
-    ASSERT_TRUE(first->Push(samples.data(), cut, &before).ok());
-    ASSERT_EQ(diverged(before), 0);
-    auto second = make();
-    ASSERT_TRUE(second->Restore(first->Checkpoint()).ok());
-    ASSERT_TRUE(second->Push(samples.data() + cut, samples.size() - cut, &after).ok());
-    ExpectRestoredEstimatesMatch(whole, before, after);
+    const CutRun run = RunCutAt(make, samples, cut);
+    ASSERT_EQ(diverged(run.before), 0);
+    ExpectRestoredEstimatesMatch(whole, run.before, run.after);
     ASSERT_FALSE(::testing::Test::HasFatalFailure());
-    ASSERT_EQ(before.changes.size() + after.changes.size(), whole.changes.size());
-    for (size_t i = 0; i < after.changes.size(); ++i) {
-      const ConvergenceEvent& a = after.changes[i];
-      const ConvergenceEvent& w = whole.changes[before.changes.size() + i];
+    ASSERT_EQ(run.before.changes.size() + run.after.changes.size(), whole.changes.size());
+    for (size_t i = 0; i < run.after.changes.size(); ++i) {
+      const ConvergenceEvent& a = run.after.changes[i];
+      const ConvergenceEvent& w = whole.changes[run.before.changes.size() + i];
       EXPECT_EQ(a.engine, w.engine);
       EXPECT_EQ(a.sample_count, w.sample_count);
       EXPECT_EQ(a.to, w.to);
     }
-    const auto final_restored = second->Results();
-    ASSERT_EQ(final_restored.size(), final_reference.size());
-    for (size_t e = 0; e < final_reference.size(); ++e) {
-      EXPECT_EQ(final_restored[e].run.result, final_reference[e].run.result);
-    }
+    ExpectSameResults(final_reference, run.results);
   }
 }
 
@@ -557,22 +547,17 @@ TEST(SessionPipeline, CalibrationUpdatesAreReportedOnceAndSurviveACheckpoint) {
               final_reference[0].run.summary.refinement->calibration);
   }
   const size_t cut = static_cast<size_t>(whole.updates.front().sample_count) + 1;
-  Recorder before, after;
-  auto first = make();
-  ASSERT_TRUE(first->Push(samples.data(), cut, &before).ok());
-  ASSERT_EQ(before.updates.size(), 1u);
-  const std::string blob = first->Checkpoint();
-  std::printf("checkpoint of rls + ekf-aug after a calibration update: %zu bytes\n", blob.size());
-  auto second = make();
-  ASSERT_TRUE(second->Restore(blob).ok());
-  ASSERT_TRUE(second->Push(samples.data() + cut, samples.size() - cut, &after).ok());
-  ASSERT_EQ(before.updates.size() + after.updates.size(), whole.updates.size());
-  ExpectRestoredEstimatesMatch(whole, before, after);
+  const CutRun run = RunCutAt(make, samples, cut);
+  ASSERT_EQ(run.before.updates.size(), 1u);
+  std::printf("checkpoint of rls + ekf-aug after a calibration update: %zu bytes\n",
+              run.checkpoint.size());
+  ASSERT_EQ(run.before.updates.size() + run.after.updates.size(), whole.updates.size());
+  ExpectRestoredEstimatesMatch(whole, run.before, run.after);
   ASSERT_FALSE(::testing::Test::HasFatalFailure());
-  const auto final_restored = second->Results();
+  ExpectSameResults(final_reference, run.results);
+  ASSERT_FALSE(::testing::Test::HasFatalFailure());
   for (size_t e = 0; e < final_reference.size(); ++e) {
-    EXPECT_EQ(final_restored[e].run.result, final_reference[e].run.result);
-    EXPECT_EQ(final_restored[e].run.summary.refinement->calibration,
+    EXPECT_EQ(run.results[e].run.summary.refinement->calibration,
               final_reference[e].run.summary.refinement->calibration);
   }
 }
