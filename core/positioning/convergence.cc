@@ -283,8 +283,9 @@ void ConvergenceMonitor::Save(ArchiveWriter* w) const {
         out->Doubles(h.hi, 3);
       },
       keep);
+  const auto save_f64 = [](ArchiveWriter* out, double v) { out->F64(v); };
   // The NIS values in use, oldest first (engines without innovations leave the ring empty).
-  nis_.Save(w, [](ArchiveWriter* out, double v) { out->F64(v); });
+  nis_.Save(w, save_f64);
   w->F64(nis_sum_);
   w->F64(nis_threshold_);
   w->F64(last_nis_mean_);
@@ -309,7 +310,7 @@ void ConvergenceMonitor::Save(ArchiveWriter* w) const {
   w->F64(jump_scale_);
   w->I64(jump_scale_count_);
   // The delayed statistics in use, oldest first.
-  jump_delay_.Save(w, [](ArchiveWriter* out, double v) { out->F64(v); });
+  jump_delay_.Save(w, save_f64);
 }
 
 Status ConvergenceMonitor::Load(ArchiveReader* r) {
