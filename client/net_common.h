@@ -11,6 +11,7 @@
 #include <memory>
 #include <sstream>
 #include <string>
+#include <thread>
 
 #include <grpcpp/grpcpp.h>
 
@@ -96,6 +97,22 @@ inline void PrepareContext(const ServerFlags& flags, grpc::ClientContext* contex
   context->set_deadline(std::chrono::system_clock::now() +
                         std::chrono::milliseconds(static_cast<long>(flags.timeout_s * 1000.0)));
   AddToken(flags, context);
+}
+
+// The pause before a retry of a long-lived call (stream's resume, watch's re-watch). A channel
+// that lost its server must be asked to connect: in gRPC 1.51 a call on a channel in
+// TRANSIENT_FAILURE fails at once with the last connect error and does not itself start a new
+// attempt, so plain sleeps between resumes kept failing for 5-9 s after the server was back
+// (measured: a 0.3 s restart cost a gateway 9.2 s, 8 failed resumes). So: while not connected,
+// wait for the connection for up to `backoff` and go on as soon as it is up; connected (the
+// server itself ended the call), sleep `backoff`, so that a server that keeps refusing is not
+// hammered.
+inline void WaitToRetry(grpc::Channel* channel, std::chrono::milliseconds backoff) {
+  if (channel->GetState(/*try_to_connect=*/false) == GRPC_CHANNEL_READY) {
+    std::this_thread::sleep_for(backoff);
+    return;
+  }
+  channel->WaitForConnected(std::chrono::system_clock::now() + backoff);
 }
 
 inline bool IsUnreachable(const grpc::Status& st) {

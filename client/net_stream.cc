@@ -313,7 +313,7 @@ int RunStream(const StreamOptions& options) {
     }
     std::fprintf(stderr, "accelpos stream: connection lost (%s); resuming in %lld ms\n",
                  st.error_message().c_str(), static_cast<long long>(backoff.count()));
-    std::this_thread::sleep_for(backoff);
+    WaitToRetry(channel.get(), backoff);
     backoff = std::min(backoff * 2, std::chrono::milliseconds(2000));
     close_sent = false;  // a close the server never answered is sent again after the resume
   }

@@ -110,7 +110,10 @@ int RunWatch(const WatchOptions& options) {
       if (session_id.empty()) session_id = state.session_id;
       if (state.have_closed) break;
     }
+    // CANCELLED: a server that shuts down cancels the calls it still has (a re-watch that
+    // reached the old server while it drained); this watch never cancels its own.
     const bool retryable = st.error_code() == grpc::StatusCode::UNAVAILABLE ||
+                           st.error_code() == grpc::StatusCode::CANCELLED ||
                            (st.error_code() == grpc::StatusCode::NOT_FOUND && attached_once);
     if (!attached_once || !retryable || session_id.empty() || options.reconnect_for_s <= 0.0) {
       if (!st.ok()) return ExitForStatus("watch", options.server, st);
@@ -131,7 +134,7 @@ int RunWatch(const WatchOptions& options) {
     } else if (now >= reconnect_until) {
       return ExitForStatus("watch", options.server, st);
     }
-    std::this_thread::sleep_for(std::chrono::milliseconds(static_cast<long>(backoff_s * 1000.0)));
+    WaitToRetry(channel.get(), std::chrono::milliseconds(static_cast<long>(backoff_s * 1000.0)));
     backoff_s = std::min(kMaxBackoffS, 2.0 * backoff_s);
   }
   const bool have_result = PrintFinalResults(state.closed, "watch");

@@ -43,10 +43,12 @@ class CliStream : public accelpos::cli_testing::CliServerTest {
   }
   // Streams the thesis recording (simulator `seed`, 30 s at 10x) once uninterrupted, and once
   // with `stop` applied to the server `after_ms` into the stream and the server restarted on
-  // the same address: the second run must report losing the connection and end with the same
-  // final result.
+  // the same address `down_ms` later: the second run must report losing the connection and
+  // end with the same final result. `exit_after_restart_s`, when given, gets the seconds from
+  // the restart to the gateway's exit.
   void ExpectTheSameResultAcrossAnInterruption(int seed, int after_ms,
-                                               const std::function<void()>& stop) {
+                                               const std::function<void()>& stop, int down_ms = 0,
+                                               double* exit_after_restart_s = nullptr) {
     const std::string sim = (dir_ / "sim").string();
     ASSERT_EQ(RunCli("sim --scenario thesis --seed " + std::to_string(seed) +
                      " --duration 30 --out " + sim)
@@ -65,9 +67,15 @@ class CliStream : public accelpos::cli_testing::CliServerTest {
     std::this_thread::sleep_for(std::chrono::milliseconds(after_ms));
     const std::string address = address_;
     stop();
+    std::this_thread::sleep_for(std::chrono::milliseconds(down_ms));
     ASSERT_NO_FATAL_FAILURE(StartCheckpointingServer(address));
+    const auto restarted = std::chrono::steady_clock::now();
     int status = 0;
     waitpid(cli, &status, 0);
+    if (exit_after_restart_s) {
+      *exit_after_restart_s =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - restarted).count();
+    }
     const std::string out = accelpos::cli_testing::ReadFileBytes(log);
     ASSERT_TRUE(WIFEXITED(status)) << out;
     ASSERT_EQ(WEXITSTATUS(status), 0) << out;
@@ -161,6 +169,19 @@ TEST_F(CliStream, ResumesAfterAServerRestartWithTheSameResult) {
   // SIGTERM about a third of the way in (30 s of data at 10x: 3 s of streaming): the server
   // drains and checkpoints every session.
   ExpectTheSameResultAcrossAnInterruption(4, 1000, [this] { StopServer(); });
+}
+
+// A server down for 1.5 s: the gateway resumes as soon as it is back, not seconds later. The
+// stream's pacing has 0.5 s of data left by then (3 s of streaming, stopped at 1 s, 1.5 s
+// down), so an exit within 5 s of the restart leaves a margin of about 5x. Before the
+// retries asked the channel to connect (client/net_common.h WaitToRetry), gRPC 1.51's channel
+// kept failing every resume with the old "connection refused" for ≈ 7.5 s after the restart.
+TEST_F(CliStream, ResumesPromptlyAfterTheServerWasDown) {
+  double exit_s = -1.0;
+  ExpectTheSameResultAcrossAnInterruption(
+      5, 1000, [this] { StopServer(); }, /*down_ms=*/1500, &exit_s);
+  EXPECT_GE(exit_s, 0.0);
+  EXPECT_LT(exit_s, 5.0);
 }
 
 // The same after a crash (SIGKILL: no drain, no final checkpoint). The server restores the

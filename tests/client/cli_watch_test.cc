@@ -84,14 +84,16 @@ TEST_F(CliWatch, FollowsTheSessionThroughAServerRestart) {
   // Until the gateway has opened its session, watching the set is NOT_FOUND (4): retry.
   const pid_t watcher =
       SpawnShell("i=0; while [ $i -lt 50 ]; do " + cli +
-                 " watch --sensor-set restarted --json --server " + address_ + " > " + watch_log +
+                 " watch --sensor-set restarted --json --server " + address_ + " >> " + watch_log +
                  " 2>&1; c=$?; [ $c -ne 4 ] && exit $c; i=$((i+1)); " + "sleep 0.1; done; exit 4");
   ASSERT_GT(watcher, 0);
   // Restart once the watcher has attached (its first line is the "opened" event), which must
-  // happen while the gateway still streams (30 s of data at 3× speed: 10 s). It failed once
-  // under a loaded ctest -j2 in session 20 at 5× speed and a 5 s wait (the message was lost;
-  // not reproduced with both cores busy): an attach later than the wait, or than the stream's
-  // end, restarts the server before the watcher is on it, which this now reports as such.
+  // happen while the gateway still streams (30 s of data at 3× speed: 10 s). Each attempt's
+  // output is appended, so a failure shows them all. This test failed under load (sessions 20
+  // and 21) when the watcher's first re-watch reached the old server while it drained: that
+  // call ended CANCELLED, which the watcher did not retry; it exited 4 and the shell loop's
+  // fresh watches found no live session. The gateway meanwhile took 9 s to resume (the channel
+  // stuck on its last connect error). Both are fixed in client/ (net_watch.cc, WaitToRetry).
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(8);
   while (accelpos::cli_testing::ReadFileBytes(watch_log).find("opened") == std::string::npos &&
          std::chrono::steady_clock::now() < deadline) {
@@ -115,7 +117,7 @@ TEST_F(CliWatch, FollowsTheSessionThroughAServerRestart) {
   waitpid(watcher, &status, 0);
   const std::string watched = accelpos::cli_testing::ReadFileBytes(watch_log);
   ASSERT_TRUE(WIFEXITED(status)) << watched;
-  ASSERT_EQ(WEXITSTATUS(status), 0) << watched;
+  ASSERT_EQ(WEXITSTATUS(status), 0) << watched << "\nthe gateway's output:\n" << streamed;
   EXPECT_NE(watched.find("again"), std::string::npos) << watched;  // it did lose the server
   EXPECT_EQ(LastLine(watched), LastLine(streamed));
 }
