@@ -84,6 +84,9 @@ int Seconds() { return EnvInt("ACCELPOS_LOAD_SECONDS", Quick() ? 5 : 60); }
 // enough that session start-up (SG coefficients, the sensor set's calibration row) is a small
 // part of the window, and the same data on both sides of the ratio.
 int SaturationSeconds() { return Quick() ? 30 : 60; }
+// Saturation streams per worker: enough that the window until the first one finishes is not a
+// few ms.
+constexpr int kSaturationStreamsPerWorker = 16;
 // Paced streams start at one of kStartGroups offsets into the recording, Seconds()/kStartGroups
 // apart (unless synchronized): gateways connect at any moment of a link's motion, so the few
 // costly batches of a session (an EKF warm start at a hold: ~1 ms against ~0.1 ms) do not fall
@@ -288,8 +291,12 @@ Result<std::unique_ptr<session::SessionPipeline>> NewPipeline(
                                           sim.recording.header.channels, kRateHz, options);
 }
 
+// `interleaved` sessions per thread, each fed one batch in turn (1: one session at a time, hot
+// in the cache; 16: what each of the saturation phase's workers holds, 16 streams per worker,
+// so that the ratio against it leaves out the cache misses of many sessions per core, which
+// are not the service layer's).
 InProcessRate InProcess(const std::vector<positioning::EngineKind>& engines, int threads,
-                        double seconds) {
+                        double seconds, int interleaved = 1) {
   const auto& samples = Data().recording.samples;
   const size_t n = std::min(samples.size(), static_cast<size_t>(SaturationSeconds() * kRateHz));
   std::atomic<std::uint64_t> total{0};
@@ -297,14 +304,22 @@ InProcessRate InProcess(const std::vector<positioning::EngineKind>& engines, int
   const auto start = Clock::now();
   const auto stop = start + std::chrono::duration<double>(seconds);
   std::vector<std::thread> pool;
+  pool.reserve(static_cast<size_t>(threads));
   for (int t = 0; t < threads; ++t) {
     pool.emplace_back([&] {
       while (Clock::now() < stop) {
-        auto p = NewPipeline(engines);
-        if (!p.ok()) return;
+        std::vector<std::unique_ptr<session::SessionPipeline>> pipelines;
+        pipelines.reserve(static_cast<size_t>(interleaved));
+        for (int k = 0; k < interleaved; ++k) {
+          auto p = NewPipeline(engines);
+          if (!p.ok()) return;
+          pipelines.push_back(std::move(p).value());
+        }
         for (size_t i = 0; i + kBatch <= n && Clock::now() < stop; i += kBatch) {
-          if (!(*p)->Push(samples.data() + i, kBatch, nullptr).ok()) return;
-          total.fetch_add(kBatch, std::memory_order_relaxed);
+          for (auto& p : pipelines) {
+            if (!p->Push(samples.data() + i, kBatch, nullptr).ok()) return;
+            total.fetch_add(kBatch, std::memory_order_relaxed);
+          }
         }
       }
     });
@@ -362,6 +377,7 @@ int GatewayChild(int argc, char** argv) {
   const double half_window_s = 0.5 * (positioning::EngineRunOptions{}.sg_window_s - 1 / kRateHz);
   const int groups = mode == "paced" ? kStartGroups : 1;
   std::vector<std::vector<v1::GatewayMessage>> batches_of_group;
+  batches_of_group.reserve(static_cast<size_t>(groups));
   for (int g = 0; g < groups; ++g) {
     batches_of_group.push_back(
         MakeBatches(saturate ? SaturationSeconds() : Seconds(), StartOffsetS(g)));
@@ -450,6 +466,7 @@ class GatewayProcess {
     std::vector<std::string> args = {
         "/proc/self/exe", "--gateway-child", address, engines_csv, prefix, mode, count_s};
     std::vector<char*> argv;
+    argv.reserve(args.size() + 1);
     for (auto& a : args) argv.push_back(a.data());
     argv.push_back(nullptr);
     // posix_spawn, not fork: this process has gRPC's threads, and the child execs at once.
@@ -555,7 +572,8 @@ LoadFigures RunLoad(const std::string& address, const std::function<std::uint64_
 }
 
 // The counters both benchmarks report from a LoadFigures.
-void ReportLoad(benchmark::State& state, const LoadFigures& f, const InProcessRate& in_process) {
+void ReportLoad(benchmark::State& state, const LoadFigures& f, const InProcessRate& in_process,
+                const InProcessRate& in_process_interleaved) {
   state.counters["rejected_batches"] = f.paced.rejected;
   state.counters["failed_streams"] = f.paced.failed;
   state.counters["paced_samples_per_s"] = f.paced_samples / f.paced_s;
@@ -573,6 +591,12 @@ void ReportLoad(benchmark::State& state, const LoadFigures& f, const InProcessRa
   state.counters["service_cost_ratio"] = server_rate / in_process.samples_per_s;
   // Per CPU second of the server alone: what the service layer costs (issue #7).
   state.counters["service_cost_ratio_cpu"] = server_rate_per_cpu_s / in_process.samples_per_cpu_s;
+  // The same against sessions interleaved as the saturation's workers hold them: what is left
+  // is the transport, the hand-offs and the server's own work, not the many sessions' caches.
+  state.counters["in_process_interleaved_samples_per_cpu_s"] =
+      in_process_interleaved.samples_per_cpu_s;
+  state.counters["service_cost_ratio_cpu_interleaved"] =
+      server_rate_per_cpu_s / in_process_interleaved.samples_per_cpu_s;
   state.counters["saturation_server_cores_busy"] = f.sat_server_cpu_s / f.sat_s;
   state.counters["saturation_gateway_cores_busy"] = f.sat_gateway_cpu_s / f.sat_s;
   state.counters["load_average_1m"] = LoadAverage();
@@ -598,6 +622,8 @@ void BM_ServiceLoad(benchmark::State& state, const std::string& engines_csv, boo
 
   for (auto _ : state) {
     const InProcessRate in_process = InProcess(engines, workers, Quick() ? 2.0 : 5.0);
+    const InProcessRate in_process_interleaved =
+        InProcess(engines, workers, Quick() ? 2.0 : 5.0, kSaturationStreamsPerWorker);
 
     const auto dir = std::filesystem::temp_directory_path() /
                      ("accelpos_service_load_" + std::to_string(::getpid()));
@@ -613,10 +639,9 @@ void BM_ServiceLoad(benchmark::State& state, const std::string& engines_csv, boo
       return;
     }
     auto server = std::move(started).value();
-    // Enough saturation streams that the window until the first one finishes is not a few ms.
     const LoadFigures f = RunLoad(
         server->listen_address(), [&] { return server->metrics().samples(); }, engines_csv,
-        engines_csv + "-", synchronized, sessions, 16 * workers);
+        engines_csv + "-", synchronized, sessions, kSaturationStreamsPerWorker * workers);
     if (!f.error.empty()) {
       state.SkipWithError(f.error.c_str());
       return;
@@ -630,7 +655,7 @@ void BM_ServiceLoad(benchmark::State& state, const std::string& engines_csv, boo
     state.counters["latency_p50_ms"] = 1e3 * m.EstimateLatencyQuantile(0.5);
     state.counters["latency_p99_ms"] = 1e3 * m.EstimateLatencyQuantile(0.99);
     state.counters["latency_max_ms"] = 1e3 * m.estimate_latency_max_s();
-    ReportLoad(state, f, in_process);
+    ReportLoad(state, f, in_process, in_process_interleaved);
     server->Shutdown(std::chrono::milliseconds(2000));
     server.reset();
     std::filesystem::remove_all(dir);
@@ -651,6 +676,8 @@ void BM_StreamApi(benchmark::State& state, bench::StreamApi api, const std::stri
   };
   for (auto _ : state) {
     const InProcessRate in_process = InProcess(engines, workers, Quick() ? 2.0 : 5.0);
+    const InProcessRate in_process_interleaved =
+        InProcess(engines, workers, Quick() ? 2.0 : 5.0, kSaturationStreamsPerWorker);
     auto started = bench::StartStreamApiServer(api, workers, factory);
     if (!started.ok()) {
       state.SkipWithError(started.status().message().c_str());
@@ -661,7 +688,7 @@ void BM_StreamApi(benchmark::State& state, bench::StreamApi api, const std::stri
         std::string(api == bench::StreamApi::kAsync ? "async-" : "callback-") + engines_csv + "-";
     const LoadFigures f = RunLoad(
         server->address(), [&] { return server->samples(); }, engines_csv, prefix,
-        /*synchronized=*/false, Sessions(), 16 * workers);
+        /*synchronized=*/false, Sessions(), kSaturationStreamsPerWorker * workers);
     if (!f.error.empty()) {
       state.SkipWithError(f.error.c_str());
       return;
@@ -669,7 +696,7 @@ void BM_StreamApi(benchmark::State& state, bench::StreamApi api, const std::stri
     state.counters["sessions"] = Sessions();
     state.counters["seconds"] = Seconds();
     state.counters["workers"] = workers;
-    ReportLoad(state, f, in_process);
+    ReportLoad(state, f, in_process, in_process_interleaved);
     server->Shutdown();
   }
 }
