@@ -311,7 +311,7 @@ int RunStream(const StreamOptions& options) {
     if (now - failing_since > std::chrono::duration<double>(options.retry_for_s)) {
       return ExitForStatus(st, options.server.server);
     }
-    std::fprintf(stderr, "accelpos stream: connection lost (%s); resuming in %lld ms\n",
+    std::fprintf(stderr, "accelpos stream: connection lost (%s); resuming within %lld ms\n",
                  st.error_message().c_str(), static_cast<long long>(backoff.count()));
     WaitToRetry(channel.get(), backoff);
     backoff = std::min(backoff * 2, std::chrono::milliseconds(2000));
