@@ -4,7 +4,9 @@
 // this process's.
 //
 // 1. In-process pipeline throughput: `workers` threads (one per core, as the server's pool)
-//    each pushing the recording through fresh SessionPipelines, batches of 50; samples/s.
+//    each pushing the recording through fresh SessionPipelines, batches of 50; samples/s. Once
+//    one session at a time per thread, once 16 interleaved (a batch each in turn, as each
+//    worker holds 16 streams in (3)).
 // 2. Paced load: N sessions at 1 kHz in batches of 50 (one batch per 50 ms each, the streams'
 //    phases spread over the 50 ms, their start in the recording spread over 10 offsets, or all
 //    the same in the `_synchronized` variant) for D seconds. Reports rejected batches (target 0)
@@ -17,7 +19,8 @@
 //    flow control lets them) the same recording as (1) (30 s quick, 60 s full); the server's
 //    samples/s until the first stream finishes, and its ratio to (1): the service-cost ratio
 //    (target >= 0.6), per wall second (the gateways' process shares the cores) and per CPU
-//    second of the server alone (what the service layer costs).
+//    second of the server alone (what the service layer costs), the latter also against the
+//    interleaved run (service_cost_ratio_cpu_interleaved).
 //
 // Sizes: the figures by default (200 sessions × 60 s); ACCELPOS_BENCH_QUICK=1 (what
 // `scripts/run-benchmarks --quick` sets) runs 20 sessions × 5 s. ACCELPOS_LOAD_SESSIONS and
@@ -331,6 +334,18 @@ InProcessRate InProcess(const std::vector<positioning::EngineKind>& engines, int
   return {done / wall_s, done / cpu_s};
 }
 
+// The two in-process rates the ratios divide by, measured one after the other in the same run.
+struct InProcessRates {
+  InProcessRate one_at_a_time;
+  InProcessRate interleaved;  // kSaturationStreamsPerWorker sessions per thread
+};
+
+InProcessRates MeasureInProcess(const std::vector<positioning::EngineKind>& engines, int threads) {
+  const double seconds = Quick() ? 2.0 : 5.0;
+  return {InProcess(engines, threads, seconds),
+          InProcess(engines, threads, seconds, kSaturationStreamsPerWorker)};
+}
+
 // CPU seconds (user + system) of process `pid`, from /proc/PID/stat fields 14 and 15.
 double ChildCpuS(pid_t pid) {
   std::ifstream in("/proc/" + std::to_string(pid) + "/stat");
@@ -572,8 +587,8 @@ LoadFigures RunLoad(const std::string& address, const std::function<std::uint64_
 }
 
 // The counters both benchmarks report from a LoadFigures.
-void ReportLoad(benchmark::State& state, const LoadFigures& f, const InProcessRate& in_process,
-                const InProcessRate& in_process_interleaved) {
+void ReportLoad(benchmark::State& state, const LoadFigures& f, const InProcessRates& rates) {
+  const InProcessRate& in_process = rates.one_at_a_time;
   state.counters["rejected_batches"] = f.paced.rejected;
   state.counters["failed_streams"] = f.paced.failed;
   state.counters["paced_samples_per_s"] = f.paced_samples / f.paced_s;
@@ -593,10 +608,9 @@ void ReportLoad(benchmark::State& state, const LoadFigures& f, const InProcessRa
   state.counters["service_cost_ratio_cpu"] = server_rate_per_cpu_s / in_process.samples_per_cpu_s;
   // The same against sessions interleaved as the saturation's workers hold them: what is left
   // is the transport, the hand-offs and the server's own work, not the many sessions' caches.
-  state.counters["in_process_interleaved_samples_per_cpu_s"] =
-      in_process_interleaved.samples_per_cpu_s;
+  state.counters["in_process_interleaved_samples_per_cpu_s"] = rates.interleaved.samples_per_cpu_s;
   state.counters["service_cost_ratio_cpu_interleaved"] =
-      server_rate_per_cpu_s / in_process_interleaved.samples_per_cpu_s;
+      server_rate_per_cpu_s / rates.interleaved.samples_per_cpu_s;
   state.counters["saturation_server_cores_busy"] = f.sat_server_cpu_s / f.sat_s;
   state.counters["saturation_gateway_cores_busy"] = f.sat_gateway_cpu_s / f.sat_s;
   state.counters["load_average_1m"] = LoadAverage();
@@ -621,9 +635,7 @@ void BM_ServiceLoad(benchmark::State& state, const std::string& engines_csv, boo
   const int workers = Workers();
 
   for (auto _ : state) {
-    const InProcessRate in_process = InProcess(engines, workers, Quick() ? 2.0 : 5.0);
-    const InProcessRate in_process_interleaved =
-        InProcess(engines, workers, Quick() ? 2.0 : 5.0, kSaturationStreamsPerWorker);
+    const InProcessRates in_process = MeasureInProcess(engines, workers);
 
     const auto dir = std::filesystem::temp_directory_path() /
                      ("accelpos_service_load_" + std::to_string(::getpid()));
@@ -655,7 +667,7 @@ void BM_ServiceLoad(benchmark::State& state, const std::string& engines_csv, boo
     state.counters["latency_p50_ms"] = 1e3 * m.EstimateLatencyQuantile(0.5);
     state.counters["latency_p99_ms"] = 1e3 * m.EstimateLatencyQuantile(0.99);
     state.counters["latency_max_ms"] = 1e3 * m.estimate_latency_max_s();
-    ReportLoad(state, f, in_process, in_process_interleaved);
+    ReportLoad(state, f, in_process);
     server->Shutdown(std::chrono::milliseconds(2000));
     server.reset();
     std::filesystem::remove_all(dir);
@@ -675,9 +687,7 @@ void BM_StreamApi(benchmark::State& state, bench::StreamApi api, const std::stri
     return NewPipeline(engines);
   };
   for (auto _ : state) {
-    const InProcessRate in_process = InProcess(engines, workers, Quick() ? 2.0 : 5.0);
-    const InProcessRate in_process_interleaved =
-        InProcess(engines, workers, Quick() ? 2.0 : 5.0, kSaturationStreamsPerWorker);
+    const InProcessRates in_process = MeasureInProcess(engines, workers);
     auto started = bench::StartStreamApiServer(api, workers, factory);
     if (!started.ok()) {
       state.SkipWithError(started.status().message().c_str());
@@ -696,7 +706,7 @@ void BM_StreamApi(benchmark::State& state, bench::StreamApi api, const std::stri
     state.counters["sessions"] = Sessions();
     state.counters["seconds"] = Seconds();
     state.counters["workers"] = workers;
-    ReportLoad(state, f, in_process, in_process_interleaved);
+    ReportLoad(state, f, in_process);
     server->Shutdown();
   }
 }
