@@ -41,8 +41,16 @@ if(IS_DIRECTORY "${CMAKE_CURRENT_SOURCE_DIR}/client")
   accelpos_add_test_dir("${CMAKE_CURRENT_SOURCE_DIR}/client" accelpos_core)
 endif()
 
+# The CLI against scripted gRPC servers in the test process (client/scripted: the retry rules of
+# the networked commands, deterministically); they need the generated stubs.
+if(ACCELPOS_BUILD_SERVICE AND IS_DIRECTORY "${CMAKE_CURRENT_SOURCE_DIR}/client/scripted")
+  accelpos_add_test_dir("${CMAKE_CURRENT_SOURCE_DIR}/client/scripted" accelpos_core accelpos_proto)
+  target_sources(accelpos_test_client_scripted PRIVATE
+    "${CMAKE_CURRENT_SOURCE_DIR}/client/cli_testing.cc")
+endif()
+
 # Integration tests run the real binaries as subprocesses: build them first.
-foreach(_t accelpos_test_server accelpos_test_client)
+foreach(_t accelpos_test_server accelpos_test_client accelpos_test_client_scripted)
   if(TARGET ${_t})
     add_dependencies(${_t} accelpos)
     if(TARGET accelpos-server)
