@@ -9,6 +9,7 @@
 #include <Eigen/QR>
 #if defined(__SSE2__)
 #include <emmintrin.h>
+#include <immintrin.h>
 #endif
 
 namespace accelpos::signal {
@@ -175,15 +176,82 @@ inline void FoldedKernel(const double* __restrict old, const double* __restrict 
   if constexpr (kDeriv) *deriv = s1;
 }
 
+#if defined(__SSE2__)
+// FoldedKernel's AVX2 clone (core/common/simd.h): its lanes l0…l7 per block of 8 are the SSE2
+// form's, two 4-wide accumulators (l0–l3, l4–l7) instead of four 2-wide ones (l0–l1, …), and
+// the reduction adds them in the same order — (A + B) pairs l_j with l_{j+4}, as (a0 + a2) and
+// (a1 + a3) do, then its halves as their sum — so the sums are the SSE2 form's bit for bit
+// (SavitzkyGolay.FoldedDotClonesGiveTheSameBits). No FMA: mul then add, as there.
+template <bool kDeriv>
+[[gnu::target("avx2")]] void FoldedKernelAvx2(const double* __restrict old,
+                                              const double* __restrict young,
+                                              const double* __restrict c0f,
+                                              const double* __restrict c1f, int m, double c0_mid,
+                                              double x_mid, double* value, double* deriv) {
+  int k = 0;
+  __m256d a_lo = _mm256_setzero_pd(), a_hi = a_lo, b_lo = a_lo, b_hi = a_lo;
+  for (; k + 8 <= m; k += 8) {
+    const __m256d o0 = _mm256_loadu_pd(old + k), o1 = _mm256_loadu_pd(old + k + 4);
+    const __m256d y0 = _mm256_loadu_pd(young + k), y1 = _mm256_loadu_pd(young + k + 4);
+    a_lo = _mm256_add_pd(a_lo, _mm256_mul_pd(_mm256_loadu_pd(c0f + k), _mm256_add_pd(o0, y0)));
+    a_hi = _mm256_add_pd(a_hi, _mm256_mul_pd(_mm256_loadu_pd(c0f + k + 4), _mm256_add_pd(o1, y1)));
+    if constexpr (kDeriv) {
+      b_lo = _mm256_add_pd(b_lo, _mm256_mul_pd(_mm256_loadu_pd(c1f + k), _mm256_sub_pd(o0, y0)));
+      b_hi =
+          _mm256_add_pd(b_hi, _mm256_mul_pd(_mm256_loadu_pd(c1f + k + 4), _mm256_sub_pd(o1, y1)));
+    }
+  }
+  // (No lambda for the two reductions: it would not inherit the target.)
+  double lanes[2];
+  const __m256d a = _mm256_add_pd(a_lo, a_hi);
+  _mm_storeu_pd(lanes, _mm_add_pd(_mm256_castpd256_pd128(a), _mm256_extractf128_pd(a, 1)));
+  double s0 = lanes[0] + lanes[1];
+  double s1 = 0.0;
+  if constexpr (kDeriv) {
+    const __m256d b = _mm256_add_pd(b_lo, b_hi);
+    _mm_storeu_pd(lanes, _mm_add_pd(_mm256_castpd256_pd128(b), _mm256_extractf128_pd(b, 1)));
+    s1 = lanes[0] + lanes[1];
+  }
+  for (; k < m; ++k) {
+    s0 += c0f[k] * (old[k] + young[k]);
+    if constexpr (kDeriv) s1 += c1f[k] * (old[k] - young[k]);
+  }
+  *value = s0 + c0_mid * x_mid;
+  if constexpr (kDeriv) *deriv = s1;
+}
+#endif
+
+void FoldedDualDotWith(SimdLevel level, const double* old, const double* young, const double* c0f,
+                       const double* c1f, int m, double c0_mid, double x_mid, double* value,
+                       double* deriv) {
+#if defined(__SSE2__)
+  if (level == SimdLevel::kAvx2) {
+    if (deriv != nullptr) {
+      FoldedKernelAvx2<true>(old, young, c0f, c1f, m, c0_mid, x_mid, value, deriv);
+    } else {
+      FoldedKernelAvx2<false>(old, young, c0f, nullptr, m, c0_mid, x_mid, value, nullptr);
+    }
+    return;
+  }
+#endif
+  if (deriv != nullptr) {
+    FoldedKernel<true>(old, young, c0f, c1f, m, c0_mid, x_mid, value, deriv);
+  } else {
+    FoldedKernel<false>(old, young, c0f, nullptr, m, c0_mid, x_mid, value, nullptr);
+  }
+}
+
 void FoldedDualDot(const double* old, const double* young, const double* c0f, const double* c1f,
                    int m, double c0_mid, double x_mid, double* value, double* deriv) {
-  FoldedKernel<true>(old, young, c0f, c1f, m, c0_mid, x_mid, value, deriv);
+  static const SimdLevel level = SelectedSimdLevel();
+  FoldedDualDotWith(level, old, young, c0f, c1f, m, c0_mid, x_mid, value, deriv);
 }
 
 double FoldedDot(const double* old, const double* young, const double* c0f, int m, double c0_mid,
                  double x_mid) {
+  static const SimdLevel level = SelectedSimdLevel();
   double value = 0.0;
-  FoldedKernel<false>(old, young, c0f, nullptr, m, c0_mid, x_mid, &value, nullptr);
+  FoldedDualDotWith(level, old, young, c0f, nullptr, m, c0_mid, x_mid, &value, nullptr);
   return value;
 }
 

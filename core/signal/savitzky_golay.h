@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "core/common/archive.h"
+#include "core/common/simd.h"
 
 #include <Eigen/Core>
 
@@ -154,6 +155,11 @@ void FoldedDualDot(const double* old, const double* young, const double* c0f, co
 // FoldedDualDot's value alone, with the same lanes: bit-identical to its `value`.
 double FoldedDot(const double* old, const double* young, const double* c0f, int m, double c0_mid,
                  double x_mid);
+// FoldedDualDot (FoldedDot with deriv null) with the given clone (core/common/simd.h), which
+// the CPU must support; those two take SelectedSimdLevel()'s. Both clones give the same bits.
+void FoldedDualDotWith(SimdLevel level, const double* old, const double* young, const double* c0f,
+                       const double* c1f, int m, double c0_mid, double x_mid, double* value,
+                       double* deriv);
 }  // namespace internal
 
 }  // namespace accelpos::signal

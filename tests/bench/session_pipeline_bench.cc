@@ -6,12 +6,15 @@
 // size at the end (bytes) — the issue's ≤ 64 KB typical — and the heap the session holds
 // (glibc's mallinfo2 in-use bytes less those before Create(); the issue's ≤ 256 KB resident):
 // just after Create() (its preallocated rings and initial static buffers) and at the end.
+// The label names the build type and the kernels' clones in use (core/common/simd.h;
+// ACCELPOS_SIMD=baseline for the baseline ones on any CPU).
 #include <benchmark/benchmark.h>
 #include <malloc.h>
 
 #include <string>
 #include <vector>
 
+#include "core/common/simd.h"
 #include "core/session/session_pipeline.h"
 #include "core/sim/simulator.h"
 
@@ -74,7 +77,7 @@ void RunPipeline(benchmark::State& state, std::vector<EngineKind> engines, bool 
   state.counters["checkpoint_bytes"] = static_cast<double>(checkpoint_bytes);
   state.counters["heap_after_create_bytes"] = heap_after_create;
   state.counters["heap_at_end_bytes"] = heap_at_end;
-  state.SetLabel(ACCELPOS_BUILD_TYPE);
+  state.SetLabel(std::string(ACCELPOS_BUILD_TYPE) + ", SIMD " + SimdLevelName(SelectedSimdLevel()));
 }
 
 void BM_SessionRls(benchmark::State& s) { RunPipeline(s, {EngineKind::kRls}); }

@@ -1,6 +1,7 @@
 #include "core/signal/savitzky_golay.h"
 
 #include <cmath>
+#include <random>
 #include <string>
 #include <vector>
 
@@ -212,6 +213,36 @@ TEST(SavitzkyGolayOptions, ValidateNamesTheField) {
   const auto too_short = SavitzkyGolayFilter(short_x, Options(11, 2));
   EXPECT_EQ(too_short.status().code(), StatusCode::kInvalidArgument);
   EXPECT_FALSE(StreamingSavitzkyGolay::Create(Options(4, 2)).ok());
+}
+
+// The folded window's AVX2 clone against the baseline (SSE2) one, bit for bit, for every
+// half-window length up to 160 (the 8-wide blocks and every tail), values and coefficients of
+// mixed sign and magnitude: the pipeline's smoothers give the same bits on every CPU
+// (core/common/simd.h). Pairing the lanes differently in the reduction fails this.
+TEST(SavitzkyGolay, FoldedDotClonesGiveTheSameBits) {
+  if (!CpuSupports(SimdLevel::kAvx2)) GTEST_SKIP() << "this CPU has no AVX2";
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  std::vector<double> old(160), young(160), c0(160), c1(160);
+  for (int m = 0; m <= 160; ++m) {
+    for (int i = 0; i < m; ++i) {
+      old[i] = u(rng) * std::pow(10.0, 3.0 * u(rng));
+      young[i] = u(rng) * std::pow(10.0, 3.0 * u(rng));
+      c0[i] = u(rng);
+      c1[i] = u(rng);
+    }
+    const double c0_mid = u(rng), x_mid = u(rng);
+    double v_base = 0.0, d_base = 0.0, v_avx = 0.0, d_avx = 0.0, v_only = 0.0;
+    internal::FoldedDualDotWith(SimdLevel::kBaseline, old.data(), young.data(), c0.data(),
+                                c1.data(), m, c0_mid, x_mid, &v_base, &d_base);
+    internal::FoldedDualDotWith(SimdLevel::kAvx2, old.data(), young.data(), c0.data(), c1.data(), m,
+                                c0_mid, x_mid, &v_avx, &d_avx);
+    internal::FoldedDualDotWith(SimdLevel::kAvx2, old.data(), young.data(), c0.data(), nullptr, m,
+                                c0_mid, x_mid, &v_only, nullptr);
+    EXPECT_EQ(v_base, v_avx) << m;
+    EXPECT_EQ(d_base, d_avx) << m;
+    EXPECT_EQ(v_base, v_only) << m;
+  }
 }
 
 }  // namespace
